@@ -1,0 +1,135 @@
+"""Typed configuration: one dataclass per tool, turned into CLI flags (and ROS parameters).
+
+Each field is declared with :func:`option`, which records its help text and allowed values in the
+field metadata. The same metadata drives ``argparse`` flags here and ROS ``ParameterDescriptor``
+ranges in the node packages, so a tunable is described once.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import typing
+from typing import Any, Sequence, TypeVar
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration value is outside its allowed range; the message names the option."""
+
+    def __init__(self, name: str, message: str) -> None:
+        super().__init__(f"--{name.replace('_', '-')}: {message}")
+        self.option = name
+
+
+def option(default: Any, help: str, *, choices: Sequence[Any] | None = None,
+           low: float | None = None, high: float | None = None) -> Any:
+    """A dataclass field carrying its help text, choices and inclusive numeric range."""
+    meta = {"help": help, "choices": tuple(choices) if choices is not None else None,
+            "low": low, "high": high}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def _base_type(tp: Any) -> type:
+    """The scalar type of an annotation, unwrapping ``Optional[X]``."""
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    return args[0] if args else tp
+
+
+def field_specs(cls: type) -> list[tuple[dataclasses.Field, type, bool]]:
+    """(field, scalar type, optional?) for every field of a config dataclass."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        optional = type(None) in typing.get_args(tp)
+        out.append((f, _base_type(tp), optional))
+    return out
+
+
+def allowed(f: dataclasses.Field) -> str:
+    """Human-readable allowed values of a field, for help and error messages."""
+    m = f.metadata
+    if m.get("choices"):
+        return "one of " + ", ".join(str(c) for c in m["choices"])
+    lo, hi = m.get("low"), m.get("high")
+    if lo is not None and hi is not None:
+        return f"in [{lo}, {hi}]"
+    if lo is not None:
+        return f">= {lo}"
+    if hi is not None:
+        return f"<= {hi}"
+    return "any value"
+
+
+def check_value(f: dataclasses.Field, tp: type, optional: bool, value: Any) -> None:
+    """Raise :class:`ConfigError` unless ``value`` is allowed for field ``f``."""
+    if value is None:
+        if optional:
+            return
+        raise ConfigError(f.name, "a value is required")
+    if tp is bool:
+        if not isinstance(value, (bool, int)) or value not in (0, 1):
+            raise ConfigError(f.name, f"expected true or false, got {value!r}")
+        return
+    if tp in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f.name, f"expected a number, got {value!r}")
+        if tp is int and int(value) != value:
+            raise ConfigError(f.name, f"expected an integer, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f.name, f"{value!r} is not finite; allowed {allowed(f)}")
+    m = f.metadata
+    if m.get("choices") and value not in m["choices"]:
+        raise ConfigError(f.name, f"{value!r} is not allowed; allowed {allowed(f)}")
+    lo, hi = m.get("low"), m.get("high")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(f.name, f"{value!r} is out of range; allowed {allowed(f)}")
+
+
+def validate(cfg: Any) -> Any:
+    """Check every field of a config instance; return it unchanged or raise ConfigError."""
+    for f, tp, optional in field_specs(type(cfg)):
+        check_value(f, tp, optional, getattr(cfg, f.name))
+    check = getattr(cfg, "check", None)
+    if callable(check):
+        check()
+    return cfg
+
+
+def _parse_bool(text: str) -> bool:
+    low = text.lower()
+    if low in ("1", "true", "yes", "on"):
+        return True
+    if low in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
+def add_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: Sequence[str] = ()) -> None:
+    """Add one ``--flag`` per field of ``cls`` (defaults left unset so they can be layered)."""
+    for f, tp, optional in field_specs(cls):
+        if f.name in skip:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        conv = _parse_bool if tp is bool else tp
+        parser.add_argument(flag, dest=f.name, type=conv, default=None,
+                            metavar=f.name.upper() if tp is not bool else "BOOL",
+                            help=f"{f.metadata.get('help', '')} ({allowed(f)}; default {f.default})")
+
+
+def from_args(cls: type[T], ns: argparse.Namespace, **overrides: Any) -> T:
+    """Build and validate a ``cls`` from parsed flags; unset flags keep the dataclass default."""
+    kwargs = {}
+    for f, _tp, _opt in field_specs(cls):
+        value = getattr(ns, f.name, None)
+        if value is not None:
+            kwargs[f.name] = value
+    kwargs.update({k: v for k, v in overrides.items() if v is not None})
+    return validate(cls(**kwargs))
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """Plain JSON-ready dict of a config."""
+    return dataclasses.asdict(cfg)

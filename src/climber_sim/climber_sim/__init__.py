@@ -1,0 +1,1 @@
+"""climber_sim: the pure numpy model of the pneumatic wall-climbing robot (no rclpy)."""

@@ -1,0 +1,170 @@
+"""The robot model as a batched functional environment: ``initial`` and ``transition``.
+
+Arrays are shaped ``(population, legs)``: one call steps a whole population of robots.
+
+Within one step (see docs/model.md):
+
+1. Lift phase: every live leg's lift command applies (a lowered foot seals unless the vacuum fails,
+   a raised foot loses contact). Disabled legs stay up and ignore commands.
+2. The planted set (feet down and sealed) must be stable, else the step fails (``UNSTABLE``).
+3. Swing phase: a planted foot moving front-to-back is a power stroke, back-to-front pushes the robot
+   backwards. Planted feet pushing both ways fail the step (``OPPOSED``). When any planted foot
+   pushes, the body moves that way, and every planted foot must make that same stroke, else it would
+   be dragged and the step fails (``DRAGGED``). A raised foot moving back-to-front is a return
+   stroke.
+4. A failed step leaves the whole robot in its previous state; all outputs are ignored.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from .actions import BACKWARD, DOWN, FORWARD, UP, unpack
+from .geometry import check_legs
+from .stability import RULES, stability_table
+
+OK, UNSTABLE, OPPOSED, DRAGGED = 0, 1, 2, 3
+FAILURE_NAMES = ("ok", "unstable", "opposed", "dragged")
+MOVED_BACKWARD, NOT_MOVED, MOVED_FORWARD = -1, 0, 1
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Static parameters of the model."""
+
+    legs: int = 4
+    stability: str = "paper"
+    #: probability that a foot being lowered fails to form a vacuum seal
+    seal_failure: float = 0.0
+    #: distance the body moves per successful power stroke, in metres
+    stroke_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        check_legs(self.legs)
+        if self.stability not in RULES:
+            raise ValueError(f"stability must be one of {RULES}, got {self.stability!r}")
+        if not 0.0 <= self.seal_failure <= 1.0:
+            raise ValueError(f"seal_failure must be in [0, 1], got {self.seal_failure!r}")
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """State of a population of robots; every array has leading shape (P,)."""
+
+    lift: np.ndarray      # (P, N) bool, True = foot up
+    swing: np.ndarray     # (P, N) bool, True = swing piston at the front
+    contact: np.ndarray   # (P, N) bool, True = foot down and sealed
+    disabled: np.ndarray  # (P, N) bool
+    distance: np.ndarray  # (P,) float, metres travelled forward
+
+    @property
+    def population(self) -> int:
+        return self.lift.shape[0]
+
+    def robot(self, j: int) -> "RobotState":
+        """The state of robot ``j`` as a population of one."""
+        return RobotState(*(a[j:j + 1].copy() for a in dataclasses.astuple(self)))
+
+    def copy(self) -> "RobotState":
+        return RobotState(*(a.copy() for a in dataclasses.astuple(self)))
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What happened in one step, per robot and per leg."""
+
+    moved: np.ndarray     # (P,) int8: -1 backward, 0 none, +1 forward
+    failure: np.ndarray   # (P,) int8: OK, UNSTABLE, OPPOSED or DRAGGED
+    power: np.ndarray     # (P, N) bool, leg made a power stroke in a successful step
+    ret: np.ndarray       # (P, N) bool, leg made a return stroke in a successful step
+    culprit: np.ndarray   # (P, N) bool, leg raised its foot in a step that was unstable
+
+
+def initial(params: SimParams, population: int = 1,
+            disabled: np.ndarray | None = None) -> RobotState:
+    """Every foot down and sealed, every swing piston back (the paper's start)."""
+    n = params.legs
+    state = RobotState(
+        lift=np.zeros((population, n), bool), swing=np.zeros((population, n), bool),
+        contact=np.ones((population, n), bool), disabled=np.zeros((population, n), bool),
+        distance=np.zeros(population))
+    if disabled is not None:
+        state = disable(state, disabled)
+    return state
+
+
+def disable(state: RobotState, legs: np.ndarray | list[int] | int) -> RobotState:
+    """Disable legs (an index, a list of indices, or a (P, N)/(N,) boolean mask): held up."""
+    mask = np.asarray(legs)
+    if mask.dtype != bool:
+        idx = np.atleast_1d(mask).astype(int)
+        n = state.lift.shape[1]
+        if np.any((idx < 0) | (idx >= n)):
+            raise ValueError(f"leg index out of range 0..{n - 1}: {idx.tolist()}")
+        mask = np.zeros(n, bool)
+        mask[idx] = True
+    dis = state.disabled | np.broadcast_to(mask, state.disabled.shape)
+    return dataclasses.replace(state, disabled=dis, lift=state.lift | dis,
+                               contact=state.contact & ~dis)
+
+
+def transition(state: RobotState, actions: np.ndarray, params: SimParams,
+               rng: np.random.Generator | None = None) -> tuple[RobotState, StepOutcome]:
+    """Step every robot once with ``actions`` (P, N) in 0..8; return the new state and outcome.
+
+    ``rng`` is required when ``params.seal_failure > 0``; it is drawn from once per (robot, leg)
+    every step, so a run's random stream does not depend on what the legs did.
+    """
+    actions = np.asarray(actions)
+    if actions.shape != state.lift.shape:
+        raise ValueError(f"actions must have shape {state.lift.shape}, got {actions.shape}")
+    if actions.size and (actions.min() < 0 or actions.max() > 8):
+        raise ValueError("actions must be in 0..8")
+    lift_cmd, swing_cmd = unpack(actions)
+    live = ~state.disabled
+
+    # 1. lift phase
+    new_lift = np.where(live & (lift_cmd == UP), True,
+                        np.where(live & (lift_cmd == DOWN), False, state.lift)) | state.disabled
+    lowered = state.lift & ~new_lift
+    if params.seal_failure > 0.0:
+        if rng is None:
+            raise ValueError("an rng is required when seal_failure > 0")
+        seals = rng.random(state.lift.shape) >= params.seal_failure
+    else:
+        seals = True
+    new_contact = ~new_lift & np.where(lowered, seals, state.contact)
+
+    # 2. stability of the planted set
+    planted = new_contact
+    weights = 1 << np.arange(params.legs, dtype=np.int64)
+    stable = stability_table(params.legs, params.stability)[(planted * weights).sum(axis=1)]
+
+    # 3. swing phase
+    to_front = live & (swing_cmd == FORWARD) & ~state.swing
+    to_back = live & (swing_cmd == BACKWARD) & state.swing
+    power = planted & to_back
+    reverse = planted & to_front
+    any_power, any_reverse = power.any(axis=1), reverse.any(axis=1)
+    opposed = any_power & any_reverse
+    dragged = (any_power & (planted & ~to_back).any(axis=1)) | \
+              (any_reverse & (planted & ~to_front).any(axis=1))
+
+    failure = np.where(~stable, UNSTABLE,
+                       np.where(opposed, OPPOSED, np.where(dragged, DRAGGED, OK))).astype(np.int8)
+    ok = failure == OK
+    okc = ok[:, None]
+    moved = np.where(ok, any_power.astype(np.int8) - any_reverse.astype(np.int8), 0).astype(np.int8)
+
+    new_state = RobotState(
+        lift=np.where(okc, new_lift, state.lift),
+        swing=np.where(okc, state.swing ^ (to_front | to_back), state.swing),
+        contact=np.where(okc, new_contact, state.contact),
+        disabled=state.disabled,
+        distance=state.distance + moved * params.stroke_m)
+    outcome = StepOutcome(
+        moved=moved, failure=failure, power=power & okc, ret=new_lift & to_front & okc,
+        culprit=(failure == UNSTABLE)[:, None] & live & (lift_cmd == UP) & ~state.lift)
+    return new_state, outcome
