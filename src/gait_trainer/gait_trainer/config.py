@@ -1,0 +1,81 @@
+"""The experiment/trainer configuration: one dataclass, the source of CLI flags and ROS parameters."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from climber_msgs_py.config import ConfigError, option
+from climber_sim.geometry import LEG_COUNTS
+from climber_sim.model import SimParams
+from climber_sim.stability import RULES
+from leg_agent.observation import MESSAGE_KINDS
+from leg_agent.qlearning import QParams
+
+from .episode import STROKE_CREDITS, EpisodeParams
+from .ga import SELECTIONS, STRUCTURES, GAParams
+
+ALGOS = ("ga", "q")
+
+
+@dataclass
+class TrainConfig:
+    """Everything a learning run needs; the paper's settings are the defaults unless noted."""
+
+    algo: str = option("ga", "learning algorithm: GA over classifier systems, or Q-learning",
+                       choices=ALGOS)
+    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
+    seed: int = option(1, "run seed; every random stream is derived from it", low=0, high=2**32 - 1)
+    # --- the robot model
+    stability: str = option("paper", "stability rule", choices=RULES)
+    seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0, high=1.0)
+    message: str = option("action", "what a leg posts on its neighbours' message list",
+                          choices=MESSAGE_KINDS)
+    disable_leg: Optional[int] = option(None, "leg index to disable during the run", low=0, high=7)
+    at: int = option(0, "when to disable it: generation (ga) or step (q)", low=0)
+    # --- GA
+    population: int = option(2000, "robots per generation (per leg population size)", low=2,
+                             high=1_000_000)
+    generations: int = option(100, "generations to run", low=1, high=1_000_000)
+    episode_steps: int = option(20, "time steps per evaluation episode", low=1, high=10_000)
+    selection: str = option("roulette", "parent selection", choices=SELECTIONS)
+    tournament_size: int = option(3, "entrants per tournament", low=2, high=100)
+    mutation_rate: float = option(0.001, "per-bit mutation probability", low=0.0, high=1.0)
+    crossover_rate: float = option(0.01, "per-bit parent-switch probability (multi-point)",
+                                   low=0.0, high=1.0)
+    elite: int = option(0, "best individuals copied unchanged into the next generation", low=0)
+    structure: str = option("per-leg", "one population per leg, or one joint genome",
+                            choices=STRUCTURES)
+    stroke_credit: str = option("any", "which strokes pay a leg: every one (paper), or a return "
+                                "only after the leg's own power stroke", choices=STROKE_CREDITS)
+    # --- Q-learning
+    steps: int = option(20000, "Q-learning run length in time steps", low=1, high=100_000_000)
+    alpha: float = option(0.2, "Q-learning rate", low=0.0, high=1.0)
+    gamma: float = option(0.9, "Q-learning discount", low=0.0, high=1.0)
+    temperature: float = option(0.1, "Boltzmann exploration temperature", low=1e-6, high=100.0)
+    freeze: bool = option(False, "stop learning (act greedily) once a gait is detected")
+    gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
+    gait_threshold: float = option(0.9, "forward fraction in the window that counts as a gait",
+                                   low=0.0, high=1.0)
+
+    def check(self) -> None:
+        if self.disable_leg is not None and self.disable_leg >= self.legs:
+            raise ConfigError("disable_leg", f"{self.disable_leg} is out of range; "
+                              f"allowed in [0, {self.legs - 1}] for {self.legs} legs")
+        if self.elite >= self.population:
+            raise ConfigError("elite", f"{self.elite} must be smaller than the population "
+                              f"({self.population})")
+
+    def sim_params(self) -> SimParams:
+        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure)
+
+    def episode_params(self) -> EpisodeParams:
+        return EpisodeParams(steps=self.episode_steps, message=self.message,
+                             stroke_credit=self.stroke_credit)
+
+    def ga_params(self) -> GAParams:
+        return GAParams(selection=self.selection, tournament_size=self.tournament_size,
+                        crossover_rate=self.crossover_rate, mutation_rate=self.mutation_rate,
+                        elite=self.elite, structure=self.structure)
+
+    def q_params(self) -> QParams:
+        return QParams(alpha=self.alpha, gamma=self.gamma, temperature=self.temperature)

@@ -1,0 +1,112 @@
+"""One lock-step control loop shared by every evaluator: legs observe, decide, post; sim steps.
+
+The same functions run in process here and, split across processes, in the ROS nodes: the
+simulator calls :func:`climber_sim.model.transition`, each leg calls :func:`leg_observation` and
+its controller, and :func:`leg_messages` says what the legs post.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from climber_sim.model import RobotState, SimParams, StepOutcome, initial, transition
+from leg_agent.classifier import RuleSets
+from leg_agent.observation import (MESSAGE_KINDS, action_message, compose, detector,
+                                   gather_slots, state_message)
+
+STROKE_CREDITS = ("any", "alternating")
+
+
+@dataclass(frozen=True)
+class EpisodeParams:
+    steps: int = 20
+    #: message the legs post: what they did ("action") or what they are ("state")
+    message: str = "action"
+    #: "any": every power or return stroke pays (the paper); "alternating": a return stroke pays
+    #: only after the leg's own power stroke (the start position counts as after one)
+    stroke_credit: str = "any"
+
+    def __post_init__(self) -> None:
+        if self.message not in MESSAGE_KINDS:
+            raise ValueError(f"message must be one of {MESSAGE_KINDS}, got {self.message!r}")
+        if self.stroke_credit not in STROKE_CREDITS:
+            raise ValueError(f"stroke_credit must be one of {STROKE_CREDITS}")
+
+
+def leg_messages(kind: str, actions: np.ndarray, state: RobotState) -> np.ndarray:
+    """(P, N) messages the legs post after a step; disabled legs are silent (0)."""
+    if kind == "action":
+        msg = action_message(actions)
+    else:
+        msg = state_message(state.lift, state.swing, state.contact, state.disabled)
+    return np.where(state.disabled, np.uint64(0), msg).astype(np.uint64)
+
+
+def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray) -> np.ndarray:
+    """(P, N) observation words of every leg."""
+    det = detector(moved, state.lift, state.swing, state.contact)
+    return compose(det, gather_slots(messages, state.lift.shape[1]))
+
+
+@dataclass
+class StrokeCounter:
+    """Per-leg stroke credit over an episode."""
+
+    credit: str
+    shape: tuple[int, int]
+    strokes: np.ndarray = field(init=False)
+    after_power: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.strokes = np.zeros(self.shape, dtype=np.int64)
+        self.after_power = np.ones(self.shape, dtype=bool)
+
+    def add(self, out: StepOutcome) -> None:
+        if self.credit == "any":
+            self.strokes += out.power | out.ret
+            return
+        paid_return = out.ret & self.after_power
+        self.strokes += out.power | paid_return
+        self.after_power = (self.after_power & ~paid_return) | out.power
+
+
+@dataclass
+class EpisodeResult:
+    fitness: np.ndarray            # (P, N) forward moves + the leg's credited strokes
+    forward: np.ndarray            # (P,) forward moves
+    strokes: np.ndarray            # (P, N)
+    planted: np.ndarray | None = None   # (T + 1, P, N) trace when recorded
+    actions: np.ndarray | None = None   # (T, P, N)
+    moved: np.ndarray | None = None     # (T, P)
+
+
+def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
+                rng: np.random.Generator | None = None, disabled: np.ndarray | None = None,
+                record: bool = False) -> EpisodeResult:
+    """Evaluate (P, N, B) classifier genomes for one episode from the paper's start."""
+    p, n, _ = genomes.shape
+    rules = RuleSets(genomes)
+    state = initial(sim, p, disabled)
+    moved = np.zeros(p, dtype=np.int8)
+    messages = np.zeros((p, n), dtype=np.uint64)
+    counter = StrokeCounter(ep.stroke_credit, (p, n))
+    forward = np.zeros(p, dtype=np.int64)
+    trace_p, trace_a, trace_m = [state.contact.copy()], [], []
+    for _ in range(ep.steps):
+        actions = np.where(state.disabled, 0, rules.act(leg_observation(moved, state, messages)))
+        state, out = transition(state, actions, sim, rng)
+        messages = leg_messages(ep.message, actions, state)
+        moved = out.moved
+        forward += out.moved > 0
+        counter.add(out)
+        if record:
+            trace_p.append(state.contact.copy())
+            trace_a.append(actions)
+            trace_m.append(out.moved)
+    fitness = (forward[:, None] + counter.strokes).astype(float)
+    res = EpisodeResult(fitness=fitness, forward=forward, strokes=counter.strokes)
+    if record:
+        res.planted, res.actions, res.moved = (np.array(trace_p), np.array(trace_a),
+                                               np.array(trace_m))
+    return res

@@ -1,0 +1,174 @@
+"""In-process experiments, no ROS: ``python -m gait_trainer.experiment --algo ga --legs 4 ...``.
+
+Runs a GA or Q-learning run with the pure core, prints progress on stderr and writes a JSON summary
+(and pictures with ``--plot``). Bad flags exit with code 2 and a message naming the flag.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from climber_msgs_py.config import ConfigError, add_arguments, from_args
+from climber_sim import seeding
+from leg_agent.classifier import decode_rules
+
+from .config import TrainConfig
+from .episode import run_episode
+from .ga_run import GARun
+from .gaits import name_gait, stance_pattern
+from .q_run import QRun
+
+#: forward moves in 20 steps that count as walking (the learning issue's criterion)
+WALK_FORWARD = 18
+
+
+def replay_best(run: GARun) -> dict[str, Any]:
+    """Re-run the best controller for one recorded episode; its trace gives the gait."""
+    genomes = run.best_genomes[None]
+    res = run_episode(genomes, run.sim, run.ep, seeding.rng(run.cfg.seed, "sim", 1),
+                      run.disabled_mask(), record=True)
+    planted, moved = res.planted[:, 0], res.moved[:, 0]
+    return {"forward_moves": int(res.forward[0]), "fitness_per_leg": res.fitness[0].tolist(),
+            "planted": planted, "gait": name_gait(planted, moved),
+            "gait_pattern": stance_pattern(planted)}
+
+
+def progress(msg: str, quiet: bool) -> None:
+    if not quiet:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def run_ga(run: GARun, quiet: bool = False, checkpoint: str | None = None,
+           checkpoint_every: int = 10) -> dict[str, Any]:
+    cfg = run.cfg
+    t0 = time.perf_counter()
+    every = max(1, cfg.generations // 20)
+    while not run.done():
+        rec = run.step()
+        if rec["gen"] % every == 0 or run.done():
+            progress(f"gen {rec['gen']:5d}/{cfg.generations}  best {rec['best_total'] / cfg.legs:5.1f}"
+                     f"/leg  mean {np.mean(rec['fitness']['mean']):5.1f}/leg  "
+                     f"forward max {rec['forward']['max']:2d}/{cfg.episode_steps}", quiet)
+        if checkpoint and (run.generation % checkpoint_every == 0 or run.done()):
+            run.save(checkpoint)
+    wall = time.perf_counter() - t0
+    best = replay_best(run)
+    return {
+        "best_fitness_per_leg": run.best["fitness_per_leg"],
+        "best_generation": run.best["generation"],
+        "forward_moves": best["forward_moves"],
+        "walked": best["forward_moves"] >= WALK_FORWARD,
+        "gait": best["gait"], "gait_pattern": best["gait_pattern"],
+        "evaluations": run.evaluations, "generations": run.generation, "wall_s": wall,
+        "best_rules": [[f"{c}:{a}" for c, a in decode_rules(g)] for g in run.best_genomes],
+        "history": run.history,
+    }, best["planted"]
+
+
+def run_q(run: QRun, quiet: bool = False) -> dict[str, Any]:
+    cfg = run.cfg
+    t0 = time.perf_counter()
+    every = max(100, cfg.steps // 20)
+    while not run.done():
+        run.step()
+        if run.t % every == 0:
+            progress(f"step {run.t:8d}/{cfg.steps}  forward/100 {run.forward_per_100():5.1f}", quiet)
+    wall = time.perf_counter() - t0
+    tail = run.planted[max(0, run.t - cfg.episode_steps):run.t]
+    moved = run.forward[max(0, run.t - cfg.episode_steps):run.t].astype(np.int8)
+    fwd100 = run.forward_per_100()
+    return {
+        "best_fitness_per_leg": run.last_episode_fitness(),
+        "forward_moves": fwd100,
+        "walked": fwd100 >= 90.0,
+        "gait": name_gait(tail, moved), "gait_pattern": stance_pattern(tail),
+        "steps": run.t, "wall_s": wall, "curve_per_100": run.curve(), "events": run.events,
+    }, tail
+
+
+def draw(summary: dict[str, Any], run: GARun | QRun, planted: np.ndarray,
+         path: str) -> list[Path]:
+    """Learning curve (GA) or forward-rate curve (Q) at PATH, and the gait diagram at PATH-gait."""
+    from . import plots
+    cfg = run.cfg
+    label = f"{cfg.legs} legs, seed {cfg.seed}"
+    if cfg.algo == "ga":
+        files = plots.ga_learning_curve([run.history], path, f"GA, {label}")
+    else:
+        files = plots.forward_rate_curve([summary["curve_per_100"]], path, events=run.events,
+                                         title=f"Q-learning, {label}")
+    base = files[0].with_suffix("")
+    return files + plots.gait_diagram(planted, f"{base}-gait", f"gait: {summary['gait']}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m gait_trainer.experiment",
+                                description="Learn a climbing gait in process (no ROS).")
+    add_arguments(p, TrainConfig)
+    p.add_argument("--json", metavar="PATH", help="write the JSON summary here")
+    p.add_argument("--plot", metavar="PATH", help="write learning-curve and gait pictures "
+                   "(PATH.png/.svg, PATH-gait.png/.svg)")
+    p.add_argument("--checkpoint", metavar="PATH", help="GA: save a checkpoint here as it runs")
+    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                   help="GA: generations between checkpoints (default 10)")
+    p.add_argument("--resume", metavar="PATH", help="GA: continue the run in this checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    ns = parser.parse_args(argv)
+    if ns.checkpoint_every < 1:
+        parser.error(f"--checkpoint-every: {ns.checkpoint_every} is out of range; allowed >= 1")
+    try:
+        if ns.resume:
+            if not Path(ns.resume).is_file():
+                parser.error(f"--resume: {ns.resume} is not a readable checkpoint file")
+            try:
+                run = GARun.resume(ns.resume, generations=ns.generations)
+            except ValueError as exc:
+                parser.error(f"--resume: {exc}")
+            cfg = run.cfg
+        else:
+            cfg = from_args(TrainConfig, ns)
+            run = GARun(cfg) if cfg.algo == "ga" else QRun(cfg)
+    except ConfigError as exc:
+        parser.error(str(exc))
+    if ns.plot:
+        try:
+            import matplotlib  # noqa: F401  (fail before a long run, not after it)
+        except ImportError:
+            parser.error("--plot: matplotlib is not installed (pip install matplotlib)")
+    for flag in ("json", "plot", "checkpoint"):
+        path = getattr(ns, flag)
+        if path and not Path(path).resolve().parent.is_dir():
+            parser.error(f"--{flag}: directory of {path} does not exist")
+    if cfg.algo == "ga":
+        body, planted = run_ga(run, ns.quiet, ns.checkpoint, ns.checkpoint_every)
+    else:
+        body, planted = run_q(run, ns.quiet)
+    summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed, **body,
+               "config": dataclasses.asdict(cfg)}
+    if ns.json:  # written before the pictures, so a plotting failure loses nothing
+        Path(ns.json).write_text(json.dumps(summary, indent=1) + "\n")
+    if ns.plot:
+        summary["plots"] = [str(f) for f in draw(summary, run, planted, ns.plot)]
+        if ns.json:
+            Path(ns.json).write_text(json.dumps(summary, indent=1) + "\n")
+    progress(f"{cfg.algo} legs={cfg.legs} seed={cfg.seed}: forward {summary['forward_moves']} "
+             f"gait {summary['gait']!r} walked={summary['walked']} in {summary['wall_s']:.1f}s", ns.quiet)
+    if not ns.json:
+        print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

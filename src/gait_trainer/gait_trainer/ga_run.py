@@ -1,0 +1,109 @@
+"""A GA run over per-leg classifier systems, one generation at a time, checkpointable.
+
+The evaluator is pluggable: in process it is :func:`gait_trainer.episode.run_episode`; the ROS
+trainer plugs in an evaluator that runs the same episode through the graph.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from climber_sim import seeding
+from leg_agent.classifier import genome_bits
+
+from . import checkpoint
+from .config import TrainConfig
+from .episode import EpisodeResult, run_episode
+from .ga import breed, leg_stats, random_population
+
+Evaluator = Callable[[np.ndarray, np.ndarray | None], EpisodeResult]
+
+
+class GARun:
+    """State of a GA run: the population to evaluate next, RNGs, history and best so far."""
+
+    def __init__(self, cfg: TrainConfig, evaluate: Evaluator | None = None) -> None:
+        self.cfg = cfg
+        self.sim, self.ep, self.ga = cfg.sim_params(), cfg.episode_params(), cfg.ga_params()
+        self.rng = seeding.rng(cfg.seed, "ga")
+        self.sim_rng = seeding.rng(cfg.seed, "sim")
+        self.population = random_population(seeding.rng(cfg.seed, "init"), cfg.population,
+                                            cfg.legs, genome_bits())
+        self.generation = 0
+        self.history: list[dict[str, Any]] = []
+        self.best: dict[str, Any] | None = None
+        self.best_genomes: np.ndarray | None = None
+        self._evaluate = evaluate or self._evaluate_in_process
+
+    def _evaluate_in_process(self, population: np.ndarray,
+                             disabled: np.ndarray | None) -> EpisodeResult:
+        return run_episode(population, self.sim, self.ep, self.sim_rng, disabled)
+
+    @property
+    def evaluations(self) -> int:
+        return self.generation * self.cfg.population
+
+    def disabled_mask(self) -> np.ndarray | None:
+        """Legs disabled for the generation about to be evaluated."""
+        cfg = self.cfg
+        if cfg.disable_leg is None or self.generation < cfg.at:
+            return None
+        mask = np.zeros(cfg.legs, bool)
+        mask[cfg.disable_leg] = True
+        return mask
+
+    def step(self) -> dict[str, Any]:
+        """Evaluate the current population, record its statistics, breed the next one."""
+        if self.cfg.disable_leg is not None and self.generation == self.cfg.at:
+            self.best, self.best_genomes = None, None  # the task changed: judge anew
+        res = self._evaluate(self.population, self.disabled_mask())
+        total = res.fitness.sum(axis=1)
+        j = int(total.argmax())
+        record = {"gen": self.generation, "nevals": int(len(total)),
+                  "fitness": leg_stats(res.fitness),
+                  "forward": {"min": int(res.forward.min()), "mean": float(res.forward.mean()),
+                              "max": int(res.forward.max())},
+                  "best_total": float(total[j]), "best_forward": int(res.forward[j])}
+        if self.best is None or total[j] > self.best["total"]:
+            self.best = {"generation": self.generation, "total": float(total[j]),
+                         "fitness_per_leg": res.fitness[j].tolist(),
+                         "forward": int(res.forward[j])}
+            self.best_genomes = self.population[j].copy()
+        self.history.append(record)
+        self.population = breed(self.population, res.fitness, self.rng, self.ga)
+        self.generation += 1
+        return record
+
+    def done(self) -> bool:
+        return self.generation >= self.cfg.generations
+
+    # --- checkpoints
+    def save(self, path: str | Path) -> Path:
+        arrays = {"population": self.population}
+        if self.best_genomes is not None:
+            arrays["best_genomes"] = self.best_genomes
+        meta = {"config": dataclasses.asdict(self.cfg), "generation": self.generation,
+                "rng": self.rng.bit_generator.state, "sim_rng": self.sim_rng.bit_generator.state,
+                "history": self.history, "best": self.best}
+        return checkpoint.save(path, arrays, meta)
+
+    @classmethod
+    def resume(cls, path: str | Path, evaluate: Evaluator | None = None,
+               **overrides: Any) -> "GARun":
+        """Rebuild a run from a checkpoint; ``overrides`` may extend e.g. ``generations``."""
+        arrays, meta = checkpoint.load(path)
+        cfg = TrainConfig(**{**meta["config"], **overrides})
+        run = cls(cfg, evaluate)
+        if arrays["population"].shape != run.population.shape:
+            raise ValueError(f"checkpoint {path}: population shape {arrays['population'].shape} "
+                             f"does not match the configuration {run.population.shape}")
+        run.population = arrays["population"]
+        run.generation = int(meta["generation"])
+        run.rng.bit_generator.state = meta["rng"]
+        run.sim_rng.bit_generator.state = meta["sim_rng"]
+        run.history, run.best = meta["history"], meta["best"]
+        run.best_genomes = arrays.get("best_genomes")
+        return run

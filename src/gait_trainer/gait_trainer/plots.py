@@ -1,0 +1,86 @@
+"""Pictures of a run (matplotlib, imported only when asked for): learning curves with seed spread,
+gait diagrams, and forward rate over time with events marked. Each is written as PNG and SVG."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from climber_sim.geometry import leg_names
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig: Any, path: str | Path) -> list[Path]:
+    base = Path(path)
+    base = base.with_suffix("") if base.suffix.lower() in (".png", ".svg") else base
+    base.parent.mkdir(parents=True, exist_ok=True)
+    out = [base.with_suffix(".png"), base.with_suffix(".svg")]
+    for p in out:
+        fig.savefig(p, dpi=110, bbox_inches="tight")
+    return out
+
+
+def _band(ax: Any, x: np.ndarray, ys: np.ndarray, label: str) -> None:
+    """Median line with min-max spread over seeds (rows of ``ys``)."""
+    ax.plot(x, np.median(ys, axis=0), label=label)
+    if len(ys) > 1:
+        ax.fill_between(x, ys.min(axis=0), ys.max(axis=0), alpha=0.25)
+
+
+def ga_learning_curve(histories: Sequence[list[dict]], path: str | Path, title: str = "") -> list[Path]:
+    """Per-generation fitness (mean over legs of each leg's max and mean), spread over seeds."""
+    plt = _pyplot()
+    g = min(len(h) for h in histories)
+    x = np.arange(g)
+    best = np.array([[np.mean(r["fitness"]["max"]) for r in h[:g]] for h in histories])
+    mean = np.array([[np.mean(r["fitness"]["mean"]) for r in h[:g]] for h in histories])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    _band(ax, x, best, "best (mean over legs)")
+    _band(ax, x, mean, "population mean")
+    ax.axhline(40, ls=":", c="grey", lw=1)
+    ax.set(xlabel="generation", ylabel="fitness per leg (max 40)", ylim=(0, 41),
+           title=title or f"GA, {len(histories)} seed(s)")
+    ax.legend(loc="lower right")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def forward_rate_curve(curves: Sequence[Sequence[float]], path: str | Path, block: int = 100,
+                       events: Sequence[dict] = (), title: str = "") -> list[Path]:
+    """Forward moves per block of steps over time, spread over seeds, events as vertical lines."""
+    plt = _pyplot()
+    k = min(len(c) for c in curves)
+    ys = np.array([list(c)[:k] for c in curves], dtype=float)
+    x = (np.arange(k) + 1) * block
+    fig, ax = plt.subplots(figsize=(7, 4))
+    _band(ax, x, ys, f"forward moves per {block} steps")
+    for ev in events:
+        ax.axvline(ev["step"], ls="--", c="red" if ev["event"] == "disable" else "grey", lw=1)
+        ax.text(ev["step"], block * 1.01, ev["event"], rotation=90, va="bottom", fontsize=7)
+    ax.set(xlabel="time step", ylabel=f"forward moves / {block}", ylim=(0, block * 1.1),
+           title=title or f"Q-learning, {len(curves)} seed(s)")
+    ax.legend(loc="lower right")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def gait_diagram(planted: np.ndarray, path: str | Path, title: str = "gait") -> list[Path]:
+    """Stance (dark) and swing (light) per leg over time."""
+    plt = _pyplot()
+    t, n = planted.shape
+    fig, ax = plt.subplots(figsize=(max(4, t * 0.25), 0.4 * n + 1))
+    ax.imshow(planted.T, aspect="auto", cmap="Greys", vmin=0, vmax=1, interpolation="nearest")
+    ax.set_yticks(range(n), leg_names(n))
+    ax.set(xlabel="time step", title=title + " (dark = foot planted)")
+    out = _save(fig, path)
+    plt.close(fig)
+    return out

@@ -1,0 +1,126 @@
+"""An online Q-learning run: one robot, one Q-table per leg, lock-step for ``steps`` steps.
+
+Rewards (the paper): +0.5 to every leg when the robot moves forward, -0.3 to a leg that raised its
+foot in a step that was unstable. With ``freeze`` a gait detector watches the last ``gait_window``
+steps; once the forward fraction reaches ``gait_threshold`` learning stops and the legs act
+greedily, and if the fraction then falls below it for a whole window learning resumes.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from climber_sim import seeding
+from climber_sim.model import disable, initial, transition
+from leg_agent.qlearning import QLearner
+
+from .config import TrainConfig
+from .episode import leg_messages, leg_observation
+
+FORWARD_REWARD = 0.5
+UNSTABLE_PENALTY = -0.3
+
+
+def leg_rewards(moved: np.ndarray, culprit: np.ndarray) -> np.ndarray:
+    """(P, N) per-leg rewards of one step."""
+    return FORWARD_REWARD * (moved > 0)[:, None] + UNSTABLE_PENALTY * culprit
+
+
+class GaitDetector:
+    """Forward fraction over a sliding window, with freeze/resume decisions."""
+
+    def __init__(self, window: int, threshold: float) -> None:
+        self.window, self.threshold = window, threshold
+        self._buf = np.zeros(window, dtype=bool)
+        self._n = 0
+        self.frozen = False
+        self._since = 0
+
+    def fraction(self) -> float:
+        return float(self._buf.sum()) / self.window
+
+    def push(self, forward: bool) -> str | None:
+        """Add a step; return ``"freeze"`` or ``"resume"`` when the decision changes."""
+        self._buf[self._n % self.window] = forward
+        self._n += 1
+        self._since += 1
+        if self._n < self.window:
+            return None
+        f = self.fraction()
+        if not self.frozen and f >= self.threshold:
+            self.frozen, self._since = True, 0
+            return "freeze"
+        if self.frozen and f < self.threshold and self._since >= self.window:
+            self.frozen, self._since = False, 0
+            return "resume"
+        return None
+
+
+class QRun:
+    def __init__(self, cfg: TrainConfig) -> None:
+        self.cfg = cfg
+        self.sim = cfg.sim_params()
+        self.sim_rng = seeding.rng(cfg.seed, "sim")
+        self.learners = [QLearner(cfg.q_params(), seeding.rng(cfg.seed, "leg", i))
+                         for i in range(cfg.legs)]
+        self.state = initial(self.sim, 1)
+        self.moved = np.zeros(1, dtype=np.int8)
+        self.messages = np.zeros((1, cfg.legs), dtype=np.uint64)
+        self.t = 0
+        self.forward = np.zeros(cfg.steps, dtype=bool)
+        self.planted = np.zeros((cfg.steps, cfg.legs), dtype=bool)
+        self.strokes = np.zeros((cfg.steps, cfg.legs), dtype=bool)
+        self.detector = GaitDetector(cfg.gait_window, cfg.gait_threshold) if cfg.freeze else None
+        self.events: list[dict[str, Any]] = []
+
+    def step(self) -> None:
+        cfg = self.cfg
+        if cfg.disable_leg is not None and self.t == cfg.at:
+            self.state = disable(self.state, cfg.disable_leg)
+            self.events.append({"step": self.t, "event": "disable", "leg": cfg.disable_leg})
+        obs = leg_observation(self.moved, self.state, self.messages)
+        explore = not (self.detector and self.detector.frozen)
+        actions = np.zeros((1, cfg.legs), dtype=np.int64)
+        for i, learner in enumerate(self.learners):
+            if not self.state.disabled[0, i]:
+                actions[:, i] = learner.decide(obs[:, i], explore=explore)
+        self.state, out = transition(self.state, actions, self.sim, self.sim_rng)
+        rewards = leg_rewards(out.moved, out.culprit)
+        for i, learner in enumerate(self.learners):
+            if not self.state.disabled[0, i]:
+                learner.update(rewards[:, i])
+        self.messages = leg_messages(cfg.message, actions, self.state)
+        self.moved = out.moved
+        fwd = bool(out.moved[0] > 0)
+        self.forward[self.t] = fwd
+        self.planted[self.t] = self.state.contact[0]
+        self.strokes[self.t] = (out.power | out.ret)[0]
+        if self.detector is not None:
+            decision = self.detector.push(fwd)
+            if decision:
+                for learner in self.learners:
+                    learner.learning = decision == "resume"
+                self.events.append({"step": self.t, "event": decision})
+        self.t += 1
+
+    def done(self) -> bool:
+        return self.t >= self.cfg.steps
+
+    def forward_per_100(self, end: int | None = None) -> float:
+        """Forward moves per 100 steps over the 100 steps before ``end`` (default: now)."""
+        end = self.t if end is None else end
+        start = max(0, end - 100)
+        n = end - start
+        return 100.0 * float(self.forward[start:end].sum()) / n if n else 0.0
+
+    def curve(self, block: int = 100) -> list[int]:
+        """Forward moves in each consecutive block of ``block`` steps so far."""
+        k = self.t // block
+        return self.forward[:k * block].reshape(k, block).sum(axis=1).tolist()
+
+    def last_episode_fitness(self) -> list[float]:
+        """The paper's per-leg fitness over the last ``episode_steps`` steps of the run."""
+        w = min(self.cfg.episode_steps, self.t)
+        fwd = int(self.forward[self.t - w:self.t].sum())
+        return (fwd + self.strokes[self.t - w:self.t].sum(axis=0)).astype(float).tolist()
