@@ -1,0 +1,25 @@
+import numpy as np
+
+from climber_sim.actions import pack
+from climber_sim.geometry import neighbours
+from leg_agent.observation import action_message, compose, detector, gather_slots
+
+
+def test_neighbour_slots():
+    # L1 L2 / R1 R2 for 4 legs: lateral, ahead, behind
+    assert neighbours(4).tolist() == [[1, -1, 2], [0, -1, 3], [3, 0, -1], [2, 1, -1]]
+    nb6 = neighbours(6)
+    assert nb6[2].tolist() == [3, 0, 4] and nb6[5].tolist() == [4, 3, -1]
+
+
+def test_observation_word_layout():
+    moved = np.array([1])
+    lift = np.array([[True, False, False, False]])
+    swing = np.array([[True, True, False, False]])
+    det = detector(moved, lift, swing, ~lift)
+    assert det[0].tolist() == [0b0111, 0b1101, 0b1001, 0b1001]
+    msgs = action_message(np.array([[pack(1, 2), pack(0, 1), pack(2, 0), 0]]))
+    assert msgs[0].tolist() == [0b1001, 0b0100, 0b0010, 0]
+    obs = compose(det, gather_slots(msgs, 4))
+    # L1 (leg 0): lateral R1's message in bits 4-7, nobody ahead, behind L2 in bits 12-15
+    assert int(obs[0, 0]) == 0b0111 | (0b0100 << 4) | (0 << 8) | (0b0010 << 12)
