@@ -38,8 +38,8 @@ def test_same_seed_gives_identical_q_runs():
         while not r.done():
             r.step()
         runs.append(r)
-    np.testing.assert_array_equal(runs[0].forward, runs[1].forward)
-    np.testing.assert_array_equal(runs[0].planted, runs[1].planted)
+    np.testing.assert_array_equal(runs[0].trace.forward, runs[1].trace.forward)
+    np.testing.assert_array_equal(runs[0].trace.planted, runs[1].trace.planted)
     for la, lb in zip(runs[0].learners, runs[1].learners):
         np.testing.assert_array_equal(la.table, lb.table)
 

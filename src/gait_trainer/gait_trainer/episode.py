@@ -6,16 +6,16 @@ its controller, and :func:`leg_messages` says what the legs post.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from climber_sim.model import RobotState, SimParams, StepOutcome, initial, transition
+from climber_sim.model import RobotState, SimParams, initial, transition
+from climber_sim.rewards import STROKE_CREDITS, StrokeCounter
 from leg_agent.classifier import RuleSets
 from leg_agent.observation import (MESSAGE_KINDS, action_message, compose, detector,
                                    gather_slots, state_message)
 
-STROKE_CREDITS = ("any", "alternating")
 
 
 @dataclass(frozen=True)
@@ -35,40 +35,19 @@ class EpisodeParams:
 
 
 def leg_messages(kind: str, actions: np.ndarray, state: RobotState) -> np.ndarray:
-    """(P, N) messages the legs post after a step; disabled legs are silent (0)."""
+    """(P, N) messages the legs post after a step (``state`` is the state after it)."""
     if kind == "action":
-        msg = action_message(actions)
-    else:
-        msg = state_message(state.lift, state.swing, state.contact, state.disabled)
-    return np.where(state.disabled, np.uint64(0), msg).astype(np.uint64)
+        return action_message(actions)
+    return state_message(state.lift, state.swing, state.contact, state.disabled)
 
 
 def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray) -> np.ndarray:
-    """(P, N) observation words of every leg."""
+    """(P, N) observation words of every leg. A leg that ``state`` marks disabled is silent: its
+    neighbours read 0 from it, whatever it posted before (so a leg lost mid-run reads the same in
+    process and through the graph)."""
     det = detector(moved, state.lift, state.swing, state.contact)
-    return compose(det, gather_slots(messages, state.lift.shape[1]))
-
-
-@dataclass
-class StrokeCounter:
-    """Per-leg stroke credit over an episode."""
-
-    credit: str
-    shape: tuple[int, int]
-    strokes: np.ndarray = field(init=False)
-    after_power: np.ndarray = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.strokes = np.zeros(self.shape, dtype=np.int64)
-        self.after_power = np.ones(self.shape, dtype=bool)
-
-    def add(self, out: StepOutcome) -> None:
-        if self.credit == "any":
-            self.strokes += out.power | out.ret
-            return
-        paid_return = out.ret & self.after_power
-        self.strokes += out.power | paid_return
-        self.after_power = (self.after_power & ~paid_return) | out.power
+    heard = np.where(state.disabled, np.uint64(0), messages).astype(np.uint64)
+    return compose(det, gather_slots(heard, state.lift.shape[1]))
 
 
 @dataclass
@@ -99,7 +78,7 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
         messages = leg_messages(ep.message, actions, state)
         moved = out.moved
         forward += out.moved > 0
-        counter.add(out)
+        counter.add(out.power, out.ret)
         if record:
             trace_p.append(state.contact.copy())
             trace_a.append(actions)

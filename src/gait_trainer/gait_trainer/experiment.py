@@ -23,10 +23,12 @@ from .config import TrainConfig
 from .episode import run_episode
 from .ga_run import GARun
 from .gaits import name_gait, stance_pattern
-from .q_run import QRun
+from .q_run import QRun, QTrace
 
 #: forward moves in 20 steps that count as walking (the learning issue's criterion)
 WALK_FORWARD = 18
+#: forward moves per 100 steps that count as walking for an online learner (the same 90%)
+WALK_PER_100 = 90.0
 
 
 def replay_best(run: GARun) -> dict[str, Any]:
@@ -45,20 +47,8 @@ def progress(msg: str, quiet: bool) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
-def run_ga(run: GARun, quiet: bool = False, checkpoint: str | None = None,
-           checkpoint_every: int = 10) -> dict[str, Any]:
-    cfg = run.cfg
-    t0 = time.perf_counter()
-    every = max(1, cfg.generations // 20)
-    while not run.done():
-        rec = run.step()
-        if rec["gen"] % every == 0 or run.done():
-            progress(f"gen {rec['gen']:5d}/{cfg.generations}  best {rec['best_total'] / cfg.legs:5.1f}"
-                     f"/leg  mean {np.mean(rec['fitness']['mean']):5.1f}/leg  "
-                     f"forward max {rec['forward']['max']:2d}/{cfg.episode_steps}", quiet)
-        if checkpoint and (run.generation % checkpoint_every == 0 or run.done()):
-            run.save(checkpoint)
-    wall = time.perf_counter() - t0
+def summarize_ga(run: GARun, wall: float) -> tuple[dict[str, Any], np.ndarray]:
+    """The summary fields of a finished GA run, and the best controller's stance trace."""
     best = replay_best(run)
     return {
         "best_fitness_per_leg": run.best["fitness_per_leg"],
@@ -72,40 +62,52 @@ def run_ga(run: GARun, quiet: bool = False, checkpoint: str | None = None,
     }, best["planted"]
 
 
-def run_q(run: QRun, quiet: bool = False) -> dict[str, Any]:
+def summarize_q(trace: QTrace, events: list[dict[str, Any]],
+                wall: float) -> tuple[dict[str, Any], np.ndarray]:
+    """The summary fields of a finished Q-learning run, and its last episode's stance trace."""
+    lo = max(0, trace.t - trace.episode_steps)
+    tail = trace.planted[lo:trace.t]
+    fwd100 = trace.forward_per_100()
+    return {
+        "best_fitness_per_leg": trace.last_episode_fitness(),
+        "forward_moves": fwd100,
+        "walked": fwd100 >= WALK_PER_100,
+        "gait": name_gait(tail, trace.forward[lo:trace.t].astype(np.int8)),
+        "gait_pattern": stance_pattern(tail),
+        "steps": trace.t, "wall_s": wall, "curve_per_100": trace.curve(), "events": events,
+    }, tail
+
+
+def ga_progress_line(rec: dict[str, Any], cfg: TrainConfig) -> str:
+    return (f"gen {rec['gen']:5d}/{cfg.generations}  best {rec['best_total'] / cfg.legs:5.1f}/leg"
+            f"  mean {np.mean(rec['fitness']['mean']):5.1f}/leg  "
+            f"forward max {rec['forward']['max']:2d}/{cfg.episode_steps}")
+
+
+def run_ga(run: GARun, quiet: bool = False, checkpoint: str | None = None,
+           checkpoint_every: int = 10) -> tuple[dict[str, Any], np.ndarray]:
+    cfg = run.cfg
+    t0 = time.perf_counter()
+    every = max(1, cfg.generations // 20)
+    while not run.done():
+        rec = run.step()
+        if rec["gen"] % every == 0 or run.done():
+            progress(ga_progress_line(rec, cfg), quiet)
+        if checkpoint and (run.generation % checkpoint_every == 0 or run.done()):
+            run.save(checkpoint)
+    return summarize_ga(run, time.perf_counter() - t0)
+
+
+def run_q(run: QRun, quiet: bool = False) -> tuple[dict[str, Any], np.ndarray]:
     cfg = run.cfg
     t0 = time.perf_counter()
     every = max(100, cfg.steps // 20)
     while not run.done():
         run.step()
         if run.t % every == 0:
-            progress(f"step {run.t:8d}/{cfg.steps}  forward/100 {run.forward_per_100():5.1f}", quiet)
-    wall = time.perf_counter() - t0
-    tail = run.planted[max(0, run.t - cfg.episode_steps):run.t]
-    moved = run.forward[max(0, run.t - cfg.episode_steps):run.t].astype(np.int8)
-    fwd100 = run.forward_per_100()
-    return {
-        "best_fitness_per_leg": run.last_episode_fitness(),
-        "forward_moves": fwd100,
-        "walked": fwd100 >= 90.0,
-        "gait": name_gait(tail, moved), "gait_pattern": stance_pattern(tail),
-        "steps": run.t, "wall_s": wall, "curve_per_100": run.curve(), "events": run.events,
-    }, tail
-
-
-def draw(summary: dict[str, Any], run: GARun | QRun, planted: np.ndarray,
-         path: str) -> list[Path]:
-    """Learning curve (GA) or forward-rate curve (Q) at PATH, and the gait diagram at PATH-gait."""
-    from . import plots
-    cfg = run.cfg
-    label = f"{cfg.legs} legs, seed {cfg.seed}"
-    if cfg.algo == "ga":
-        files = plots.ga_learning_curve([run.history], path, f"GA, {label}")
-    else:
-        files = plots.forward_rate_curve([summary["curve_per_100"]], path, events=run.events,
-                                         title=f"Q-learning, {label}")
-    base = files[0].with_suffix("")
-    return files + plots.gait_diagram(planted, f"{base}-gait", f"gait: {summary['gait']}")
+            progress(f"step {run.t:8d}/{cfg.steps}  forward/100 "
+                     f"{run.trace.forward_per_100():5.1f}", quiet)
+    return summarize_q(run.trace, run.events, time.perf_counter() - t0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -152,15 +154,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if path and not Path(path).resolve().parent.is_dir():
             parser.error(f"--{flag}: directory of {path} does not exist")
     if cfg.algo == "ga":
-        body, planted = run_ga(run, ns.quiet, ns.checkpoint, ns.checkpoint_every)
+        body, _ = run_ga(run, ns.quiet, ns.checkpoint, ns.checkpoint_every)
     else:
-        body, planted = run_q(run, ns.quiet)
+        body, _ = run_q(run, ns.quiet)
     summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed, **body,
                "config": dataclasses.asdict(cfg)}
     if ns.json:  # written before the pictures, so a plotting failure loses nothing
         Path(ns.json).write_text(json.dumps(summary, indent=1) + "\n")
     if ns.plot:
-        summary["plots"] = [str(f) for f in draw(summary, run, planted, ns.plot)]
+        from .plots import draw_summary
+        summary["plots"] = [str(f) for f in draw_summary(summary, ns.plot)]
         if ns.json:
             Path(ns.json).write_text(json.dumps(summary, indent=1) + "\n")
     progress(f"{cfg.algo} legs={cfg.legs} seed={cfg.seed}: forward {summary['forward_moves']} "

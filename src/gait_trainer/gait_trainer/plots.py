@@ -84,3 +84,23 @@ def gait_diagram(planted: np.ndarray, path: str | Path, title: str = "gait") -> 
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def pattern_array(pattern: dict[str, str]) -> np.ndarray:
+    """(T, N) planted array from a summary's ``gait_pattern`` strings."""
+    return np.array([[c == "#" for c in s] for s in pattern.values()]).T
+
+
+def draw_summary(summary: dict[str, Any], path: str | Path) -> list[Path]:
+    """The pictures of one run summary: learning curve (GA) or forward rate (Q) at PATH, and the
+    gait diagram of the best controller at PATH-gait."""
+    label = f"{summary['legs']} legs, seed {summary['seed']}"
+    if summary["algo"] == "ga":
+        files = ga_learning_curve([summary["history"]], path, f"GA, {label}")
+    else:
+        files = forward_rate_curve([summary["curve_per_100"]], path,
+                                   events=summary.get("events", []),
+                                   title=f"Q-learning, {label}")
+    base = files[0].with_suffix("")
+    return files + gait_diagram(pattern_array(summary["gait_pattern"]), f"{base}-gait",
+                                f"gait: {summary['gait']}")

@@ -13,48 +13,44 @@ import numpy as np
 
 from climber_sim import seeding
 from climber_sim.model import disable, initial, transition
+from climber_sim.rewards import leg_rewards
+from leg_agent.agent import GaitDetector
 from leg_agent.qlearning import QLearner
 
 from .config import TrainConfig
 from .episode import leg_messages, leg_observation
 
-FORWARD_REWARD = 0.5
-UNSTABLE_PENALTY = -0.3
+class QTrace:
+    """What a Q-learning run did at each step: forward moves, planted feet, strokes."""
 
+    def __init__(self, steps: int, legs: int, episode_steps: int = 20) -> None:
+        self.steps, self.episode_steps = steps, episode_steps
+        self.t = 0
+        self.forward = np.zeros(steps, dtype=bool)
+        self.planted = np.zeros((steps, legs), dtype=bool)
+        self.strokes = np.zeros((steps, legs), dtype=bool)
 
-def leg_rewards(moved: np.ndarray, culprit: np.ndarray) -> np.ndarray:
-    """(P, N) per-leg rewards of one step."""
-    return FORWARD_REWARD * (moved > 0)[:, None] + UNSTABLE_PENALTY * culprit
+    def record(self, t: int, forward: bool, planted: np.ndarray, strokes: np.ndarray) -> None:
+        self.forward[t], self.planted[t], self.strokes[t] = forward, planted, strokes
+        self.t = max(self.t, t + 1)
 
+    def forward_per_100(self, end: int | None = None) -> float:
+        """Forward moves per 100 steps over the 100 steps before ``end`` (default: now)."""
+        end = self.t if end is None else end
+        start = max(0, end - 100)
+        n = end - start
+        return 100.0 * float(self.forward[start:end].sum()) / n if n else 0.0
 
-class GaitDetector:
-    """Forward fraction over a sliding window, with freeze/resume decisions."""
+    def curve(self, block: int = 100) -> list[int]:
+        """Forward moves in each consecutive block of ``block`` steps so far."""
+        k = self.t // block
+        return self.forward[:k * block].reshape(k, block).sum(axis=1).tolist()
 
-    def __init__(self, window: int, threshold: float) -> None:
-        self.window, self.threshold = window, threshold
-        self._buf = np.zeros(window, dtype=bool)
-        self._n = 0
-        self.frozen = False
-        self._since = 0
-
-    def fraction(self) -> float:
-        return float(self._buf.sum()) / self.window
-
-    def push(self, forward: bool) -> str | None:
-        """Add a step; return ``"freeze"`` or ``"resume"`` when the decision changes."""
-        self._buf[self._n % self.window] = forward
-        self._n += 1
-        self._since += 1
-        if self._n < self.window:
-            return None
-        f = self.fraction()
-        if not self.frozen and f >= self.threshold:
-            self.frozen, self._since = True, 0
-            return "freeze"
-        if self.frozen and f < self.threshold and self._since >= self.window:
-            self.frozen, self._since = False, 0
-            return "resume"
-        return None
+    def last_episode_fitness(self) -> list[float]:
+        """The paper's per-leg fitness over the last ``episode_steps`` steps of the run."""
+        w = min(self.episode_steps, self.t)
+        fwd = int(self.forward[self.t - w:self.t].sum())
+        return (fwd + self.strokes[self.t - w:self.t].sum(axis=0)).astype(float).tolist()
 
 
 class QRun:
@@ -68,9 +64,7 @@ class QRun:
         self.moved = np.zeros(1, dtype=np.int8)
         self.messages = np.zeros((1, cfg.legs), dtype=np.uint64)
         self.t = 0
-        self.forward = np.zeros(cfg.steps, dtype=bool)
-        self.planted = np.zeros((cfg.steps, cfg.legs), dtype=bool)
-        self.strokes = np.zeros((cfg.steps, cfg.legs), dtype=bool)
+        self.trace = QTrace(cfg.steps, cfg.legs, cfg.episode_steps)
         self.detector = GaitDetector(cfg.gait_window, cfg.gait_threshold) if cfg.freeze else None
         self.events: list[dict[str, Any]] = []
 
@@ -93,9 +87,7 @@ class QRun:
         self.messages = leg_messages(cfg.message, actions, self.state)
         self.moved = out.moved
         fwd = bool(out.moved[0] > 0)
-        self.forward[self.t] = fwd
-        self.planted[self.t] = self.state.contact[0]
-        self.strokes[self.t] = (out.power | out.ret)[0]
+        self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0])
         if self.detector is not None:
             decision = self.detector.push(fwd)
             if decision:
@@ -106,21 +98,3 @@ class QRun:
 
     def done(self) -> bool:
         return self.t >= self.cfg.steps
-
-    def forward_per_100(self, end: int | None = None) -> float:
-        """Forward moves per 100 steps over the 100 steps before ``end`` (default: now)."""
-        end = self.t if end is None else end
-        start = max(0, end - 100)
-        n = end - start
-        return 100.0 * float(self.forward[start:end].sum()) / n if n else 0.0
-
-    def curve(self, block: int = 100) -> list[int]:
-        """Forward moves in each consecutive block of ``block`` steps so far."""
-        k = self.t // block
-        return self.forward[:k * block].reshape(k, block).sum(axis=1).tolist()
-
-    def last_episode_fitness(self) -> list[float]:
-        """The paper's per-leg fitness over the last ``episode_steps`` steps of the run."""
-        w = min(self.cfg.episode_steps, self.t)
-        fwd = int(self.forward[self.t - w:self.t].sum())
-        return (fwd + self.strokes[self.t - w:self.t].sum(axis=0)).astype(float).tolist()

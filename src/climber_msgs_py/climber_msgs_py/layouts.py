@@ -1,0 +1,92 @@
+"""Message layouts of the lock-step contract, on std_msgs ``*MultiArray`` types.
+
+Every array message carries a small integer header (episode, step, ...) in the ``data_offset``
+padding at the front of ``data``, and a real ``MultiArrayLayout`` (one labelled dimension per array
+axis, strides as in the ROS message definition). Header values are non-negative integers:
+
+* ``Int32MultiArray``: one element per header field;
+* ``UInt8MultiArray``: four little-endian bytes per field;
+* ``Float32MultiArray``: one element per field, an exact integer below 2**24;
+* ``Float64MultiArray``: one element per field, an exact integer.
+
+Pure numpy: the ROS message classes are built by :mod:`climber_msgs_py.codec`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Layout:
+    name: str
+    msg_type: str                 # "std_msgs/msg/Int32MultiArray" ...
+    header: tuple[str, ...]
+    dims: tuple[str, ...]
+    dtype: type
+
+    @property
+    def header_elems(self) -> int:
+        return len(self.header) * (4 if self.dtype is np.uint8 else 1)
+
+
+I32, U8 = "std_msgs/msg/Int32MultiArray", "std_msgs/msg/UInt8MultiArray"
+F32, F64 = "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray"
+
+#: trainer -> simulator: start an episode; data = disabled-leg mask (N,)
+EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps"), ("leg",),
+                 np.int32)
+#: simulator -> legs: the state at a step, with the outcome of the step before (words below)
+STATE = Layout("state", I32, ("episode", "step", "final"), ("robot", "leg"), np.int32)
+#: leg -> simulator, neighbours: one action (0..8) per robot
+ACTION = Layout("action", U8, ("episode", "step", "leg"), ("robot",), np.uint8)
+#: simulator -> legs: per robot and leg reward of a step (double, so learners match exactly)
+REWARD = Layout("reward", F64, ("episode", "step"), ("robot", "leg"), np.float64)
+#: simulator -> trainer: per robot, N leg fitness columns then the forward-move count
+FITNESS = Layout("fitness", F32, ("episode", "generation"), ("robot", "column"), np.float32)
+#: trainer -> leg: one genome (bits) per robot
+GENOMES = Layout("genomes", U8, ("episode", "generation", "leg"), ("robot", "bit"), np.uint8)
+#: trainer: per leg min, mean, max fitness of a generation
+GA_STATS = Layout("ga_stats", F32, ("generation", "nevals"), ("leg", "stat"), np.float32)
+#: leg: its Q-table
+QTABLE = Layout("qtable", F32, ("leg", "steps"), ("state", "action"), np.float32)
+
+ALL = (EPISODE, STATE, ACTION, REWARD, FITNESS, GENOMES, GA_STATS, QTABLE)
+
+# --- state words: one int32 per robot and leg
+LIFT, SWING, CONTACT, DISABLED = 1 << 0, 1 << 1, 1 << 2, 1 << 3
+MOVED_FORWARD, MOVED_BACKWARD = 1 << 4, 1 << 5
+POWER, RETURN, CULPRIT = 1 << 6, 1 << 7, 1 << 8
+FAILURE_SHIFT = 9  # 2 bits: 0 ok, 1 unstable, 2 opposed, 3 dragged (of the previous step)
+
+
+def pack_state_words(lift: np.ndarray, swing: np.ndarray, contact: np.ndarray,
+                     disabled: np.ndarray, moved: np.ndarray, power: np.ndarray,
+                     ret: np.ndarray, culprit: np.ndarray, failure: np.ndarray) -> np.ndarray:
+    """(P, N) int32 state words; ``moved`` and ``failure`` are per robot (P,)."""
+    m = np.asarray(moved)[:, None]
+    w = (lift * LIFT | swing * SWING | contact * CONTACT | disabled * DISABLED
+         | (m > 0) * MOVED_FORWARD | (m < 0) * MOVED_BACKWARD
+         | power * POWER | ret * RETURN | culprit * CULPRIT
+         | np.asarray(failure, dtype=np.int32)[:, None] << FAILURE_SHIFT)
+    return np.asarray(w, dtype=np.int32)
+
+
+def unpack_state_words(words: np.ndarray) -> dict[str, np.ndarray]:
+    """The fields of (P, N) state words; ``moved`` and ``failure`` per robot (P,)."""
+    w = np.asarray(words, dtype=np.int32)
+    fwd, back = (w[:, 0] & MOVED_FORWARD) > 0, (w[:, 0] & MOVED_BACKWARD) > 0
+    return {"lift": (w & LIFT) > 0, "swing": (w & SWING) > 0, "contact": (w & CONTACT) > 0,
+            "disabled": (w & DISABLED) > 0, "moved": fwd.astype(np.int8) - back.astype(np.int8),
+            "power": (w & POWER) > 0, "ret": (w & RETURN) > 0, "culprit": (w & CULPRIT) > 0,
+            "failure": ((w[:, 0] >> FAILURE_SHIFT) & 3).astype(np.int8)}
+
+
+def joint_names(legs: int) -> list[str]:
+    """Two joints per leg for ``sensor_msgs/JointState``: ``L1_lift``, ``L1_swing``, ..."""
+    names = []
+    for i in range(legs):
+        leg = ("L", "R")[i % 2] + str(i // 2 + 1)
+        names += [f"{leg}_lift", f"{leg}_swing"]
+    return names

@@ -1,0 +1,74 @@
+"""How every climber node process starts and stops (Jazzy style).
+
+``run(make_node, args)`` initialises rclpy, builds the node, runs it, and always destroys the node
+and shuts rclpy down. Exit codes: 0 after a clean finish or SIGINT/SIGTERM, 1 on an error, 2 on bad
+parameters (the message names the parameter and its allowed range).
+"""
+from __future__ import annotations
+
+import sys
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from .config import ConfigError
+
+EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
+
+
+class NodeFailure(RuntimeError):
+    """A node cannot go on (e.g. its simulator vanished); the message says why."""
+
+
+def make_executor(kind: str = "single") -> Any:
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
+        executor: str = "single") -> int:
+    """Run one node until it finishes (``node.finished``), fails, or the process is signalled."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        runner = getattr(node, "run", None)
+        if callable(runner):
+            runner()
+        else:
+            ex = make_executor(executor)
+            ex.add_node(node)
+            ex.spin()
+        return int(getattr(node, "exit_code", EXIT_OK))
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return EXIT_USAGE
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return EXIT_OK
+    except NodeFailure as exc:
+        if node is not None:
+            node.get_logger().error(str(exc))
+        else:
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+        return EXIT_ERROR
+    finally:
+        if node is not None:
+            closer = getattr(node, "close", None)
+            if callable(closer):
+                closer()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def diagnostic_array(node: Any, level: bytes, message: str, values: dict[str, Any]) -> Any:
+    """A ``diagnostic_msgs/DiagnosticArray`` with one status for ``node``."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    status = DiagnosticStatus(level=level, name=node.get_fully_qualified_name(),
+                              message=message, hardware_id="climber",
+                              values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+    arr = DiagnosticArray(status=[status])
+    arr.header.stamp = node.get_clock().now().to_msg()
+    return arr

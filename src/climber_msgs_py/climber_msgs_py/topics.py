@@ -1,0 +1,84 @@
+"""Every topic of the climber graph, in one place. Nodes never spell a topic name themselves.
+
+Names are relative, so a whole robot (simulator or hardware bridge, legs, trainer) lives under one
+namespace (``/climber`` by default) and two robots on one domain do not mix.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: latched run configuration (JSON): trainer -> simulator, legs
+RUN_CONFIG = "run_config"
+#: latched episode command: trainer -> simulator
+EPISODE = "episode"
+#: lock-step robot state (with the outcome of the previous step): simulator -> legs, trainer
+STATE = "state"
+#: per-leg rewards of a step: simulator -> legs (Q-learning), recorder
+REWARD = "reward"
+#: per-robot per-leg fitness and forward moves at the end of an episode: simulator -> trainer
+FITNESS = "fitness"
+#: per-generation statistics: trainer -> anyone
+GA_STATS = "ga_stats"
+#: run events (legs lost, runs started and finished) as JSON: simulator, trainer -> recorder
+EVENTS = "events"
+#: robot 0's pistons for visualisation (two joints per leg): simulator
+JOINT_STATES = "joint_states"
+#: robot 0's distance sensor: simulator
+RANGE = "range"
+#: robot 0 drawn for RViz / Foxglove: simulator
+MARKERS = "markers"
+#: health, absolute as in every ROS tool
+DIAGNOSTICS = "/diagnostics"
+
+
+def leg_action(leg: int) -> str:
+    """Leg ``leg``'s action for a step: leg -> simulator, its neighbours."""
+    return f"leg_{leg}/action"
+
+
+def leg_genomes(leg: int) -> str:
+    """Leg ``leg``'s rule sets for an episode (latched): trainer -> leg."""
+    return f"leg_{leg}/genomes"
+
+
+def leg_qtable(leg: int) -> str:
+    """Leg ``leg``'s Q-table (latched, published at the end of a Q run): leg -> trainer."""
+    return f"leg_{leg}/qtable"
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    name: str
+    type: str       # ROS type name, e.g. "std_msgs/msg/Int32MultiArray"
+    qos: str        # "latched" or "lockstep" or "sensor"
+    publisher: str
+    subscribers: str
+
+
+def catalogue(legs: int) -> list[TopicInfo]:
+    """All topics of a graph with ``legs`` legs, for the README table, the recorder and tests."""
+    out = [
+        TopicInfo(RUN_CONFIG, "std_msgs/msg/String", "latched", "trainer", "simulator, legs"),
+        TopicInfo(EPISODE, "std_msgs/msg/Int32MultiArray", "latched", "trainer", "simulator"),
+        TopicInfo(STATE, "std_msgs/msg/Int32MultiArray", "lockstep", "simulator", "legs, trainer"),
+        TopicInfo(REWARD, "std_msgs/msg/Float64MultiArray", "lockstep", "simulator",
+                  "legs (Q-learning)"),
+        TopicInfo(FITNESS, "std_msgs/msg/Float32MultiArray", "lockstep", "simulator", "trainer"),
+        TopicInfo(GA_STATS, "std_msgs/msg/Float32MultiArray", "latched", "trainer", "anyone"),
+        TopicInfo(EVENTS, "std_msgs/msg/String", "lockstep", "simulator, trainer", "recorder"),
+        TopicInfo(JOINT_STATES, "sensor_msgs/msg/JointState", "sensor", "simulator", "RViz"),
+        TopicInfo(RANGE, "sensor_msgs/msg/Range", "sensor", "simulator", "RViz"),
+        TopicInfo(MARKERS, "visualization_msgs/msg/MarkerArray", "sensor", "simulator", "RViz"),
+        TopicInfo(DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray", "sensor", "every node",
+                  "rqt_robot_monitor"),
+    ]
+    for i in range(legs):
+        out += [
+            TopicInfo(leg_action(i), "std_msgs/msg/UInt8MultiArray", "lockstep", f"leg {i}",
+                      "simulator, neighbour legs"),
+            TopicInfo(leg_genomes(i), "std_msgs/msg/UInt8MultiArray", "latched", "trainer",
+                      f"leg {i}"),
+            TopicInfo(leg_qtable(i), "std_msgs/msg/Float32MultiArray", "latched", f"leg {i}",
+                      "trainer"),
+        ]
+    return out

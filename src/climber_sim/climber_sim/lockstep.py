@@ -1,0 +1,211 @@
+"""The simulator side of the lock-step protocol, without ROS: feed it messages, it says what to send.
+
+Per episode: the trainer's command resets the plant and the server sends ``state`` for step 0; each
+live leg answers with its action for (episode, step); when every live leg has answered, the plant
+steps, the server sends ``reward`` for that step and ``state`` for the next (carrying the outcome),
+and after the last step ``state`` marked final and ``fitness``.
+
+Policies (documented in the README):
+
+* an action for another episode or step than the one awaited is stale and dropped; a second action
+  from a leg for the same step is a duplicate and dropped (the first one counts); an action of the
+  wrong length or with values outside 0..8 is malformed and dropped;
+* a live leg that has not answered ``leg_timeout`` seconds after the state was sent (``startup_timeout``
+  for step 0) is lost: it is treated as disabled from then on (held up, its neighbours hear nothing),
+  an event says so, and the step goes ahead with the others;
+* a lost leg that is heard from again rejoins at the start of the next episode.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from climber_msgs_py.layouts import pack_state_words
+
+from .model import RobotState, StepOutcome
+from .plant import Plant
+from .rewards import StrokeCounter, ga_step_reward, leg_rewards
+
+
+@dataclass
+class Out:
+    """A message the server wants sent: ``kind`` is state, reward, fitness or event."""
+
+    kind: str
+    header: dict[str, int]
+    data: Any
+
+
+@dataclass
+class Counters:
+    steps: int = 0
+    episodes: int = 0
+    stale: int = 0
+    duplicate: int = 0
+    malformed: int = 0
+    legs_lost: int = 0
+
+
+@dataclass
+class _Episode:
+    episode: int
+    generation: int
+    population: int
+    steps: int
+    state: RobotState
+    t: int = 0
+    received: np.ndarray = field(default=None)  # (N,) bool
+    actions: np.ndarray = field(default=None)   # (P, N)
+    deadline: float = 0.0
+    counter: StrokeCounter | None = None
+    fitness: np.ndarray | None = None
+    forward: np.ndarray | None = None
+
+
+def state_words(state: RobotState, out: StepOutcome | None) -> np.ndarray:
+    p, n = state.lift.shape
+    if out is None:
+        z, zp = np.zeros((p, n), bool), np.zeros(p, np.int8)
+        return pack_state_words(state.lift, state.swing, state.contact, state.disabled, zp, z, z,
+                                z, zp)
+    return pack_state_words(state.lift, state.swing, state.contact, state.disabled, out.moved,
+                            out.power, out.ret, out.culprit, out.failure)
+
+
+class LockstepServer:
+    def __init__(self, legs: int, plant: Plant, run: dict[str, Any], clock: Callable[[], float],
+                 leg_timeout: float = 2.0, startup_timeout: float = 10.0) -> None:
+        self.legs, self.plant, self.clock = legs, plant, clock
+        self.leg_timeout, self.startup_timeout = leg_timeout, startup_timeout
+        self.algo = run.get("algo", "ga")
+        self.credit = run.get("stroke_credit", "any")
+        self.scheduled_leg = run.get("disable_leg") if self.algo == "q" else None
+        self.scheduled_at = int(run.get("at", 0))
+        self.dead = np.zeros(legs, bool)
+        self.heard_while_dead = np.zeros(legs, bool)
+        self.last_episode = -1
+        self.ep: _Episode | None = None
+        #: the state most recently sent (kept after the episode ends, for visualisation)
+        self.latest: RobotState | None = None
+        self.counters = Counters()
+
+    @property
+    def busy(self) -> bool:
+        return self.ep is not None
+
+    def _scheduled_mask(self, t: int) -> np.ndarray:
+        mask = np.zeros(self.legs, bool)
+        if self.scheduled_leg is not None and t >= self.scheduled_at:
+            mask[self.scheduled_leg] = True
+        return mask
+
+    def start_episode(self, episode: int, generation: int, population: int, steps: int,
+                      disabled: np.ndarray) -> list[Out]:
+        if episode <= self.last_episode:
+            self.counters.stale += 1
+            return []
+        out: list[Out] = []
+        rejoin = self.dead & self.heard_while_dead
+        if rejoin.any():
+            self.dead &= ~rejoin
+            self.heard_while_dead &= ~rejoin
+            for leg in np.flatnonzero(rejoin):
+                out.append(Out("event", {}, {"event": "leg_rejoined", "leg": int(leg),
+                                             "episode": episode}))
+        mask = np.asarray(disabled, bool) | self.dead | self._scheduled_mask(0)
+        state = self.plant.reset(population, mask)
+        self.last_episode = episode
+        ep = _Episode(episode, generation, population, steps, state,
+                      received=np.zeros(self.legs, bool),
+                      actions=np.zeros((population, self.legs), np.int64),
+                      deadline=self.clock() + self.startup_timeout,
+                      counter=StrokeCounter(self.credit, (population, self.legs)),
+                      fitness=np.zeros((population, self.legs)),
+                      forward=np.zeros(population, np.int64))
+        self.ep = ep
+        self.counters.episodes += 1
+        self.latest = state
+        out.append(Out("state", {"episode": episode, "step": 0, "final": 0},
+                       state_words(state, None)))
+        return out
+
+    def _live(self) -> np.ndarray:
+        return ~self.ep.state.disabled[0] & ~self.dead
+
+    def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[Out]:
+        ep = self.ep
+        if not 0 <= leg < self.legs:
+            self.counters.malformed += 1
+            return []
+        if self.dead[leg]:
+            self.heard_while_dead[leg] = True
+        if ep is None or (episode, step) != (ep.episode, ep.t):
+            self.counters.stale += 1
+            return []
+        if not self._live()[leg]:
+            self.counters.stale += 1
+            return []
+        a = np.asarray(actions)
+        if a.shape != (ep.population,) or (a.size and int(a.max()) > 8):
+            self.counters.malformed += 1
+            return []
+        if ep.received[leg]:
+            self.counters.duplicate += 1
+            return []
+        ep.actions[:, leg] = a
+        ep.received[leg] = True
+        if np.all(ep.received | ~self._live()):
+            return self._step()
+        return []
+
+    def poll(self) -> list[Out]:
+        """Check the deadline; lose the live legs that have not answered in time."""
+        ep = self.ep
+        if ep is None or self.clock() < ep.deadline:
+            return []
+        missing = self._live() & ~ep.received
+        out = []
+        for leg in np.flatnonzero(missing):
+            self.dead[leg] = True
+            self.counters.legs_lost += 1
+            out.append(Out("event", {}, {"event": "leg_lost", "leg": int(leg),
+                                         "episode": ep.episode, "step": ep.t,
+                                         "timeout_s": self.startup_timeout if ep.t == 0
+                                         else self.leg_timeout}))
+        if missing.any():
+            ep.state = self.plant.disable(ep.state, missing)
+        return out + self._step()
+
+    def _step(self) -> list[Out]:
+        ep = self.ep
+        actions = np.where(ep.state.disabled, 0, ep.actions)
+        ep.state, res = self.plant.step(ep.state, actions)
+        if self.algo == "q":
+            rewards = leg_rewards(res.moved, res.culprit)
+        else:
+            rewards = ga_step_reward(ep.counter, res.moved, res.power, res.ret)
+        ep.fitness += rewards * (self.algo != "q")
+        ep.forward += res.moved > 0
+        out = [Out("reward", {"episode": ep.episode, "step": ep.t}, rewards.astype(np.float64))]
+        ep.t += 1
+        self.counters.steps += 1
+        sched = self._scheduled_mask(ep.t) & ~ep.state.disabled[0]
+        if sched.any():
+            ep.state = self.plant.disable(ep.state, sched)
+            out.append(Out("event", {}, {"event": "leg_disabled", "leg": int(np.flatnonzero(sched)[0]),
+                                         "episode": ep.episode, "step": ep.t}))
+        final = ep.t >= ep.steps
+        self.latest = ep.state
+        out.append(Out("state", {"episode": ep.episode, "step": ep.t, "final": int(final)},
+                       state_words(ep.state, res)))
+        if final:
+            fit = np.concatenate([ep.fitness, ep.forward[:, None]], axis=1).astype(np.float32)
+            out.append(Out("fitness", {"episode": ep.episode, "generation": ep.generation}, fit))
+            self.ep = None
+        else:
+            ep.received[:] = False
+            ep.actions[:] = 0
+            ep.deadline = self.clock() + self.leg_timeout
+        return out

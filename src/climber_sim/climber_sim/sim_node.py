@@ -1,0 +1,206 @@
+"""The ``climber_sim`` node: the lock-step server around the model (or a hardware bridge).
+
+``python -m climber_sim.sim_node --ros-args -p legs:=4`` (parameters: see :class:`SimNodeConfig`).
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+
+from climber_msgs_py import codec, layouts, qos, runtime, topics
+from climber_msgs_py.config import option
+from climber_msgs_py.ros_params import declare
+
+from . import viz
+from .geometry import LEG_COUNTS
+from .lockstep import LockstepServer, Out
+from .model import SimParams
+from .plant import ModelPlant
+
+PLANTS = ("model", "bridge")
+
+
+@dataclass
+class SimNodeConfig:
+    legs: int = option(4, "number of legs of the robot", choices=LEG_COUNTS)
+    leg_timeout: float = option(2.0, "seconds a live leg may take to answer a step before it is "
+                                "treated as lost (disabled)", low=0.01, high=3600.0)
+    startup_timeout: float = option(10.0, "the same for step 0 of an episode (legs may still be "
+                                    "receiving their rule sets)", low=0.01, high=3600.0)
+    viz_rate: float = option(10.0, "Hz of joint_states, range and markers of robot 0 (0 = off)",
+                             low=0.0, high=1000.0)
+    plant: str = option("model", "what stands behind the contract: the model, or a robot driver "
+                        "through the hardware bridge", choices=PLANTS)
+    driver: str = option("climber_sim.bridge:ModelledDriver", "bridge only: module:Class of the "
+                         "RobotDriver")
+    executor: str = option("single", "rclpy executor", choices=("single", "events"))
+
+
+class SimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("climber_sim")
+        self.cfg = declare(self, SimNodeConfig)
+        n = self.cfg.legs
+        self.pub_state = self.create_publisher(codec.msg_class(layouts.STATE.msg_type),
+                                               topics.STATE, qos.LOCKSTEP)
+        self.pub_reward = self.create_publisher(codec.msg_class(layouts.REWARD.msg_type),
+                                                topics.REWARD, qos.LOCKSTEP)
+        self.pub_fitness = self.create_publisher(codec.msg_class(layouts.FITNESS.msg_type),
+                                                 topics.FITNESS, qos.LOCKSTEP)
+        self.pub_events = self.create_publisher(codec.msg_class("std_msgs/msg/String"),
+                                                topics.EVENTS, qos.LOCKSTEP)
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState, Range
+        from visualization_msgs.msg import MarkerArray
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
+        self.pub_joints = self.create_publisher(JointState, topics.JOINT_STATES, qos.SENSOR)
+        self.pub_range = self.create_publisher(Range, topics.RANGE, qos.SENSOR)
+        self.pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, qos.SENSOR)
+        self.create_subscription(codec.msg_class("std_msgs/msg/String"), topics.RUN_CONFIG,
+                                 self.on_run_config, qos.LATCHED)
+        self.create_subscription(codec.msg_class(layouts.EPISODE.msg_type), topics.EPISODE,
+                                 self.on_episode, qos.LATCHED)
+        for i in range(n):
+            self.create_subscription(codec.msg_class(layouts.ACTION.msg_type),
+                                     topics.leg_action(i),
+                                     lambda msg, leg=i: self.on_action(msg, leg), qos.LOCKSTEP)
+        self.server: LockstepServer | None = None
+        self.run_id: str | None = None
+        self.pending_episode: Any = None
+        self.rejected: dict[str, int] = {}
+        self._warned: set[str] = set()
+        self.create_timer(0.02, self.on_poll)
+        self.create_timer(1.0, self.on_diagnostics)
+        if self.cfg.viz_rate > 0:
+            self.create_timer(1.0 / self.cfg.viz_rate, self.on_viz)
+        self.get_logger().info(f"simulator ready: {n} legs, plant {self.cfg.plant}, "
+                               f"leg timeout {self.cfg.leg_timeout}s")
+
+    # --- bad input: rejected, counted, logged once per reason
+    def reject(self, topic: str, reason: str) -> None:
+        self.rejected[topic] = self.rejected.get(topic, 0) + 1
+        key = f"{topic}: {reason}"
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warning(f"rejected a message on {topic}: {reason}")
+
+    def make_plant(self, run: dict[str, Any]) -> Any:
+        params = SimParams(legs=int(run["legs"]), stability=run["stability"],
+                           seal_failure=float(run["seal_failure"]))
+        if self.cfg.plant == "model":
+            return ModelPlant(params, int(run["seed"]))
+        from .bridge import BridgePlant
+        mod, _, cls = self.cfg.driver.partition(":")
+        driver_cls = getattr(importlib.import_module(mod), cls)
+        driver = driver_cls(params.legs, seed=int(run["seed"]), seal_failure=params.seal_failure)
+        return BridgePlant(params, driver)
+
+    def on_run_config(self, msg: Any) -> None:
+        try:
+            run = codec.decode_json(msg)
+            if int(run.get("legs", -1)) != self.cfg.legs:
+                raise codec.CodecError(f"run has {run.get('legs')} legs, simulator has "
+                                       f"{self.cfg.legs}")
+            if run.get("run_id") == self.run_id:
+                return
+            plant = self.make_plant(run)
+        except (codec.CodecError, KeyError, ValueError, TypeError) as exc:
+            self.reject(topics.RUN_CONFIG, str(exc))
+            return
+        self.run_id = run.get("run_id")
+        self.server = LockstepServer(self.cfg.legs, plant, run, time.monotonic,
+                                     self.cfg.leg_timeout, self.cfg.startup_timeout)
+        self.get_logger().info(f"run {self.run_id}: {run.get('algo')} seed {run.get('seed')}")
+        if self.pending_episode is not None:
+            msg, self.pending_episode = self.pending_episode, None
+            self.on_episode(msg)
+
+    def on_episode(self, msg: Any) -> None:
+        if self.server is None:
+            self.pending_episode = msg
+            return
+        try:
+            head, mask = codec.decode(layouts.EPISODE, msg)
+            if mask.shape != (self.cfg.legs,):
+                raise codec.CodecError(f"disabled mask has {mask.shape[0]} legs, "
+                                       f"expected {self.cfg.legs}")
+            if head["population"] < 1 or head["steps"] < 1:
+                raise codec.CodecError("population and steps must be >= 1")
+            outs = self.server.start_episode(head["episode"], head["generation"],
+                                             head["population"], head["steps"], mask != 0)
+        except (codec.CodecError, ValueError) as exc:
+            self.reject(topics.EPISODE, str(exc))
+            return
+        self.send(outs)
+
+    def on_action(self, msg: Any, leg: int) -> None:
+        if self.server is None:
+            return
+        try:
+            head, actions = codec.decode(layouts.ACTION, msg)
+        except codec.CodecError as exc:
+            self.reject(topics.leg_action(leg), str(exc))
+            return
+        if head["leg"] != leg:
+            self.reject(topics.leg_action(leg), f"header says leg {head['leg']}")
+            return
+        self.send(self.server.on_action(head["episode"], head["step"], leg, actions))
+
+    def on_poll(self) -> None:
+        if self.server is not None:
+            self.send(self.server.poll())
+
+    def send(self, outs: list[Out]) -> None:
+        for o in outs:
+            if o.kind == "state":
+                self.pub_state.publish(codec.encode(layouts.STATE, o.header, o.data))
+            elif o.kind == "reward":
+                self.pub_reward.publish(codec.encode(layouts.REWARD, o.header, o.data))
+            elif o.kind == "fitness":
+                self.pub_fitness.publish(codec.encode(layouts.FITNESS, o.header, o.data))
+            elif o.kind == "event":
+                self.get_logger().warning(f"event: {o.data}")
+                self.pub_events.publish(codec.encode_json({"source": "simulator", **o.data}))
+
+    def on_viz(self) -> None:
+        state = self.server.latest if self.server is not None else None
+        if state is None:
+            return
+        stamp = self.get_clock().now().to_msg()
+        self.pub_joints.publish(viz.joint_state(state, stamp))
+        self.pub_range.publish(viz.range_msg(float(state.distance[0]), stamp))
+        self.pub_markers.publish(viz.markers(state, float(state.distance[0]), stamp))
+
+    def on_diagnostics(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        s = self.server
+        values: dict[str, Any] = {"run": self.run_id, "rejected": sum(self.rejected.values())}
+        level, text = DiagnosticStatus.OK, "idle"
+        if s is not None:
+            values.update(vars(s.counters))
+            values["lost_legs"] = np.flatnonzero(s.dead).tolist()
+            if s.ep is not None:
+                values.update(episode=s.ep.episode, step=s.ep.t)
+                text = "stepping"
+            if s.dead.any():
+                level, text = DiagnosticStatus.WARN, f"legs lost: {values['lost_legs']}"
+        self.pub_diag.publish(runtime.diagnostic_array(self, level, text, values))
+
+    def run(self) -> None:
+        ex = runtime.make_executor(self.cfg.executor)
+        ex.add_node(self)
+        ex.spin()
+
+
+def main(args: list[str] | None = None) -> int:
+    return runtime.run(SimNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

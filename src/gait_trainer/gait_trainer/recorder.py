@@ -1,0 +1,56 @@
+"""Record topics of the graph into a rosbag2 bag, inside any node (the trainer by default).
+
+Subscriptions take the serialized bytes (``raw=True``), so nothing is decoded on the way; the log
+time is the receive time and the publish time the source timestamp, as rosbag2 records them.
+"""
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any, Iterable
+
+from climber_msgs_py import codec, qos as contract_qos
+from climber_msgs_py.topics import TopicInfo
+
+from .bagfile import BagWriter, qos_yaml
+
+
+class Recorder:
+    def __init__(self, node: Any, path: str | Path, topics: Iterable[TopicInfo], *,
+                 overwrite: bool = False, compression: str = "none", chunk_size: int = 1 << 20,
+                 split_bytes: int = 0, split_seconds: float = 0.0,
+                 flush_period: float = 1.0) -> None:
+        self.node = node
+        self.writer = BagWriter(path, overwrite=overwrite, compression=compression,
+                                chunk_size=chunk_size, split_bytes=split_bytes,
+                                split_seconds=split_seconds)
+        self._subs = []
+        for t in topics:
+            profile = contract_qos.PROFILES[t.qos]
+            name = node.resolve_topic_name(t.name)
+            self.writer.add_topic(name, t.type, qos_yaml(profile))
+            self._subs.append(node.create_subscription(
+                codec.msg_class(t.type), t.name,
+                functools.partial(self._on, name), profile, raw=True))
+        self._timer = node.create_timer(flush_period, self.writer.flush)
+
+    def _on(self, name: str, data: bytes, info: Any) -> None:
+        if self.writer is None:
+            return
+        now = self.node.get_clock().now().nanoseconds
+        recv = int(info.get("received_timestamp") or now)
+        src = int(info.get("source_timestamp") or recv)
+        self.writer.write(name, bytes(data), log_time=recv, publish_time=src)
+
+    @property
+    def path(self) -> Path:
+        return self.writer.path
+
+    def close(self) -> Path | None:
+        if self.writer is None:
+            return None
+        for s in self._subs:
+            self.node.destroy_subscription(s)
+        self.node.destroy_timer(self._timer)
+        w, self.writer = self.writer, None
+        return w.close()

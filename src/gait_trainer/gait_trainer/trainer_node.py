@@ -1,0 +1,291 @@
+"""The ``gait_trainer`` node: runs a GA or Q-learning run through the ROS graph, and records it.
+
+``python -m gait_trainer.trainer_node --ros-args -p algo:=ga -p legs:=4 ...``: every field of
+:class:`~gait_trainer.config.TrainConfig` and :class:`TrainerNodeConfig` is a parameter. The GA is
+the same :class:`~gait_trainer.ga_run.GARun` as in process, with an evaluator that sends each leg its
+rule sets, starts an episode on the simulator and waits for the fitness; so a run with the same seed
+gives exactly the same statistics and best controller as ``gait_trainer.experiment``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+
+from climber_msgs_py import codec, layouts, qos, runtime, topics
+from climber_msgs_py.config import option
+from climber_msgs_py.layouts import unpack_state_words
+from climber_msgs_py.ros_params import declare
+from climber_msgs_py.runtime import NodeFailure
+
+from .config import TrainConfig
+from .episode import EpisodeResult
+from .experiment import ga_progress_line, summarize_ga, summarize_q
+from .ga_run import GARun
+from .q_run import QTrace
+
+
+@dataclass
+class TrainerNodeConfig:
+    bag: str = option("", "bag directory to record to ('' = bags/<algo>_<legs>legs_s<seed>_<time>)")
+    record: bool = option(True, "record the run to a bag")
+    overwrite: bool = option(False, "replace an existing bag directory")
+    compression: str = option("none", "MCAP chunk compression", choices=("none", "zstd"))
+    json: str = option("", "write the JSON summary here ('' = none)")
+    ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
+                                  "appear", low=0.1, high=3600.0)
+    sim_timeout: float = option(10.0, "seconds without any progress from the simulator before "
+                                "the run is abandoned", low=0.1, high=3600.0)
+    eval_batch: int = option(0, "robots per episode when evaluating a generation (0 = the whole "
+                             "population in one episode; 1 for a hardware bridge)", low=0)
+
+
+class TrainerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("gait_trainer")
+        self.cfg = declare(self, TrainConfig)
+        self.node_cfg = declare(self, TrainerNodeConfig)
+        n = self.cfg.legs
+        S = codec.msg_class
+        self.pub_run = self.create_publisher(S("std_msgs/msg/String"), topics.RUN_CONFIG,
+                                             qos.LATCHED)
+        self.pub_episode = self.create_publisher(S(layouts.EPISODE.msg_type), topics.EPISODE,
+                                                 qos.LATCHED)
+        self.pub_genomes = [self.create_publisher(S(layouts.GENOMES.msg_type),
+                                                  topics.leg_genomes(i), qos.LATCHED)
+                            for i in range(n)]
+        self.pub_stats = self.create_publisher(S(layouts.GA_STATS.msg_type), topics.GA_STATS,
+                                               qos.LATCHED)
+        self.pub_events = self.create_publisher(S("std_msgs/msg/String"), topics.EVENTS,
+                                                qos.LOCKSTEP)
+        self.create_subscription(S(layouts.FITNESS.msg_type), topics.FITNESS, self.on_fitness,
+                                 qos.LOCKSTEP)
+        self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
+                                 qos.LOCKSTEP)
+        self.create_subscription(S("std_msgs/msg/String"), topics.EVENTS, self.on_event,
+                                 qos.LOCKSTEP)
+        self.recorder = None
+        self.bag_path: Path | None = None
+        if self.node_cfg.record:
+            from .recorder import Recorder
+            self.bag_path = self._bag_path()
+            try:
+                self.recorder = Recorder(self, self.bag_path, topics.catalogue(n),
+                                         overwrite=self.node_cfg.overwrite,
+                                         compression=self.node_cfg.compression)
+            except FileExistsError as exc:
+                from climber_msgs_py.config import ConfigError
+                raise ConfigError("bag", str(exc)) from None
+            meta = {"config": json.dumps(dataclasses.asdict(self.cfg), sort_keys=True),
+                    "seed": str(self.cfg.seed), "algo": self.cfg.algo,
+                    "versions": json.dumps(_versions(), sort_keys=True)}
+            self.recorder.writer.add_metadata("climber_run", meta)
+        self.executor_ = runtime.make_executor("single")
+        self.executor_.add_node(self)
+        self.run_id = uuid.uuid4().hex[:12]
+        self.episode = 0
+        self.fitness: dict[int, np.ndarray] = {}
+        self.progress_at = time.monotonic()
+        self.events: list[dict[str, Any]] = []
+        self.trace: QTrace | None = None
+        self.exit_code = runtime.EXIT_OK
+
+    def _bag_path(self) -> Path:
+        if self.node_cfg.bag:
+            return Path(self.node_cfg.bag)
+        stamp = time.strftime("%Y%m%d_%H%M%S")
+        c = self.cfg
+        return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
+
+    # --- callbacks
+    def on_fitness(self, msg: Any) -> None:
+        try:
+            head, data = codec.decode(layouts.FITNESS, msg)
+        except codec.CodecError as exc:
+            self.get_logger().warning(f"rejected a fitness message: {exc}")
+            return
+        self.fitness[head["episode"]] = data
+        self.progress_at = time.monotonic()
+
+    def on_state(self, msg: Any) -> None:
+        try:
+            head, words = codec.decode(layouts.STATE, msg)
+        except codec.CodecError:
+            return
+        if head["episode"] != self.episode:
+            return
+        self.progress_at = time.monotonic()
+        t = head["step"]
+        if self.trace is not None and t >= 1 and t - 1 < self.trace.steps:
+            f = unpack_state_words(words)
+            self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
+                              (f["power"] | f["ret"])[0])
+
+    def on_event(self, msg: Any) -> None:
+        try:
+            ev = codec.decode_json(msg)
+        except codec.CodecError:
+            return
+        if ev.get("source") == "simulator":
+            self.events.append(ev)
+            self.get_logger().warning(f"simulator event: {ev}")
+
+    # --- the run
+    def spin_until(self, done: Any, what: str, timeout: float | None = None) -> None:
+        """Spin until ``done()``; fail if the simulator makes no progress for ``sim_timeout``."""
+        limit = self.node_cfg.sim_timeout if timeout is None else timeout
+        self.progress_at = time.monotonic()
+        while not done():
+            self.executor_.spin_once(timeout_sec=0.05)
+            if time.monotonic() - self.progress_at > limit:
+                raise NodeFailure(f"no progress from the simulator for {limit:.1f}s while "
+                                  f"waiting for {what}; is climber_sim running?")
+
+    def wait_for_graph(self) -> None:
+        n = self.cfg.legs
+        deadline = time.monotonic() + self.node_cfg.ready_timeout
+        while True:
+            missing = []
+            if self.count_subscribers(topics.EPISODE) < 1:
+                missing.append("simulator")
+            missing += [f"leg {i}" for i in range(n)
+                        if self.count_subscribers(topics.leg_genomes(i)) < 1
+                        or self.count_publishers(topics.leg_action(i)) < 1]
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise NodeFailure(f"not on the graph after {self.node_cfg.ready_timeout:.0f}s: "
+                                  f"{', '.join(missing)}")
+            self.executor_.spin_once(timeout_sec=0.1)
+
+    def evaluate(self, population: np.ndarray, disabled: np.ndarray | None) -> EpisodeResult:
+        """Evaluate a (P, N, B) population through the graph, ``eval_batch`` robots at a time."""
+        p, n, _ = population.shape
+        batch = self.node_cfg.eval_batch or p
+        mask = np.zeros(n, np.int32) if disabled is None else disabled.astype(np.int32)
+        parts = []
+        for lo in range(0, p, batch):
+            chunk = population[lo:lo + batch]
+            self.episode += 1
+            e = self.episode
+            for i in range(n):
+                self.pub_genomes[i].publish(codec.encode(
+                    layouts.GENOMES, {"episode": e, "generation": self.generation, "leg": i},
+                    chunk[:, i]))
+            self.pub_episode.publish(codec.encode(
+                layouts.EPISODE, {"episode": e, "generation": self.generation,
+                                  "population": len(chunk), "steps": self.cfg.episode_steps},
+                mask))
+            self.spin_until(lambda: e in self.fitness, f"the fitness of episode {e}")
+            parts.append(self.fitness.pop(e))
+        f = np.concatenate(parts).astype(float)
+        forward = f[:, -1].astype(np.int64)
+        return EpisodeResult(fitness=f[:, :-1], forward=forward,
+                             strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+
+    def publish_stats(self, rec: dict[str, Any]) -> None:
+        st = np.array([rec["fitness"]["min"], rec["fitness"]["mean"], rec["fitness"]["max"]]).T
+        self.pub_stats.publish(codec.encode(layouts.GA_STATS, {"generation": rec["gen"],
+                                                               "nevals": rec["nevals"]}, st))
+
+    def run_ga(self) -> tuple[dict[str, Any], np.ndarray]:
+        cfg = self.cfg
+        ga = GARun(cfg, evaluate=self.evaluate)
+        t0 = time.perf_counter()
+        every = max(1, cfg.generations // 20)
+        while not ga.done():
+            self.generation = ga.generation
+            rec = ga.step()
+            self.publish_stats(rec)
+            if rec["gen"] % every == 0 or ga.done():
+                self.get_logger().info(ga_progress_line(rec, cfg))
+        self.ga_run = ga
+        return summarize_ga(ga, time.perf_counter() - t0)
+
+    def run_q(self) -> tuple[dict[str, Any], np.ndarray]:
+        cfg = self.cfg
+        self.trace = QTrace(cfg.steps, cfg.legs, cfg.episode_steps)
+        t0 = time.perf_counter()
+        self.episode = 1
+        self.pub_episode.publish(codec.encode(
+            layouts.EPISODE, {"episode": 1, "generation": 0, "population": 1,
+                              "steps": cfg.steps}, np.zeros(cfg.legs, np.int32)))
+        every = max(100, cfg.steps // 20)
+        shown = [0]
+
+        def done() -> bool:
+            if self.trace.t - shown[0] >= every:
+                shown[0] = self.trace.t - self.trace.t % every
+                self.get_logger().info(f"step {shown[0]:8d}/{cfg.steps}  forward/100 "
+                                       f"{self.trace.forward_per_100(shown[0]):5.1f}")
+            return 1 in self.fitness
+        self.spin_until(done, "the end of the Q-learning run")
+        return summarize_q(self.trace, self.events, time.perf_counter() - t0)
+
+    def run(self) -> None:
+        cfg = self.cfg
+        payload = {**dataclasses.asdict(cfg), "run_id": self.run_id}
+        self.pub_run.publish(codec.encode_json(payload))
+        self.get_logger().info(f"run {self.run_id}: {cfg.algo}, {cfg.legs} legs, seed {cfg.seed}"
+                               + (f", recording to {self.bag_path}" if self.recorder else ""))
+        self.generation = 0
+        self.wait_for_graph()
+        body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()
+        summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed, **body,
+                   "events": body.get("events", self.events),
+                   "bag": str(self.bag_path) if self.recorder else None,
+                   "config": dataclasses.asdict(cfg)}
+        if self.recorder is not None:
+            best = {k: summary[k] for k in ("best_fitness_per_leg", "forward_moves", "gait")}
+            if cfg.algo == "ga":
+                best["rules"] = summary["best_rules"]
+                self.recorder.writer.add_attachment(
+                    "best_genomes.json", "application/json",
+                    json.dumps({"genomes": self.ga_run.best_genomes.tolist(), **best}).encode())
+            self.recorder.writer.add_metadata("climber_result", {
+                k: json.dumps(v) for k, v in best.items()})
+            # let the last messages arrive before the bag is closed
+            end = time.monotonic() + 0.3
+            while time.monotonic() < end:
+                self.executor_.spin_once(timeout_sec=0.05)
+        if self.node_cfg.json:
+            Path(self.node_cfg.json).write_text(json.dumps(summary, indent=1) + "\n")
+        self.get_logger().info(
+            f"done: forward {summary['forward_moves']}, gait {summary['gait']!r}, "
+            f"walked={summary['walked']}, {summary['wall_s']:.1f}s"
+            + (f"; bag {self.bag_path}" if self.recorder else ""))
+
+    def close(self) -> None:
+        if self.recorder is not None:
+            path = self.recorder.close()
+            self.recorder = None
+            print(f"[gait_trainer] bag closed: {path}", file=sys.stderr, flush=True)
+
+
+def _versions() -> dict[str, str]:
+    from importlib import metadata
+    out = {}
+    for dist in ("ros-jazzy-rclpy", "numpy", "mcap", "climber_sim", "leg_agent", "gait_trainer",
+                 "climber_msgs_py"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "unknown"
+    out["python"] = sys.version.split()[0]
+    return out
+
+
+def main(args: list[str] | None = None) -> int:
+    return runtime.run(TrainerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))

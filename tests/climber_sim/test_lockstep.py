@@ -1,0 +1,159 @@
+"""The lock-step protocol (server + leg agents) without ROS, messages delivered in shuffled order,
+must reproduce the in-process runs exactly."""
+import dataclasses
+import random
+
+import numpy as np
+
+from climber_sim.lockstep import LockstepServer
+from climber_sim.plant import ModelPlant
+from climber_sim.bridge import BridgePlant, ModelledDriver
+from climber_sim.model import SimParams
+from gait_trainer.config import TrainConfig
+from gait_trainer.episode import run_episode
+from gait_trainer.ga_run import GARun
+from gait_trainer.q_run import QRun
+from leg_agent.agent import LegAgent
+
+
+class Clock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def deliver(server, agents, outs, rng, drop_leg=None):
+    """Deliver messages in random order until the episode ends; return the fitness message."""
+    queue = [("server", o) for o in outs]
+    fitness = None
+    while queue:
+        i = rng.randrange(len(queue))
+        who, item = queue.pop(i)
+        if who == "server":
+            if item.kind == "state":
+                for a in agents:
+                    queue += [("leg", r) for r in a.on_state(item.header["episode"],
+                                                             item.header["step"],
+                                                             item.header["final"], item.data)]
+            elif item.kind == "reward":
+                for a in agents:
+                    queue += [("leg", r) for r in a.on_reward(item.header["episode"],
+                                                              item.header["step"], item.data)]
+            elif item.kind == "fitness":
+                fitness = item
+        else:
+            kind, head, data = item
+            if kind != "action" or head["leg"] == drop_leg:
+                continue
+            queue += [("server", o) for o in server.on_action(head["episode"], head["step"],
+                                                              head["leg"], data)]
+            for a in agents:
+                queue += [("leg", r) for r in a.on_action(head["episode"], head["step"],
+                                                          head["leg"], data)]
+    return fitness
+
+
+def make(cfg, plant=None):
+    run = dataclasses.asdict(cfg)
+    server = LockstepServer(cfg.legs, plant or ModelPlant(cfg.sim_params(), cfg.seed), run, Clock())
+    agents = [LegAgent(i, cfg.legs) for i in range(cfg.legs)]
+    for a in agents:
+        a.configure(run)
+    return server, agents
+
+
+def test_ga_generations_match_in_process():
+    rng = random.Random(0)
+    for legs, message in [(4, "action"), (6, "state"), (8, "action")]:
+        cfg = TrainConfig(legs=legs, seed=2, population=40, generations=3, message=message,
+                          seal_failure=0.1, disable_leg=1, at=2)
+        ref = GARun(cfg)
+        server, agents = make(cfg)
+        episode = 0
+
+        def graph_eval(pop, disabled):
+            nonlocal episode
+            episode += 1
+            for a in agents:
+                a.set_genomes(episode, pop[:, a.leg])
+            mask = np.zeros(legs, bool) if disabled is None else disabled
+            outs = server.start_episode(episode, 0, len(pop), cfg.episode_steps, mask)
+            fit = deliver(server, agents, outs, rng)
+            from gait_trainer.episode import EpisodeResult
+            f = fit.data.astype(float)
+            forward = f[:, -1].astype(np.int64)
+            return EpisodeResult(fitness=f[:, :-1], forward=forward,
+                                 strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+
+        graph = GARun(cfg, evaluate=graph_eval)
+        for _ in range(cfg.generations):
+            assert ref.step() == graph.step()
+        np.testing.assert_array_equal(ref.population, graph.population)
+
+
+def test_q_run_matches_in_process():
+    rng = random.Random(1)
+    for legs, message in [(4, "action"), (6, "state")]:
+        cfg = TrainConfig(algo="q", legs=legs, seed=3, steps=600, message=message,
+                          seal_failure=0.05, freeze=True, gait_window=5, gait_threshold=0.2,
+                          disable_leg=2, at=300)
+        ref = QRun(cfg)
+        while not ref.done():
+            ref.step()
+        server, agents = make(cfg)
+        outs = server.start_episode(1, 0, 1, cfg.steps, np.zeros(legs, bool))
+        deliver(server, agents, outs, rng)
+        for a, learner in zip(agents, ref.learners):
+            np.testing.assert_array_equal(a.learner.table, learner.table)
+        assert server.counters.steps == cfg.steps
+
+
+def test_a_silent_leg_is_lost_after_the_timeout_and_the_run_goes_on():
+    cfg = TrainConfig(legs=4, seed=1, population=5, generations=1)
+    server, agents = make(cfg)
+    for a in agents:
+        a.set_genomes(1, np.zeros((5, 216), np.uint8))
+    outs = server.start_episode(1, 0, 5, 20, np.zeros(4, bool))
+    # leg 2 never answers: the episode stalls at step 0 until the deadline passes
+    assert deliver(server, agents, outs, random.Random(2), drop_leg=2) is None
+    assert server.poll() == []
+    server.clock.now = 11.0
+    outs = server.poll()
+    assert outs[0].kind == "event" and outs[0].data["event"] == "leg_lost"
+    assert server.dead.tolist() == [False, False, True, False]
+    fit = deliver(server, agents, outs, random.Random(3), drop_leg=2)
+    assert fit is not None and server.counters.legs_lost == 1
+
+
+def test_stale_duplicate_and_malformed_actions_are_dropped():
+    cfg = TrainConfig(legs=4, seed=1, population=3, generations=1)
+    server, _ = make(cfg)
+    server.start_episode(1, 0, 3, 20, np.zeros(4, bool))
+    assert server.on_action(1, 1, 0, np.zeros(3)) == []        # wrong step
+    assert server.on_action(0, 0, 0, np.zeros(3)) == []        # old episode
+    assert server.on_action(1, 0, 0, np.zeros(2)) == []        # wrong length
+    assert server.on_action(1, 0, 0, np.full(3, 9)) == []      # out of range
+    assert server.on_action(1, 0, 9, np.zeros(3)) == []        # no such leg
+    assert server.on_action(1, 0, 0, np.zeros(3)) == []        # accepted, waiting for others
+    assert server.on_action(1, 0, 0, np.ones(3)) == []         # duplicate
+    c = server.counters
+    assert (c.stale, c.malformed, c.duplicate) == (2, 3, 1)
+    assert server.ep.actions[:, 0].tolist() == [0, 0, 0]
+    assert server.start_episode(1, 0, 3, 20, np.zeros(4, bool)) == []  # replayed command
+
+
+def test_bridge_with_modelled_driver_equals_the_model():
+    rng = np.random.default_rng(0)
+    p = SimParams(4)
+    for _ in range(50):
+        b, m = BridgePlant(p, ModelledDriver(4)), ModelPlant(p, 0)
+        sb, sm = b.reset(1, np.zeros(4, bool)), m.reset(1, np.zeros(4, bool))
+        for _ in range(30):
+            a = rng.integers(0, 9, (1, 4))
+            (sb, ob), (sm, om) = b.step(sb, a), m.step(sm, a)
+            for x, y in [(sb.lift, sm.lift), (sb.swing, sm.swing), (sb.contact, sm.contact),
+                         (ob.moved, om.moved), (ob.failure, om.failure), (ob.power, om.power),
+                         (ob.ret, om.ret), (ob.culprit, om.culprit)]:
+                np.testing.assert_array_equal(x, y)
