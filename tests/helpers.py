@@ -12,3 +12,86 @@ def run_cli(module, *args, cwd=None, timeout=300):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     return subprocess.run([sys.executable, "-m", module, *map(str, args)], capture_output=True,
                           text=True, cwd=cwd, env=env, timeout=timeout)
+
+
+# --- ROS graph helpers (rostest style: real processes, real DDS, one domain per test)
+import contextlib
+import fcntl
+import signal
+import time
+
+DOMAIN_LOCKS = Path("/tmp/climber-test-domains")
+
+
+@contextlib.contextmanager
+def ros_domain():
+    """A ROS_DOMAIN_ID (10-99) held exclusively by this test, even across parallel workers."""
+    DOMAIN_LOCKS.mkdir(exist_ok=True)
+    start = os.getpid() % 90
+    for k in range(90):
+        dom = 10 + (start + k) % 90
+        fh = open(DOMAIN_LOCKS / f"{dom}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            continue
+        try:
+            yield dom
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+            fh.close()
+        return
+    raise RuntimeError("no free ROS domain id")
+
+
+def ros_env(domain: int) -> dict:
+    return {**os.environ, "ROS_DOMAIN_ID": str(domain),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"}
+
+
+class Proc:
+    """A node process whose merged output goes to a file the test can read."""
+
+    def __init__(self, name, args, env, tmp):
+        self.name = name
+        self.log = Path(tmp) / f"{name}.log"
+        self._fh = open(self.log, "w")
+        self.p = subprocess.Popen([sys.executable, *map(str, args)], env=env, stdout=self._fh,
+                                  stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+    def output(self):
+        return self.log.read_text()
+
+    def wait_for(self, text, timeout=30.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if text in self.output():
+                return True
+            if self.p.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"{self.name}: {text!r} not seen in {timeout}s:\n{self.output()}")
+
+    def stop(self, timeout=10.0):
+        """SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
+        for sig, grace in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if self.p.poll() is not None:
+                break
+            self.p.send_signal(sig)
+            try:
+                self.p.wait(grace)
+            except subprocess.TimeoutExpired:
+                pass
+        self._fh.close()
+        return self.p.returncode
+
+
+def read_bag(path):
+    """{topic: [decoded messages]} of a bag, read with the independent rosbags reader."""
+    from rosbags.highlevel import AnyReader
+    out = {}
+    with AnyReader([Path(path)]) as reader:
+        for conn, _ts, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return out

@@ -60,3 +60,13 @@ def test_colcon_builds_the_workspace(tmp_path):
         assert (share / pkg / "package.xml").is_file()
         site = list((tmp_path / "install" / pkg / "lib").glob(f"python3*/site-packages/{pkg}"))
         assert site, f"{pkg} not installed as a Python package"
+
+
+def test_readme_documents_every_topic_of_the_contract():
+    from climber_msgs_py.topics import catalogue
+    readme = (ROOT / "README.md").read_text()
+    for t in catalogue(8):
+        name = t.name
+        for i in range(8):
+            name = name.replace(f"leg_{i}/", "leg_<i>/")
+        assert f"| `{name}` | `{t.type}`" in readme, f"README lacks topic {name} ({t.type})"

@@ -27,7 +27,7 @@ class Clock:
 def deliver(server, agents, outs, rng, drop_leg=None):
     """Deliver messages in random order until the episode ends; return the fitness message."""
     queue = [("server", o) for o in outs]
-    fitness = None
+    fitness, rewards = None, []
     while queue:
         i = rng.randrange(len(queue))
         who, item = queue.pop(i)
@@ -38,9 +38,7 @@ def deliver(server, agents, outs, rng, drop_leg=None):
                                                              item.header["step"],
                                                              item.header["final"], item.data)]
             elif item.kind == "reward":
-                for a in agents:
-                    queue += [("leg", r) for r in a.on_reward(item.header["episode"],
-                                                              item.header["step"], item.data)]
+                rewards.append(item)
             elif item.kind == "fitness":
                 fitness = item
         else:
@@ -157,3 +155,16 @@ def test_bridge_with_modelled_driver_equals_the_model():
                          (ob.moved, om.moved), (ob.failure, om.failure), (ob.power, om.power),
                          (ob.ret, om.ret), (ob.culprit, om.culprit)]:
                 np.testing.assert_array_equal(x, y)
+
+
+def test_messages_before_the_run_configuration_are_kept():
+    """A leg may hear its state and rule sets before the latched run configuration."""
+    cfg = TrainConfig(legs=4, seed=1, population=3, generations=1)
+    server = LockstepServer(4, ModelPlant(cfg.sim_params(), 1), dataclasses.asdict(cfg), Clock())
+    outs = server.start_episode(1, 0, 3, 20, np.zeros(4, bool))
+    leg = LegAgent(0, 4)
+    assert leg.set_genomes(1, np.zeros((3, 216), np.uint8)) == []
+    assert leg.on_state(1, 0, 0, outs[0].data) == []
+    leg.configure(dataclasses.asdict(cfg))
+    acted = leg.try_act()
+    assert [a[0] for a in acted] == ["action"] and acted[0][1] == {"episode": 1, "step": 0, "leg": 0}

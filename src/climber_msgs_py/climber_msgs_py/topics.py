@@ -13,7 +13,7 @@ RUN_CONFIG = "run_config"
 EPISODE = "episode"
 #: lock-step robot state (with the outcome of the previous step): simulator -> legs, trainer
 STATE = "state"
-#: per-leg rewards of a step: simulator -> legs (Q-learning), recorder
+#: per-leg rewards of a step: simulator -> recorder, tools
 REWARD = "reward"
 #: per-robot per-leg fitness and forward moves at the end of an episode: simulator -> trainer
 FITNESS = "fitness"
@@ -62,7 +62,7 @@ def catalogue(legs: int) -> list[TopicInfo]:
         TopicInfo(EPISODE, "std_msgs/msg/Int32MultiArray", "latched", "trainer", "simulator"),
         TopicInfo(STATE, "std_msgs/msg/Int32MultiArray", "lockstep", "simulator", "legs, trainer"),
         TopicInfo(REWARD, "std_msgs/msg/Float64MultiArray", "lockstep", "simulator",
-                  "legs (Q-learning)"),
+                  "recorder, tools (legs derive theirs from the state's outcome bits)"),
         TopicInfo(FITNESS, "std_msgs/msg/Float32MultiArray", "lockstep", "simulator", "trainer"),
         TopicInfo(GA_STATS, "std_msgs/msg/Float32MultiArray", "latched", "trainer", "anyone"),
         TopicInfo(EVENTS, "std_msgs/msg/String", "lockstep", "simulator, trainer", "recorder"),

@@ -68,24 +68,25 @@ def _qualify(ref: str, pkg: str) -> str:
 
 
 def message_definition(type_name: str) -> str:
-    """The full ``ros2msg`` definition of a type: its text, then every nested type once."""
+    """The full ``ros2msg`` definition of a type, as rosbag2 builds it: the raw ``.msg`` text,
+    then, depth first with each type's direct dependencies in sorted order and every type once,
+    a newline, a line of 80 ``=``, ``MSG: pkg/Type`` and that type's raw text."""
     pkg = type_name.split("/")[0]
     top = msg_text(type_name)
-    seen: list[str] = []
+    seen: set[str] = set()
+    parts = [top]
 
     def visit(text: str, owner_pkg: str) -> None:
-        for ref in _field_types(text, owner_pkg):
-            q = _qualify(ref, owner_pkg)
+        for q in sorted({_qualify(ref, owner_pkg) for ref in _field_types(text, owner_pkg)}):
             if q in seen:
                 continue
-            seen.append(q)
-            visit(msg_text(q), q.split("/")[0])
+            seen.add(q)
+            dep = msg_text(q)
+            parts.append(f"\n{SEPARATOR}\nMSG: {q}\n{dep}")
+            visit(dep, q.split("/")[0])
 
     visit(top, pkg)
-    parts = [top.rstrip("\n")]
-    for q in seen:
-        parts += [SEPARATOR, f"MSG: {q}", msg_text(q).rstrip("\n")]
-    return "\n".join(parts) + "\n"
+    return "".join(parts)
 
 
 def type_hash(type_name: str) -> str:
@@ -103,24 +104,28 @@ def type_hash(type_name: str) -> str:
     return ""
 
 
-def qos_yaml(profile: Any) -> str:
-    """The ``offered_qos_profiles`` YAML of an rclpy QoSProfile (rosbag2's Jazzy layout)."""
+def qos_dict(profile: Any) -> dict[str, Any]:
+    """One offered QoS profile as rosbag2 (Jazzy, metadata version 9) writes it."""
     def dur(d: Any) -> dict[str, int]:
         ns = int(getattr(d, "nanoseconds", 0))
-        if ns <= 0 or ns >= 2 ** 63 - 1:
-            return {"sec": 2147483647, "nsec": 4294967295}
+        if ns <= 0 or ns >= 2 ** 63 - 1:  # unset or infinite: rmw's RMW_DURATION_INFINITE
+            return {"sec": 9223372036, "nsec": 854775807}
         return {"sec": ns // 10 ** 9, "nsec": ns % 10 ** 9}
 
     def name(policy: Any) -> str:
         return policy.name.lower()
 
-    entry = {"history": name(profile.history), "depth": int(profile.depth),
-             "reliability": name(profile.reliability), "durability": name(profile.durability),
-             "deadline": dur(profile.deadline), "lifespan": dur(profile.lifespan),
-             "liveliness": name(profile.liveliness),
-             "liveliness_lease_duration": dur(profile.liveliness_lease_duration),
-             "avoid_ros_namespace_conventions": bool(profile.avoid_ros_namespace_conventions)}
-    return yaml.safe_dump([entry], sort_keys=False)
+    return {"history": name(profile.history), "depth": int(profile.depth),
+            "reliability": name(profile.reliability), "durability": name(profile.durability),
+            "deadline": dur(profile.deadline), "lifespan": dur(profile.lifespan),
+            "liveliness": name(profile.liveliness),
+            "liveliness_lease_duration": dur(profile.liveliness_lease_duration),
+            "avoid_ros_namespace_conventions": bool(profile.avoid_ros_namespace_conventions)}
+
+
+def qos_yaml(profile: Any) -> str:
+    """The channel's ``offered_qos_profiles`` metadata: the YAML text of a one-profile list."""
+    return yaml.safe_dump([qos_dict(profile)], sort_keys=False).rstrip("\n")
 
 
 @dataclass
@@ -145,7 +150,7 @@ class BagWriter:
     """Write one rosbag2 bag directory. Not thread-safe; call from one thread."""
 
     def __init__(self, path: str | Path, *, overwrite: bool = False, compression: str = "none",
-                 chunk_size: int = 1 << 20, split_bytes: int = 0, split_seconds: float = 0.0,
+                 chunk_size: int = 768 * 1024, split_bytes: int = 0, split_seconds: float = 0.0,
                  custom_data: dict[str, str] | None = None, library: str = "climber") -> None:
         self.path = Path(path)
         if self.path.exists():
@@ -180,6 +185,8 @@ class BagWriter:
         self._writer.start(profile="ros2", library=self.library)
         self._schemas = {}
         self.files.append(_File(name))
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": self.metadata_yaml(
+            files=self.files[-1:], wrapped=False)})
         for t in self.topics.values():
             self._register(t)
         for rec_name, data in self.metadata_records:
@@ -197,7 +204,7 @@ class BagWriter:
 
     def _finish_file(self) -> None:
         self._writer.add_metadata("rosbag2", {"serialized_metadata": self.metadata_yaml(
-            files=self.files[-1:])})
+            files=self.files[-1:], wrapped=False)})
         for name, media, data, log_time in self.attachments:
             self._writer.add_attachment(create_time=log_time, log_time=log_time, name=name,
                                         media_type=media, data=data)
@@ -260,15 +267,16 @@ class BagWriter:
     def message_count(self) -> int:
         return sum(t.count for t in self.topics.values())
 
-    def metadata_yaml(self, files: list[_File] | None = None) -> str:
-        return metadata_yaml(self.path.name, list(self.topics.values()),
-                             files if files is not None else self.files, self.compression,
-                             self.custom_data)
+    def metadata_yaml(self, files: list[_File] | None = None, wrapped: bool = True) -> str:
+        return metadata_yaml(list(self.topics.values()),
+                             files if files is not None else self.files, self.custom_data,
+                             wrapped)
 
 
-def metadata_yaml(name: str, topics: list[Any], files: list[Any], compression: str = "none",
-                  custom_data: dict[str, str] | None = None) -> str:
-    """rosbag2's ``metadata.yaml`` (version 9) for the given topics and files."""
+def metadata_yaml(topics: list[Any], files: list[Any], custom_data: dict[str, str] | None = None,
+                  wrapped: bool = True) -> str:
+    """rosbag2's ``metadata.yaml`` (version 9) for the given topics and files; ``wrapped=False``
+    gives the bare mapping that the MCAP ``rosbag2`` metadata record holds."""
     starts = [f.start for f in files if f.start is not None]
     ends = [f.end for f in files if f.end is not None]
     start = min(starts) if starts else 0
@@ -281,11 +289,13 @@ def metadata_yaml(name: str, topics: list[Any], files: list[Any], compression: s
         "message_count": int(sum(f.count for f in files)),
         "topics_with_message_count": [
             {"topic_metadata": {"name": t.name, "type": t.type, "serialization_format": "cdr",
-                                "offered_qos_profiles": t.qos,
+                                "offered_qos_profiles": yaml.safe_load(t.qos) or [],
                                 "type_description_hash": t.hash},
              "message_count": int(t.count)} for t in topics],
-        "compression_format": "zstd" if compression == "zstd" else "",
-        "compression_mode": "MESSAGE" if False else ("" if compression == "none" else "FILE"),
+        # chunk compression belongs to the MCAP storage (like rosbag2's zstd presets): the bag
+        # itself is not compressed, so these stay empty
+        "compression_format": "",
+        "compression_mode": "",
         "relative_file_paths": [f.path for f in files],
         "files": [{"path": f.path,
                    "starting_time": {"nanoseconds_since_epoch": int(f.start or 0)},
@@ -294,4 +304,5 @@ def metadata_yaml(name: str, topics: list[Any], files: list[Any], compression: s
         "custom_data": dict(custom_data or {}),
         "ros_distro": "jazzy",
     }
-    return yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
+    return yaml.safe_dump({"rosbag2_bagfile_information": info} if wrapped else info,
+                          sort_keys=False)

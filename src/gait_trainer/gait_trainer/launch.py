@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "s<seed>_<time>)")
     p.add_argument("--no-record", action="store_true", help="do not record a bag")
     p.add_argument("--overwrite", action="store_true", help="replace an existing bag directory")
-    p.add_argument("--compression", choices=("none", "zstd"), default="none",
+    p.add_argument("--compression", choices=("none", "zstd"), default="zstd",
                    help="MCAP chunk compression of the bag")
     p.add_argument("--json", metavar="PATH", help="write the JSON summary here "
                    "(default: next to the bag, BAG.json)")
@@ -115,6 +115,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     bag = None if ns.no_record else Path(ns.bag or f"bags/{cfg.algo}_{cfg.legs}legs_s{cfg.seed}_"
                                                       f"{stamp}")
     if bag is not None:
+        if not ns.bag:
+            bag.parent.mkdir(parents=True, exist_ok=True)  # the default bags/ folder
         if bag.exists() and not ns.overwrite:
             parser.error(f"--bag: {bag} already exists (use --overwrite to replace it)")
         if not bag.resolve().parent.is_dir():

@@ -17,7 +17,7 @@ from .bagfile import BagWriter, qos_yaml
 
 class Recorder:
     def __init__(self, node: Any, path: str | Path, topics: Iterable[TopicInfo], *,
-                 overwrite: bool = False, compression: str = "none", chunk_size: int = 1 << 20,
+                 overwrite: bool = False, compression: str = "none", chunk_size: int = 768 * 1024,
                  split_bytes: int = 0, split_seconds: float = 0.0,
                  flush_period: float = 1.0) -> None:
         self.node = node

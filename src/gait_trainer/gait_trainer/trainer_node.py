@@ -68,8 +68,12 @@ class TrainerNode(Node):
                                                 qos.LOCKSTEP)
         self.create_subscription(S(layouts.FITNESS.msg_type), topics.FITNESS, self.on_fitness,
                                  qos.LOCKSTEP)
-        self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
-                                 qos.LOCKSTEP)
+        if self.cfg.algo == "q":
+            self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
+                                     qos.LOCKSTEP)
+            for i in range(n):
+                self.create_subscription(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
+                                         lambda msg, i=i: self.on_qtable(msg, i), qos.LATCHED)
         self.create_subscription(S("std_msgs/msg/String"), topics.EVENTS, self.on_event,
                                  qos.LOCKSTEP)
         self.recorder = None
@@ -96,6 +100,7 @@ class TrainerNode(Node):
         self.progress_at = time.monotonic()
         self.events: list[dict[str, Any]] = []
         self.trace: QTrace | None = None
+        self.qtables: dict[int, np.ndarray] = {}
         self.exit_code = runtime.EXIT_OK
 
     def _bag_path(self) -> Path:
@@ -128,6 +133,14 @@ class TrainerNode(Node):
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
                               (f["power"] | f["ret"])[0])
+
+    def on_qtable(self, msg: Any, leg: int) -> None:
+        try:
+            head, table = codec.decode(layouts.QTABLE, msg)
+        except codec.CodecError as exc:
+            self.get_logger().warning(f"rejected a Q-table from leg {leg}: {exc}")
+            return
+        self.qtables[leg] = table
 
     def on_event(self, msg: Any) -> None:
         try:
@@ -228,6 +241,11 @@ class TrainerNode(Node):
                                        f"{self.trace.forward_per_100(shown[0]):5.1f}")
             return 1 in self.fitness
         self.spin_until(done, "the end of the Q-learning run")
+        live = [i for i in range(cfg.legs) if not any(
+            ev.get("event") in ("leg_lost", "leg_disabled") and ev.get("leg") == i
+            for ev in self.events)]
+        self.spin_until(lambda: all(i in self.qtables for i in live), "the legs' Q-tables",
+                        timeout=5.0)
         return summarize_q(self.trace, self.events, time.perf_counter() - t0)
 
     def run(self) -> None:

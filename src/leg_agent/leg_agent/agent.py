@@ -1,8 +1,10 @@
 """One leg's side of the lock-step protocol, without ROS: feed it messages, it says what to send.
 
 For step ``t`` of episode ``e`` the leg needs the state ``(e, t)``; with ``message="action"`` and
-``t > 0`` also the actions ``(e, t - 1)`` of its live neighbours (its message list); in Q-learning,
-``t > 0``, also the reward ``(e, t - 1)``; in GA mode, its rule sets for episode ``e``. It acts on
+``t > 0`` also the actions ``(e, t - 1)`` of its live neighbours (its message list); in GA mode, its
+rule sets for episode ``e``. In Q-learning its reward for step ``t - 1`` follows from the outcome
+bits the state carries (:func:`climber_sim.rewards.leg_rewards`, the same function the simulator
+publishes ``reward`` with), so a leg needs no extra message per step. It acts on
 the newest complete step only: anything older is stale and dropped, so nothing from a stale step
 is ever applied. A leg that the state marks disabled stays silent.
 """
@@ -16,6 +18,7 @@ import numpy as np
 from climber_msgs_py.layouts import unpack_state_words
 from climber_sim import seeding
 from climber_sim.geometry import NO_LEG, neighbours
+from climber_sim.rewards import leg_rewards
 
 from .classifier import RuleSets
 from .observation import action_message, compose, detector, state_message
@@ -83,11 +86,13 @@ class LegAgent:
         if int(run.get("legs", self.legs)) != self.legs:
             raise ValueError(f"run has {run.get('legs')} legs, this leg node was started for "
                              f"{self.legs}")
+        if self.run is not None:  # a new run replaces the old one: forget its messages
+            self.rules.clear()
+            self.states.clear(), self.actions.clear(), self.rewards.clear()
+            self.last = (-1, -1)
+        # (messages that arrived before the first configuration are this run's: keep them)
         self.run = run
         self.algo, self.message = run.get("algo", "ga"), run.get("message", "action")
-        self.rules.clear()
-        self.states.clear(), self.actions.clear(), self.rewards.clear()
-        self.last = (-1, -1)
         if self.algo == "q":
             self.learner = QLearner(QParams(alpha=run["alpha"], gamma=run["gamma"],
                                             temperature=run["temperature"]),
@@ -111,6 +116,9 @@ class LegAgent:
             self.counters.stale += 1
             return []
         self.states[(episode, step)] = (final, words)
+        if step > 0:
+            f = unpack_state_words(words)
+            self.rewards[(episode, step - 1)] = leg_rewards(f["moved"], f["culprit"])[:, self.leg]
         return self.try_act()
 
     def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[tuple]:
@@ -118,13 +126,6 @@ class LegAgent:
             self.counters.stale += 1
             return []
         self.actions.setdefault((episode, step), {}).setdefault(leg, actions)
-        return self.try_act()
-
-    def on_reward(self, episode: int, step: int, rewards: np.ndarray) -> list[tuple]:
-        if rewards.ndim != 2 or rewards.shape[1] != self.legs:
-            self.counters.malformed += 1
-            return []
-        self.rewards[(episode, step)] = rewards[:, self.leg]
         return self.try_act()
 
     # --- acting

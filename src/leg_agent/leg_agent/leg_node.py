@@ -1,8 +1,9 @@
 """The ``leg_agent`` node: one leg's controller on the graph.
 
-``python -m leg_agent.leg_node --ros-args -p leg:=0 -p legs:=4``. It hears its state from the
-simulator, its neighbours' actions (its message list) and, in Q-learning, its rewards; it gets its
-rule sets from the trainer; it publishes its action for every step, and its Q-table at the end.
+``python -m leg_agent.leg_node --ros-args -p leg:=0 -p legs:=4``. It hears its state (with the
+outcome of the last step, hence its reward) from the simulator and its neighbours' actions (its
+message list); it gets its rule sets from the trainer; it publishes its action for every step, and
+its Q-table at the end of a Q-learning run.
 """
 from __future__ import annotations
 
@@ -52,8 +53,6 @@ class LegNode(Node):
         self.create_subscription(S(layouts.GENOMES.msg_type), topics.leg_genomes(leg),
                                  self.on_genomes, qos.LATCHED)
         self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
-                                 qos.LOCKSTEP)
-        self.create_subscription(S(layouts.REWARD.msg_type), topics.REWARD, self.on_reward,
                                  qos.LOCKSTEP)
         for k in set(self.agent.slots.tolist()) - {NO_LEG}:
             self.create_subscription(S(layouts.ACTION.msg_type), topics.leg_action(k),
@@ -113,16 +112,6 @@ class LegNode(Node):
             self.reject(topics.STATE, str(exc))
             return
         self.send(self.agent.on_state(head["episode"], head["step"], head["final"], words))
-
-    def on_reward(self, msg: Any) -> None:
-        if self.agent.algo != "q":
-            return
-        try:
-            head, rewards = codec.decode(layouts.REWARD, msg)
-        except codec.CodecError as exc:
-            self.reject(topics.REWARD, str(exc))
-            return
-        self.send(self.agent.on_reward(head["episode"], head["step"], rewards))
 
     def on_neighbour(self, msg: Any, k: int) -> None:
         try:

@@ -1,0 +1,138 @@
+"""Integration tests on the real graph: separate rclpy processes over Fast DDS, isolated domains."""
+import json
+
+import numpy as np
+import pytest
+
+from gait_trainer.config import TrainConfig
+from gait_trainer.ga_run import GARun
+from gait_trainer.q_run import QRun
+from helpers import Proc, read_bag, ros_domain, ros_env, run_cli
+
+pytestmark = pytest.mark.graph
+
+
+def in_process_ga(cfg):
+    run = GARun(cfg)
+    while not run.done():
+        run.step()
+    return run
+
+
+def launch(tmp_path, domain, *args, timeout=240):
+    return run_cli("gait_trainer.launch", *args, "--domain-id", domain, "--bag", tmp_path / "bag",
+                   "--json", tmp_path / "s.json", cwd=tmp_path, timeout=timeout)
+
+
+@pytest.mark.parametrize("legs", [4, 6])
+def test_ga_through_the_graph_equals_in_process(tmp_path, legs):
+    cfg = TrainConfig(legs=legs, seed=7, population=40, generations=3, seal_failure=0.05)
+    with ros_domain() as dom:
+        r = launch(tmp_path, dom, "--legs", legs, "--seed", 7, "--population", 40,
+                   "--generations", 3, "--seal-failure", 0.05)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "exit codes: {'sim': 0" in r.stderr and "'trainer': 0}" in r.stderr
+    summary = json.loads((tmp_path / "s.json").read_text())
+    ref = in_process_ga(cfg)
+    assert summary["history"] == ref.history
+    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
+    bag = read_bag(tmp_path / "bag")
+    ns = "/climber"
+    assert len(bag[f"{ns}/state"]) == 3 * (20 + 1)          # steps 0..20 of three episodes
+    assert len(bag[f"{ns}/reward"]) == 3 * 20
+    for i in range(legs):
+        assert len(bag[f"{ns}/leg_{i}/action"]) == 3 * 20
+    stats = bag[f"{ns}/ga_stats"]
+    assert len(stats) == 3
+    got = np.array(stats[-1].data[2:], dtype=float).reshape(legs, 3)  # header: generation, nevals
+    np.testing.assert_allclose(got[:, 2], ref.history[-1]["fitness"]["max"], rtol=1e-6)
+    assert summary["bag"].endswith("bag")
+
+
+def test_q_learning_through_the_graph_equals_in_process(tmp_path):
+    cfg = TrainConfig(algo="q", legs=4, seed=5, steps=250, seal_failure=0.05)
+    with ros_domain() as dom:
+        r = launch(tmp_path, dom, "--algo", "q", "--seed", 5, "--steps", 250,
+                   "--seal-failure", 0.05)
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((tmp_path / "s.json").read_text())
+    ref = QRun(cfg)
+    while not ref.done():
+        ref.step()
+    assert summary["curve_per_100"] == ref.trace.curve()
+    assert summary["best_fitness_per_leg"] == ref.trace.last_episode_fitness()
+    bag = read_bag(tmp_path / "bag")
+    for i, learner in enumerate(ref.learners):
+        msg = bag[f"/climber/leg_{i}/qtable"][-1]
+        table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
+        np.testing.assert_array_equal(table, learner.table[0].astype(np.float32))
+
+
+def test_bridge_runs_the_same_legs_and_trainer(tmp_path):
+    """A second implementation of the contract (the hardware bridge over a modelled driver)."""
+    cfg = TrainConfig(legs=4, seed=3, population=6, generations=2)
+    with ros_domain() as dom:
+        r = launch(tmp_path, dom, "--seed", 3, "--population", 6, "--generations", 2,
+                   "--plant", "bridge", "--eval-batch", 1)
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["history"] == in_process_ga(cfg).history
+
+
+def test_killed_leg_is_detected_and_the_run_goes_on(tmp_path):
+    """rostest style: the test starts every node itself, kills one leg, checks each exit code."""
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        ros = ["--ros-args", "-r", "__ns:=/t"]
+        sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros, "-p", "legs:=4",
+                           "-p", "leg_timeout:=1.0"], env, tmp_path)
+        legs = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
+                                 "-p", "legs:=4", "-p", f"leg:={i}"], env, tmp_path)
+                for i in range(4)]
+        for p in [sim, *legs]:
+            p.wait_for("ready")
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "population:=20",
+                                   "-p", "generations:=40", "-p", f"bag:={tmp_path / 'bag'}",
+                                   "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
+        trainer.wait_for("gen     2/40", timeout=60)
+        legs[2].p.kill()
+        sim.wait_for("leg_lost", timeout=5.0)  # within the 1 s timeout (+ scheduling slack)
+        assert trainer.p.wait(120) == 0, trainer.output()[-3000:]
+        codes = {p.name: p.stop() for p in [sim, legs[0], legs[1], legs[3]]}
+    assert codes == {"sim": 0, "leg0": 0, "leg1": 0, "leg3": 0}
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["generations"] == 40
+    lost = [e for e in summary["events"] if e.get("event") == "leg_lost"]
+    assert [e["leg"] for e in lost] == [2]
+    bag = read_bag(tmp_path / "bag")
+    events = [json.loads(m.data) for m in bag["/t/events"]]
+    assert any(e.get("event") == "leg_lost" and e["leg"] == 2 for e in events)
+    diags = [s for m in bag["/diagnostics"] for s in m.status if "climber_sim" in s.name]
+    assert any("legs lost: [2]" in s.message for s in diags)
+    # after the loss, leg 2's foot is held up in every state
+    last = bag["/t/state"][-1]
+    words = np.array(last.data[last.layout.data_offset:]).reshape(-1, 4)
+    assert np.all(words[:, 2] & 8)  # DISABLED bit
+
+
+def test_two_graphs_on_two_domains_do_not_mix(tmp_path):
+    """Same namespace, same topics, different domains and seeds, at the same time."""
+    import subprocess
+    import sys
+    runs = []
+    with ros_domain() as d1, ros_domain() as d2:
+        for dom, seed in ((d1, 11), (d2, 12)):
+            out = tmp_path / f"s{seed}"
+            out.mkdir()
+            runs.append((seed, out, subprocess.Popen(
+                [sys.executable, "-m", "gait_trainer.launch", "--seed", str(seed),
+                 "--population", "30", "--generations", "3", "--domain-id", str(dom),
+                 "--no-record", "--json", str(out / "s.json")],
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=out)))
+        for seed, out, p in runs:
+            log, _ = p.communicate(timeout=240)
+            assert p.returncode == 0, log[-3000:]
+    for seed, out, _ in runs:
+        s = json.loads((out / "s.json").read_text())
+        ref = in_process_ga(TrainConfig(seed=seed, population=30, generations=3))
+        assert s["history"] == ref.history, f"seed {seed} mixed with the other graph"
