@@ -54,6 +54,10 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         else:
             print(f"error: {exc}", file=sys.stderr, flush=True)
         return EXIT_ERROR
+    except Exception:
+        if not rclpy.ok():  # an rcl call that failed because a signal shut the context down
+            return EXIT_OK
+        raise
     finally:
         if node is not None:
             closer = getattr(node, "close", None)

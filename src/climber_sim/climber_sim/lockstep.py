@@ -10,9 +10,10 @@ Policies (documented in the README):
 * an action for another episode or step than the one awaited is stale and dropped; a second action
   from a leg for the same step is a duplicate and dropped (the first one counts); an action of the
   wrong length or with values outside 0..8 is malformed and dropped;
-* a live leg that has not answered ``leg_timeout`` seconds after the state was sent (``startup_timeout``
-  for step 0) is lost: it is treated as disabled from then on (held up, its neighbours hear nothing),
-  an event says so, and the step goes ahead with the others;
+* a live leg that has not answered ``leg_timeout`` seconds after the state was sent is lost
+  (``startup_timeout`` for a leg not heard from yet in this run): it is treated as disabled from
+  then on (held up, its neighbours hear nothing), an event says so, and the step goes ahead with
+  the others;
 * a lost leg that is heard from again rejoins at the start of the next episode.
 """
 from __future__ import annotations
@@ -58,7 +59,7 @@ class _Episode:
     t: int = 0
     received: np.ndarray = field(default=None)  # (N,) bool
     actions: np.ndarray = field(default=None)   # (P, N)
-    deadline: float = 0.0
+    sent_at: float = 0.0
     counter: StrokeCounter | None = None
     fitness: np.ndarray | None = None
     forward: np.ndarray | None = None
@@ -81,9 +82,11 @@ class LockstepServer:
         self.leg_timeout, self.startup_timeout = leg_timeout, startup_timeout
         self.algo = run.get("algo", "ga")
         self.credit = run.get("stroke_credit", "any")
+        self.progress = run.get("progress", "forward")
         self.scheduled_leg = run.get("disable_leg") if self.algo == "q" else None
         self.scheduled_at = int(run.get("at", 0))
         self.dead = np.zeros(legs, bool)
+        self.heard = np.zeros(legs, bool)  # legs that have answered a step in this run
         self.heard_while_dead = np.zeros(legs, bool)
         self.last_episode = -1
         self.ep: _Episode | None = None
@@ -120,7 +123,7 @@ class LockstepServer:
         ep = _Episode(episode, generation, population, steps, state,
                       received=np.zeros(self.legs, bool),
                       actions=np.zeros((population, self.legs), np.int64),
-                      deadline=self.clock() + self.startup_timeout,
+                      sent_at=self.clock(),
                       counter=StrokeCounter(self.credit, (population, self.legs)),
                       fitness=np.zeros((population, self.legs)),
                       forward=np.zeros(population, np.int64))
@@ -156,6 +159,7 @@ class LockstepServer:
             return []
         ep.actions[:, leg] = a
         ep.received[leg] = True
+        self.heard[leg] = True
         if np.all(ep.received | ~self._live()):
             return self._step()
         return []
@@ -163,29 +167,33 @@ class LockstepServer:
     def poll(self) -> list[Out]:
         """Check the deadline; lose the live legs that have not answered in time."""
         ep = self.ep
-        if ep is None or self.clock() < ep.deadline:
+        if ep is None:
             return []
-        missing = self._live() & ~ep.received
+        waited = self.clock() - ep.sent_at
+        limit = np.where(self.heard, self.leg_timeout, self.startup_timeout)
+        missing = self._live() & ~ep.received & (waited >= limit)
+        if not missing.any():
+            return []
         out = []
         for leg in np.flatnonzero(missing):
             self.dead[leg] = True
             self.counters.legs_lost += 1
             out.append(Out("event", {}, {"event": "leg_lost", "leg": int(leg),
                                          "episode": ep.episode, "step": ep.t,
-                                         "timeout_s": self.startup_timeout if ep.t == 0
-                                         else self.leg_timeout}))
-        if missing.any():
-            ep.state = self.plant.disable(ep.state, missing)
-        return out + self._step()
+                                         "timeout_s": float(limit[leg])}))
+        ep.state = self.plant.disable(ep.state, missing)
+        if np.all(ep.received | ~self._live()):
+            return out + self._step()
+        return out
 
     def _step(self) -> list[Out]:
         ep = self.ep
         actions = np.where(ep.state.disabled, 0, ep.actions)
         ep.state, res = self.plant.step(ep.state, actions)
         if self.algo == "q":
-            rewards = leg_rewards(res.moved, res.culprit)
+            rewards = leg_rewards(res.moved, res.culprit, self.progress)
         else:
-            rewards = ga_step_reward(ep.counter, res.moved, res.power, res.ret)
+            rewards = ga_step_reward(ep.counter, res.moved, res.power, res.ret, self.progress)
         ep.fitness += rewards * (self.algo != "q")
         ep.forward += res.moved > 0
         out = [Out("reward", {"episode": ep.episode, "step": ep.t}, rewards.astype(np.float64))]
@@ -207,5 +215,5 @@ class LockstepServer:
         else:
             ep.received[:] = False
             ep.actions[:] = 0
-            ep.deadline = self.clock() + self.leg_timeout
+            ep.sent_at = self.clock()
         return out

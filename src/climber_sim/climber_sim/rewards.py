@@ -6,14 +6,28 @@ from dataclasses import dataclass, field
 import numpy as np
 
 STROKE_CREDITS = ("any", "alternating")
+#: what a move is worth: every forward move (the paper), or forward minus backward moves ("net"),
+#: which stops a gait from earning by rocking back and forth
+PROGRESS = ("forward", "net")
 FORWARD_REWARD = 0.5
 UNSTABLE_PENALTY = -0.3
 
 
-def leg_rewards(moved: np.ndarray, culprit: np.ndarray) -> np.ndarray:
-    """(P, N) Q-learning rewards of one step: +0.5 to every leg when the robot moved forward,
-    -0.3 to a leg that raised its foot in a step that was unstable."""
-    return FORWARD_REWARD * (np.asarray(moved) > 0)[:, None] + UNSTABLE_PENALTY * culprit
+def progress_of(moved: np.ndarray, progress: str = "forward") -> np.ndarray:
+    """(P,) what each robot's move of this step is worth: 1 forward (and -1 backward if "net")."""
+    m = np.asarray(moved)
+    if progress == "net":
+        return m.astype(np.int64)
+    if progress == "forward":
+        return (m > 0).astype(np.int64)
+    raise ValueError(f"progress must be one of {PROGRESS}, got {progress!r}")
+
+
+def leg_rewards(moved: np.ndarray, culprit: np.ndarray, progress: str = "forward") -> np.ndarray:
+    """(P, N) Q-learning rewards of one step: +0.5 to every leg when the robot moved forward
+    (-0.5 when it moved backward, with ``progress="net"``), -0.3 to a leg that raised its foot in
+    a step that was unstable."""
+    return FORWARD_REWARD * progress_of(moved, progress)[:, None] + UNSTABLE_PENALTY * culprit
 
 
 @dataclass
@@ -42,6 +56,6 @@ class StrokeCounter:
 
 
 def ga_step_reward(counter: StrokeCounter, moved: np.ndarray, power: np.ndarray,
-                   ret: np.ndarray) -> np.ndarray:
-    """(P, N) fitness earned in one step: the forward move (every leg) plus credited strokes."""
-    return (moved > 0)[:, None] + counter.add(power, ret)
+                   ret: np.ndarray, progress: str = "forward") -> np.ndarray:
+    """(P, N) fitness earned in one step: the move (every leg) plus the leg's credited strokes."""
+    return progress_of(moved, progress)[:, None] + counter.add(power, ret)

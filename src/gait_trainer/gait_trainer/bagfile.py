@@ -251,9 +251,10 @@ class BagWriter:
         self.attachments.append((name, media_type, data, time.time_ns()))
 
     def flush(self) -> None:
-        """Push what the writer has handed over to the OS (the open chunk stays in memory)."""
+        """Close the chunk in progress and hand everything to the OS, so that a recorder killed
+        after this loses nothing written before it (``bag reindex`` recovers it)."""
         if self._fh is not None and not self._closed:
-            self._fh.flush()
+            self._writer.flush()
 
     def close(self) -> Path:
         if self._closed:

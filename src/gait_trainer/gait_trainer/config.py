@@ -7,7 +7,9 @@ from typing import Optional
 from climber_msgs_py.config import ConfigError, option
 from climber_sim.geometry import LEG_COUNTS
 from climber_sim.model import SimParams
+from climber_sim.rewards import PROGRESS
 from climber_sim.stability import RULES
+from leg_agent.classifier import MATCHING
 from leg_agent.observation import MESSAGE_KINDS
 from leg_agent.qlearning import QParams
 
@@ -47,6 +49,10 @@ class TrainConfig:
                             choices=STRUCTURES)
     stroke_credit: str = option("any", "which strokes pay a leg: every one (paper), or a return "
                                 "only after the leg's own power stroke", choices=STROKE_CREDITS)
+    progress: str = option("forward", "what a move is worth: every forward move (paper), or "
+                           "forward minus backward moves", choices=PROGRESS)
+    matching: str = option("exact", "rule choice when no rule matches: do nothing (paper), or the "
+                           "closest rule", choices=MATCHING)
     # --- Q-learning
     steps: int = option(20000, "Q-learning run length in time steps", low=1, high=100_000_000)
     alpha: float = option(0.2, "Q-learning rate", low=0.0, high=1.0)
@@ -70,7 +76,8 @@ class TrainConfig:
 
     def episode_params(self) -> EpisodeParams:
         return EpisodeParams(steps=self.episode_steps, message=self.message,
-                             stroke_credit=self.stroke_credit)
+                             stroke_credit=self.stroke_credit, matching=self.matching,
+                             progress=self.progress)
 
     def ga_params(self) -> GAParams:
         return GAParams(selection=self.selection, tournament_size=self.tournament_size,

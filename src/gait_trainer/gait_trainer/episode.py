@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from climber_sim.model import RobotState, SimParams, initial, transition
-from climber_sim.rewards import STROKE_CREDITS, StrokeCounter
+from climber_sim.rewards import STROKE_CREDITS, StrokeCounter, ga_step_reward
 from leg_agent.classifier import RuleSets
 from leg_agent.observation import (MESSAGE_KINDS, action_message, compose, detector,
                                    gather_slots, state_message)
@@ -26,6 +26,10 @@ class EpisodeParams:
     #: "any": every power or return stroke pays (the paper); "alternating": a return stroke pays
     #: only after the leg's own power stroke (the start position counts as after one)
     stroke_credit: str = "any"
+    #: how a classifier system picks its rule when none matches exactly (see leg_agent.classifier)
+    matching: str = "exact"
+    #: what a move is worth to the fitness (climber_sim.rewards.PROGRESS)
+    progress: str = "forward"
 
     def __post_init__(self) -> None:
         if self.message not in MESSAGE_KINDS:
@@ -65,12 +69,13 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
                 record: bool = False) -> EpisodeResult:
     """Evaluate (P, N, B) classifier genomes for one episode from the paper's start."""
     p, n, _ = genomes.shape
-    rules = RuleSets(genomes)
+    rules = RuleSets(genomes, matching=ep.matching)
     state = initial(sim, p, disabled)
     moved = np.zeros(p, dtype=np.int8)
     messages = np.zeros((p, n), dtype=np.uint64)
     counter = StrokeCounter(ep.stroke_credit, (p, n))
     forward = np.zeros(p, dtype=np.int64)
+    fitness = np.zeros((p, n))
     trace_p, trace_a, trace_m = [state.contact.copy()], [], []
     for _ in range(ep.steps):
         actions = np.where(state.disabled, 0, rules.act(leg_observation(moved, state, messages)))
@@ -78,12 +83,11 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
         messages = leg_messages(ep.message, actions, state)
         moved = out.moved
         forward += out.moved > 0
-        counter.add(out.power, out.ret)
+        fitness += ga_step_reward(counter, out.moved, out.power, out.ret, ep.progress)
         if record:
             trace_p.append(state.contact.copy())
             trace_a.append(actions)
             trace_m.append(out.moved)
-    fitness = (forward[:, None] + counter.strokes).astype(float)
     res = EpisodeResult(fitness=fitness, forward=forward, strokes=counter.strokes)
     if record:
         res.planted, res.actions, res.moved = (np.array(trace_p), np.array(trace_a),

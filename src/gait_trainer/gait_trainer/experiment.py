@@ -52,6 +52,7 @@ def summarize_ga(run: GARun, wall: float) -> tuple[dict[str, Any], np.ndarray]:
     best = replay_best(run)
     return {
         "best_fitness_per_leg": run.best["fitness_per_leg"],
+        "replay_fitness_per_leg": best["fitness_per_leg"],
         "best_generation": run.best["generation"],
         "forward_moves": best["forward_moves"],
         "walked": best["forward_moves"] >= WALK_FORWARD,

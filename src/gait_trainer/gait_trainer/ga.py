@@ -4,7 +4,8 @@ A population is a ``(P, N, B)`` uint8 array: P robots, N legs, B genome bits per
 ``structure="per-leg"`` each leg has its own population (column ``n``), selected on that leg's own
 fitness (cooperative co-evolution: robot ``j`` is formed by the ``j``-th member of every leg's
 population). With ``structure="joint"`` a robot's N genomes are one string selected on the sum of
-its legs' fitness.
+its legs' fitness. ``structure="per-leg-best"`` keeps one population per leg but evaluates each
+member with the best member of every other leg (see :class:`gait_trainer.ga_run.GARun`).
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 SELECTIONS = ("roulette", "tournament")
-STRUCTURES = ("per-leg", "joint")
+STRUCTURES = ("per-leg", "joint", "per-leg-best")
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ def breed(population: np.ndarray, fitness: np.ndarray, rng: np.random.Generator,
     if params.structure == "joint":
         flat = _breed_strings(population.reshape(p, n * b), fitness.sum(axis=1), rng, params)
         return flat.reshape(p, n, b)
-    if params.structure == "per-leg":
+    if params.structure in ("per-leg", "per-leg-best"):
         return np.stack([_breed_strings(population[:, leg], fitness[:, leg], rng, params)
                          for leg in range(n)], axis=1)
     raise ValueError(f"structure must be one of {STRUCTURES}, got {params.structure!r}")

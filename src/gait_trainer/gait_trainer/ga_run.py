@@ -32,6 +32,8 @@ class GARun:
         self.sim_rng = seeding.rng(cfg.seed, "sim")
         self.population = random_population(seeding.rng(cfg.seed, "init"), cfg.population,
                                             cfg.legs, genome_bits())
+        #: per-leg-best: the best member of each leg's population so far (initially the first)
+        self.collaborators = self.population[0].copy()
         self.generation = 0
         self.history: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
@@ -44,7 +46,7 @@ class GARun:
 
     @property
     def evaluations(self) -> int:
-        return self.generation * self.cfg.population
+        return sum(r["nevals"] for r in self.history)
 
     def disabled_mask(self) -> np.ndarray | None:
         """Legs disabled for the generation about to be evaluated."""
@@ -55,15 +57,37 @@ class GARun:
         mask[cfg.disable_leg] = True
         return mask
 
+    def collaborator_robots(self) -> np.ndarray:
+        """(N * P, N, B) robots: block ``n`` tries every member of leg ``n``'s population with the
+        current best member of every other leg's (cooperative co-evolution, Potter and De Jong)."""
+        p, n, b = self.population.shape
+        robots = np.broadcast_to(self.collaborators, (n, p, n, b)).copy()
+        for leg in range(n):
+            robots[leg, :, leg] = self.population[:, leg]
+        return robots.reshape(n * p, n, b)
+
+    def own_fitness(self, robot_fitness: np.ndarray) -> np.ndarray:
+        """(P, N) each member's own leg fitness, from its block of collaborator robots."""
+        p, n = self.cfg.population, self.cfg.legs
+        blocks = robot_fitness.reshape(n, p, n)
+        return np.stack([blocks[leg, :, leg] for leg in range(n)], axis=1)
+
     def step(self) -> dict[str, Any]:
         """Evaluate the current population, record its statistics, breed the next one."""
         if self.cfg.disable_leg is not None and self.generation == self.cfg.at:
             self.best, self.best_genomes = None, None  # the task changed: judge anew
-        res = self._evaluate(self.population, self.disabled_mask())
+        if self.ga.structure == "per-leg-best":
+            robots = self.collaborator_robots()
+            res = self._evaluate(robots, self.disabled_mask())
+            fitness = self.own_fitness(res.fitness)
+        else:
+            robots = self.population
+            res = self._evaluate(robots, self.disabled_mask())
+            fitness = res.fitness
         total = res.fitness.sum(axis=1)
         j = int(total.argmax())
         record = {"gen": self.generation, "nevals": int(len(total)),
-                  "fitness": leg_stats(res.fitness),
+                  "fitness": leg_stats(fitness),
                   "forward": {"min": int(res.forward.min()), "mean": float(res.forward.mean()),
                               "max": int(res.forward.max())},
                   "best_total": float(total[j]), "best_forward": int(res.forward[j])}
@@ -71,9 +95,12 @@ class GARun:
             self.best = {"generation": self.generation, "total": float(total[j]),
                          "fitness_per_leg": res.fitness[j].tolist(),
                          "forward": int(res.forward[j])}
-            self.best_genomes = self.population[j].copy()
+            self.best_genomes = robots[j].copy()
         self.history.append(record)
-        self.population = breed(self.population, res.fitness, self.rng, self.ga)
+        if self.ga.structure == "per-leg-best":
+            best = fitness.argmax(axis=0)
+            self.collaborators = self.population[best, np.arange(self.cfg.legs)].copy()
+        self.population = breed(self.population, fitness, self.rng, self.ga)
         self.generation += 1
         return record
 
@@ -82,7 +109,7 @@ class GARun:
 
     # --- checkpoints
     def save(self, path: str | Path) -> Path:
-        arrays = {"population": self.population}
+        arrays = {"population": self.population, "collaborators": self.collaborators}
         if self.best_genomes is not None:
             arrays["best_genomes"] = self.best_genomes
         meta = {"config": dataclasses.asdict(self.cfg), "generation": self.generation,
@@ -106,4 +133,5 @@ class GARun:
         run.sim_rng.bit_generator.state = meta["sim_rng"]
         run.history, run.best = meta["history"], meta["best"]
         run.best_genomes = arrays.get("best_genomes")
+        run.collaborators = arrays.get("collaborators", run.collaborators)
         return run

@@ -95,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace an existing bag directory")
     p.add_argument("--compression", choices=("none", "zstd"), default="zstd",
                    help="MCAP chunk compression of the bag")
+    p.add_argument("-b", "--max-bag-size", type=int, default=0, metavar="BYTES",
+                   help="split the bag into files of about this size (0 = no split)")
+    p.add_argument("--max-bag-duration", type=float, default=0.0, metavar="S",
+                   help="split the bag every this many seconds (0 = no split)")
     p.add_argument("--json", metavar="PATH", help="write the JSON summary here "
                    "(default: next to the bag, BAG.json)")
     p.add_argument("--plot", metavar="PATH", help="draw the learning curve and gait diagram")
@@ -109,6 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         lc = from_args(LaunchConfig, ns)
     except ConfigError as exc:
         parser.error(str(exc))
+    if ns.max_bag_size < 0 or ns.max_bag_duration < 0:
+        parser.error("--max-bag-size / --max-bag-duration: must be >= 0")
     if not lc.namespace.startswith("/"):
         parser.error(f"--namespace: {lc.namespace!r} must start with '/'")
     stamp = time.strftime("%Y%m%d_%H%M%S")
@@ -145,7 +151,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                            "-r", f"__node:=leg_{i}", *common,
                                            "-p", f"leg:={i}"], env))
     trainer_args = [*ros, *as_ros_args(cfg), "-p", f"record:={'false' if bag is None else 'true'}",
-                    "-p", f"eval_batch:={lc.eval_batch}", "-p", f"compression:={ns.compression}"]
+                    "-p", f"eval_batch:={lc.eval_batch}", "-p", f"compression:={ns.compression}",
+                    "-p", f"max_bag_size:={ns.max_bag_size}",
+                    "-p", f"max_bag_duration:={float(ns.max_bag_duration)}"]
     if bag is not None:
         trainer_args += ["-p", f"bag:={bag}", "-p", f"overwrite:={'true' if ns.overwrite else 'false'}"]
     if json_path is not None:

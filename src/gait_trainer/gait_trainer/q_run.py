@@ -80,7 +80,7 @@ class QRun:
             if not self.state.disabled[0, i]:
                 actions[:, i] = learner.decide(obs[:, i], explore=explore)
         self.state, out = transition(self.state, actions, self.sim, self.sim_rng)
-        rewards = leg_rewards(out.moved, out.culprit)
+        rewards = leg_rewards(out.moved, out.culprit, cfg.progress)
         for i, learner in enumerate(self.learners):
             if not self.state.disabled[0, i]:
                 learner.update(rewards[:, i])

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
@@ -39,6 +40,10 @@ class TrainerNodeConfig:
     record: bool = option(True, "record the run to a bag")
     overwrite: bool = option(False, "replace an existing bag directory")
     compression: str = option("none", "MCAP chunk compression", choices=("none", "zstd"))
+    max_bag_size: int = option(0, "split the bag into files of about this many bytes (0 = no "
+                               "split)", low=0)
+    max_bag_duration: float = option(0.0, "split the bag every this many seconds (0 = no split)",
+                                     low=0.0)
     json: str = option("", "write the JSON summary here ('' = none)")
     ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
                                   "appear", low=0.1, high=3600.0)
@@ -84,7 +89,9 @@ class TrainerNode(Node):
             try:
                 self.recorder = Recorder(self, self.bag_path, topics.catalogue(n),
                                          overwrite=self.node_cfg.overwrite,
-                                         compression=self.node_cfg.compression)
+                                         compression=self.node_cfg.compression,
+                                         split_bytes=self.node_cfg.max_bag_size,
+                                         split_seconds=self.node_cfg.max_bag_duration)
             except FileExistsError as exc:
                 from climber_msgs_py.config import ConfigError
                 raise ConfigError("bag", str(exc)) from None
@@ -157,6 +164,8 @@ class TrainerNode(Node):
         limit = self.node_cfg.sim_timeout if timeout is None else timeout
         self.progress_at = time.monotonic()
         while not done():
+            if not self.context.ok():  # SIGINT/SIGTERM shut rclpy down: stop, closing the bag
+                raise ExternalShutdownException()
             self.executor_.spin_once(timeout_sec=0.05)
             if time.monotonic() - self.progress_at > limit:
                 raise NodeFailure(f"no progress from the simulator for {limit:.1f}s while "
@@ -177,6 +186,8 @@ class TrainerNode(Node):
             if time.monotonic() > deadline:
                 raise NodeFailure(f"not on the graph after {self.node_cfg.ready_timeout:.0f}s: "
                                   f"{', '.join(missing)}")
+            if not self.context.ok():
+                raise ExternalShutdownException()
             self.executor_.spin_once(timeout_sec=0.1)
 
     def evaluate(self, population: np.ndarray, disabled: np.ndarray | None) -> EpisodeResult:
@@ -262,7 +273,9 @@ class TrainerNode(Node):
                    "bag": str(self.bag_path) if self.recorder else None,
                    "config": dataclasses.asdict(cfg)}
         if self.recorder is not None:
-            best = {k: summary[k] for k in ("best_fitness_per_leg", "forward_moves", "gait")}
+            keys = ("best_fitness_per_leg", "forward_moves", "gait", "walked") + (
+                ("replay_fitness_per_leg",) if cfg.algo == "ga" else ("curve_per_100",))
+            best = {k: summary[k] for k in keys}
             if cfg.algo == "ga":
                 best["rules"] = summary["best_rules"]
                 self.recorder.writer.add_attachment(

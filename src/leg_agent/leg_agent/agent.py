@@ -73,10 +73,10 @@ class LegAgent:
         self.message = "action"
         self.learner: QLearner | None = None
         self.detector: GaitDetector | None = None
+        self.genomes: dict[int, np.ndarray] = {}
         self.rules: dict[int, RuleSets] = {}
         self.states: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
         self.actions: dict[tuple[int, int], dict[int, np.ndarray]] = {}
-        self.rewards: dict[tuple[int, int], np.ndarray] = {}
         self.last: tuple[int, int] = (-1, -1)
         self.counters = LegCounters()
         self.events: list[str] = []
@@ -87,12 +87,14 @@ class LegAgent:
             raise ValueError(f"run has {run.get('legs')} legs, this leg node was started for "
                              f"{self.legs}")
         if self.run is not None:  # a new run replaces the old one: forget its messages
-            self.rules.clear()
-            self.states.clear(), self.actions.clear(), self.rewards.clear()
+            self.rules.clear(), self.genomes.clear()
+            self.states.clear(), self.actions.clear()
             self.last = (-1, -1)
         # (messages that arrived before the first configuration are this run's: keep them)
         self.run = run
         self.algo, self.message = run.get("algo", "ga"), run.get("message", "action")
+        self.matching = run.get("matching", "exact")
+        self.rules.clear()
         if self.algo == "q":
             self.learner = QLearner(QParams(alpha=run["alpha"], gamma=run["gamma"],
                                             temperature=run["temperature"]),
@@ -103,9 +105,12 @@ class LegAgent:
             self.learner, self.detector = None, None
 
     def set_genomes(self, episode: int, genomes: np.ndarray) -> list[tuple]:
-        self.rules[episode] = RuleSets(genomes)
-        for e in [e for e in self.rules if e < episode - 1]:
-            del self.rules[e]
+        """Rule sets for an episode (decoded when first used, with the run's matching rule)."""
+        RuleSets(genomes)  # validate now: a bad genome is refused on arrival
+        self.genomes[episode] = genomes
+        for e in [e for e in self.genomes if e < episode - 1]:
+            del self.genomes[e]
+            self.rules.pop(e, None)
         return self.try_act()
 
     def on_state(self, episode: int, step: int, final: int, words: np.ndarray) -> list[tuple]:
@@ -116,9 +121,6 @@ class LegAgent:
             self.counters.stale += 1
             return []
         self.states[(episode, step)] = (final, words)
-        if step > 0:
-            f = unpack_state_words(words)
-            self.rewards[(episode, step - 1)] = leg_rewards(f["moved"], f["culprit"])[:, self.leg]
         return self.try_act()
 
     def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[tuple]:
@@ -131,7 +133,7 @@ class LegAgent:
     # --- acting
     def _prune(self) -> None:
         keep = (self.last[0], self.last[1] - 1)
-        for d in (self.states, self.actions, self.rewards):
+        for d in (self.states, self.actions):
             for k in [k for k in d if k < keep]:
                 del d[k]
 
@@ -147,11 +149,8 @@ class LegAgent:
         me = self.leg
         consecutive = self.last == (e, t - 1)
         out: list[tuple] = []
-        if self.algo == "q" and consecutive:
-            if (e, t - 1) not in self.rewards:
-                return []
         if not final and not f["disabled"][0, me]:
-            if self.algo == "ga" and e not in self.rules:
+            if self.algo == "ga" and e not in self.genomes:
                 return []
             if self.message == "action" and t > 0:
                 got = self.actions.get((e, t - 1), {})
@@ -160,8 +159,9 @@ class LegAgent:
                         return []
         # everything needed is here: learn from the last step, then decide
         if self.algo == "q":
-            if consecutive:
-                self.learner.update(self.rewards[(e, t - 1)])
+            if consecutive:  # state (e, t) carries the outcome, hence the reward, of step t - 1
+                self.learner.update(leg_rewards(f["moved"], f["culprit"],
+                                                self.run.get("progress", "forward"))[:, me])
                 if self.detector is not None:
                     decision = self.detector.push(bool(f["moved"][0] > 0))
                     if decision:
@@ -182,6 +182,8 @@ class LegAgent:
             frozen = self.detector is not None and self.detector.frozen
             act = self.learner.decide(obs, explore=not frozen)
         else:
+            if e not in self.rules:
+                self.rules[e] = RuleSets(self.genomes[e], matching=self.matching)
             act = self.rules[e].act(obs)
         self.counters.acted += 1
         out.append(("action", {"episode": e, "step": t, "leg": me}, act.astype(np.uint8)))

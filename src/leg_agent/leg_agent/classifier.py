@@ -10,8 +10,10 @@ A ternary symbol takes two bits ``(w, v)``: ``w = 1`` is the wildcard ``#``, oth
 the literal ``v``. A piston command is 2 bits read as a number: 0 none, 1 forward, 2 backward, and 3
 also none. A rule matches when both conditions match (i.e. the concatenated condition matches the
 observation word). Among matching rules the most specific (fewest ``#``) wins, ties going to the
-lower rule index; with no match the leg does nothing. The winning action is also the message the
-leg posts for the next step.
+lower rule index. With no match the leg does nothing (``matching="exact"``, the paper's reading), or
+(``matching="partial"``, an option) the rule with the fewest mismatching specified symbols wins,
+ties to the more specific, then the lower index, so every rule set always acts. The winning action
+is also the message the leg posts for the next step.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from .observation import OBS_BITS
 
 RULES = 6
 ACTION_BITS = 4
+MATCHING = ("exact", "partial")
 
 
 def rule_bits(obs_bits: int = OBS_BITS) -> int:
@@ -37,7 +40,11 @@ def genome_bits(obs_bits: int = OBS_BITS, rules: int = RULES) -> int:
 class RuleSets:
     """Decoded rule sets for arbitrary leading shape (e.g. (population, legs))."""
 
-    def __init__(self, genomes: np.ndarray, obs_bits: int = OBS_BITS, rules: int = RULES) -> None:
+    def __init__(self, genomes: np.ndarray, obs_bits: int = OBS_BITS, rules: int = RULES,
+                 matching: str = "exact") -> None:
+        if matching not in MATCHING:
+            raise ValueError(f"matching must be one of {MATCHING}, got {matching!r}")
+        self.matching = matching
         g = np.asarray(genomes)
         if g.shape[-1] != genome_bits(obs_bits, rules):
             raise ValueError(f"genome must have {genome_bits(obs_bits, rules)} bits, "
@@ -64,8 +71,13 @@ class RuleSets:
         return ((o ^ self.value) & self.care) == 0
 
     def winner(self, obs: np.ndarray) -> np.ndarray:
-        """(...) index of the winning rule, or -1 where none matches."""
-        score = np.where(self.matches(obs), self.specificity + 1, 0)
+        """(...) index of the winning rule, or -1 where none matches (exact matching)."""
+        o = np.asarray(obs, dtype=np.uint64)[..., None]
+        if self.matching == "partial":
+            miss = np.bitwise_count((o ^ self.value) & self.care).astype(np.int64)
+            # fewest mismatches, then most specific, then lowest index
+            return (miss * (self.obs_bits + 1) - self.specificity).argmin(axis=-1)
+        score = np.where(((o ^ self.value) & self.care) == 0, self.specificity + 1, 0)
         w = score.argmax(axis=-1)
         return np.where(score.max(axis=-1) > 0, w, -1)
 
@@ -117,8 +129,9 @@ def decode_rules(genome: np.ndarray, obs_bits: int = OBS_BITS,
 class ClassifierController:
     """The decide/update interface over decoded rule sets; a GA controller does not learn online."""
 
-    def __init__(self, genomes: np.ndarray, obs_bits: int = OBS_BITS) -> None:
-        self.rules = RuleSets(genomes, obs_bits)
+    def __init__(self, genomes: np.ndarray, obs_bits: int = OBS_BITS,
+                 matching: str = "exact") -> None:
+        self.rules = RuleSets(genomes, obs_bits, matching=matching)
 
     def decide(self, observation: np.ndarray, explore: bool = False) -> np.ndarray:
         return self.rules.act(observation)

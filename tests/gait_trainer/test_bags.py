@@ -1,0 +1,333 @@
+"""Bags: rosbag2 format checked against independent readers and writers; recovery; replay."""
+import dataclasses
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from gait_trainer.bagfile import SEPARATOR, BagWriter, message_definition, msg_text, type_hash
+from helpers import ROOT, Proc, read_bag, ros_domain, ros_env, run_cli
+
+
+def plain(msg):
+    """A rclpy or rosbags message as nested plain Python values, for comparison."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {k: plain(getattr(msg, k)) for k in msg.get_fields_and_field_types()}
+    if dataclasses.is_dataclass(msg):
+        return {f.name: plain(getattr(msg, f.name)) for f in dataclasses.fields(msg)
+                if not f.name.startswith("__") and not f.name.isupper()}  # constants
+    if isinstance(msg, (bytes, bytearray)):  # rclpy gives a ``byte`` field as bytes of length 1
+        return msg[0] if len(msg) == 1 else list(msg)
+    if isinstance(msg, (list, tuple)) or hasattr(msg, "tolist"):
+        vals = msg.tolist() if hasattr(msg, "tolist") else list(msg)
+        return [plain(v) for v in vals]
+    if isinstance(msg, (bytes, bytearray)):  # rclpy gives a ``byte`` field as bytes of length 1
+        return msg[0] if len(msg) == 1 else list(msg)
+    if hasattr(msg, "typecode"):  # array.array
+        return list(msg)
+    return msg
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """One short GA run and one short Q run recorded through the real graph."""
+    tmp = tmp_path_factory.mktemp("rec")
+    with ros_domain() as dom:
+        r = run_cli("gait_trainer.launch", "--population", 20, "--generations", 2, "--domain-id",
+                    dom, "--bag", tmp / "ga", "--compression", "none", cwd=tmp)
+        assert r.returncode == 0, r.stderr[-3000:]
+        r = run_cli("gait_trainer.launch", "--algo", "q", "--steps", 150, "--domain-id", dom,
+                    "--bag", tmp / "q", cwd=tmp)
+        assert r.returncode == 0, r.stderr[-3000:]
+    return tmp
+
+
+def test_independent_readers_decode_every_message_to_equal_values(recorded):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import deserialize_message
+    from rosbags.highlevel import AnyReader
+    from climber_msgs_py.codec import msg_class
+    for bag in ("ga", "q"):
+        path = recorded / bag
+        ours, theirs = [], []
+        with AnyReader([path]) as reader:
+            for conn, _t, raw in reader.messages():
+                theirs.append((conn.topic, plain(reader.deserialize(raw, conn.msgtype))))
+                ours.append((conn.topic, plain(deserialize_message(raw, msg_class(conn.msgtype)))))
+        assert len(ours) > 100
+        assert ours == theirs
+        n = 0
+        with open(path / f"{bag}_0.mcap", "rb") as fh:
+            for _s, ch, msg, dec in make_reader(fh, decoder_factories=[DecoderFactory()]
+                                                ).iter_decoded_messages():
+                n += 1
+                if ch.topic.endswith("/state"):
+                    assert list(dec.data) == list(deserialize_message(
+                        msg.data, msg_class("std_msgs/msg/Int32MultiArray")).data)
+        assert n == len(ours)
+
+
+def test_schema_text_and_metadata_follow_rosbag2(recorded):
+    from mcap.reader import make_reader
+    path = recorded / "ga"
+    with open(path / "ga_0.mcap", "rb") as fh:
+        reader = make_reader(fh)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert header.profile == "ros2"
+    schemas = {s.name: s for s in summary.schemas.values()}
+    s = schemas["std_msgs/msg/Int32MultiArray"]
+    assert s.encoding == "ros2msg"
+    expected = (msg_text("std_msgs/msg/Int32MultiArray") + "\n" + SEPARATOR + "\n"
+                + "MSG: std_msgs/MultiArrayLayout\n" + msg_text("std_msgs/MultiArrayLayout")
+                + "\n" + SEPARATOR + "\n" + "MSG: std_msgs/MultiArrayDimension\n"
+                + msg_text("std_msgs/MultiArrayDimension"))
+    assert s.data.decode() == expected
+    # nested types: depth first, each type's dependencies sorted, each once
+    text = schemas["visualization_msgs/msg/MarkerArray"].data.decode()
+    order = [line[5:] for line in text.splitlines() if line.startswith("MSG: ")]
+    assert order[0] == "visualization_msgs/Marker" and len(order) == len(set(order))
+    assert order.index("builtin_interfaces/Duration") < order.index("std_msgs/Header")
+    for ch in summary.channels.values():
+        assert ch.message_encoding == "cdr"
+        assert ch.metadata["topic_type_hash"].startswith("RIHS01_")
+        assert yaml.safe_load(ch.metadata["offered_qos_profiles"])[0]["reliability"] == "reliable"
+    assert "serialized_metadata" in meta["rosbag2"]
+    run = json.loads(meta["climber_run"]["config"])
+    assert run["seed"] == 1 and run["population"] == 20
+    assert json.loads(meta["climber_run"]["versions"])["python"]
+    doc = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert doc["version"] == 9 and doc["storage_identifier"] == "mcap"
+    assert doc["relative_file_paths"] == ["ga_0.mcap"]
+    assert doc["files"][0]["message_count"] == doc["message_count"]
+    topics = {t["topic_metadata"]["name"]: t for t in doc["topics_with_message_count"]}
+    st = topics["/climber/state"]
+    assert st["topic_metadata"]["serialization_format"] == "cdr"
+    assert st["topic_metadata"]["type_description_hash"] == type_hash("std_msgs/msg/Int32MultiArray")
+    assert isinstance(st["topic_metadata"]["offered_qos_profiles"], list)
+    assert st["message_count"] == 2 * 21
+    assert sum(t["message_count"] for t in topics.values()) == doc["message_count"]
+    assert doc["ros_distro"] == "jazzy"
+
+
+def test_bag_info_prints_what_ros2_bag_info_prints(recorded):
+    r = run_cli("gait_trainer.bag", "info", recorded / "ga")
+    assert r.returncode == 0, r.stderr
+    for field in ("Files:", "Bag size:", "Storage id:", "Duration:", "Start:", "End:",
+                  "Messages:", "Topic information:"):
+        assert field in r.stdout
+    assert "Topic: /climber/state" in r.stdout and "Count: 42" in r.stdout
+    assert "Serialization Format: cdr" in r.stdout
+
+
+def test_evaluate_reproduces_the_recorded_run(recorded, tmp_path):
+    for bag in ("ga", "q"):
+        r = run_cli("gait_trainer.replay", recorded / bag, "--evaluate")
+        assert r.returncode == 0, r.stderr
+        assert "reproduces" in r.stdout
+    # a bag whose recorded result was changed is caught, and the difference named
+    from gait_trainer.bagfile import BagWriter
+    from gait_trainer.bagread import iter_messages, read_info, read_mcap_metadata
+    info = read_info(recorded / "ga")
+    meta, att = read_mcap_metadata(info)
+    w = BagWriter(tmp_path / "forged")
+    for t in info.topics:
+        w.add_topic(t.name, t.type, yaml.safe_dump(t.qos))
+    for m in iter_messages(info):
+        w.write(m.topic, m.data, m.log_time, m.publish_time)
+    w.add_metadata("climber_run", meta["climber_run"])
+    forged = dict(meta["climber_result"], forward_moves=json.dumps(17))
+    w.add_metadata("climber_result", forged)
+    for name, blob in att.items():
+        w.add_attachment(name, "application/json", blob)
+    w.close()
+    r = run_cli("gait_trainer.replay", tmp_path / "forged", "--evaluate")
+    assert r.returncode == 1 and "forward_moves: recorded 17" in r.stderr, r.stderr
+
+
+def test_bag_written_by_rosbags_is_read_by_our_info_and_replay(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    String = store.types["std_msgs/msg/String"]
+    path = tmp_path / "theirs"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection("/chatter", String.__msgtype__, typestore=store)
+        t0 = time.time_ns()
+        for i in range(20):
+            w.write(conn, t0 + i * 20_000_000, store.serialize_cdr(String(data=f"m{i}"),
+                                                                     String.__msgtype__))
+    r = run_cli("gait_trainer.bag", "info", path)
+    assert r.returncode == 0, r.stderr
+    assert "Messages:          20" in r.stdout and "/chatter" in r.stdout
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "probe.py"), "3",
+                                  "/chatter:std_msgs/msg/String"], env=env,
+                                 stdout=subprocess.PIPE, text=True)
+        assert json.loads(probe.stdout.readline())["ready"]
+        play = subprocess.run([sys.executable, "-m", "gait_trainer.replay", str(path),
+                               "--delay", "3"], env=env, capture_output=True, text=True,
+                              timeout=60)
+        out, _ = probe.communicate(timeout=30)
+    assert play.returncode == 0, play.stderr
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import String as RclString
+    got = [deserialize_message(bytes.fromhex(json.loads(line)["data"]), RclString).data
+           for line in out.splitlines() if line.strip()]
+    assert got == [f"m{i}" for i in range(20)]
+
+
+def test_replay_at_double_rate_keeps_order_content_and_timing(recorded):
+    from gait_trainer.bagread import iter_messages, read_info
+    info = read_info(recorded / "q")
+    want = [(m.topic, m.data.hex(), m.log_time) for m in iter_messages(info)
+            if m.topic == "/climber/state"]
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "probe.py"), "3",
+                                  "/climber/state:std_msgs/msg/Int32MultiArray"], env=env,
+                                 stdout=subprocess.PIPE, text=True)
+        assert json.loads(probe.stdout.readline())["ready"]
+        play = subprocess.run([sys.executable, "-m", "gait_trainer.replay", str(recorded / "q"),
+                               "--rate", "2", "--topics", "/climber/state", "--delay", "3"],
+                              env=env, capture_output=True, text=True, timeout=120)
+        out, _ = probe.communicate(timeout=60)
+    assert play.returncode == 0, play.stderr
+    got = [json.loads(line) for line in out.splitlines() if line.strip()]
+    assert [g["data"] for g in got] == [w[1] for w in want]  # order and content
+    # timing: arrival offsets follow recorded offsets / 2 within 50 ms (+5 %)
+    t_rec = np.array([w[2] for w in want], dtype=float) / 1e9
+    t_got = np.array([g["t"] for g in got])
+    expect = (t_rec - t_rec[0]) / 2.0
+    actual = t_got - t_got[0]
+    assert np.all(np.abs(actual - expect) <= 0.05 + 0.05 * expect), np.abs(actual - expect).max()
+
+
+def _digest(path):
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(Path(path).iterdir())}
+
+
+@pytest.mark.parametrize("kind", ["empty", "garbage", "truncated", "file"])
+def test_bad_bags_give_a_clear_error_and_are_not_modified(recorded, tmp_path, kind):
+    bag = tmp_path / "bad"
+    bag.mkdir()
+    src = (recorded / "ga" / "ga_0.mcap").read_bytes()
+    content = {"empty": b"", "garbage": b"this is not a bag\n" * 10,
+               "truncated": src[:len(src) // 2], "file": src}[kind]
+    (bag / "bad_0.mcap").write_bytes(content)
+    if kind == "truncated":
+        (bag / "metadata.yaml").write_text((recorded / "ga" / "metadata.yaml").read_text()
+                                           .replace("ga_0.mcap", "bad_0.mcap"))
+    target = bag / "bad_0.mcap" if kind == "file" else bag
+    before = _digest(bag)
+    for cmd in (["gait_trainer.bag", "info", target], ["gait_trainer.replay", target],
+                ["gait_trainer.replay", target, "--evaluate"]):
+        r = run_cli(*cmd)
+        assert r.returncode == 1, (cmd, r.stdout, r.stderr)
+        assert r.stderr.startswith("error: ") and "Traceback" not in r.stderr
+    if kind in ("empty", "garbage", "file"):
+        r = run_cli("gait_trainer.bag", "reindex", target)
+        assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+        assert _digest(bag) == before
+    assert (bag / "bad_0.mcap").read_bytes() == content
+
+
+def test_sigkilled_recorder_leaves_a_bag_that_reindex_recovers(tmp_path):
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        ros = ["--ros-args", "-r", "__ns:=/k"]
+        nodes = [Proc("sim", ["-m", "climber_sim.sim_node", *ros], env, tmp_path)]
+        nodes += [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
+                                   "-p", f"leg:={i}"], env, tmp_path) for i in range(4)]
+        for p in nodes:
+            p.wait_for("ready")
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "algo:=q",
+                                   "-p", "steps:=5000", "-p", f"bag:={tmp_path / 'killed'}",
+                                   "-p", "compression:=zstd"], env, tmp_path)
+        trainer.wait_for("step ", timeout=60)
+        time.sleep(2.5)
+        trainer.p.kill()
+        killed_at = time.time_ns()
+        trainer.p.wait(10)
+        codes = [p.stop() for p in nodes]
+    assert codes == [0] * 5
+    bag = tmp_path / "killed"
+    assert not (bag / "metadata.yaml").exists()
+    r = run_cli("gait_trainer.bag", "info", bag)
+    assert r.returncode == 1 and "reindex" in r.stderr
+    r = run_cli("gait_trainer.bag", "reindex", bag)
+    assert r.returncode == 0, r.stderr
+    assert (bag / "killed_0.mcap.orig").exists()
+    msgs = read_bag(bag)
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    with open(bag / "killed_0.mcap", "rb") as fh:
+        n = sum(1 for _ in make_reader(fh, decoder_factories=[DecoderFactory()]
+                                       ).iter_decoded_messages())
+    assert n == sum(len(v) for v in msgs.values())
+    states = msgs["/k/state"]
+    steps = [int(m.data[1]) for m in states]
+    assert len(steps) > 50 and steps == list(range(steps[0], steps[0] + len(steps)))
+    # at most the last flush period (1 s) plus scheduling slack is lost
+    from gait_trainer.bagread import iter_messages, read_info
+    last = max(m.log_time for m in iter_messages(read_info(bag)))
+    assert killed_at - last < 2.5e9
+
+
+def test_sigterm_closes_the_bag_properly(tmp_path):
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        ros = ["--ros-args", "-r", "__ns:=/s"]
+        sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros], env, tmp_path)
+        legs = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
+                                 "-p", f"leg:={i}"], env, tmp_path) for i in range(4)]
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "algo:=q",
+                                   "-p", "steps:=5000", "-p", f"bag:={tmp_path / 'b'}"],
+                       env, tmp_path)
+        trainer.wait_for("step ", timeout=60)
+        trainer.p.send_signal(signal.SIGTERM)
+        assert trainer.p.wait(15) == 0
+        for p in [sim, *legs]:
+            assert p.stop() == 0
+    assert (tmp_path / "b" / "metadata.yaml").exists()
+    r = run_cli("gait_trainer.bag", "info", tmp_path / "b")
+    assert r.returncode == 0, r.stderr
+
+
+def test_split_by_size_lists_every_file(tmp_path):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    w = BagWriter(tmp_path / "split", split_bytes=20_000, chunk_size=4096)
+    from climber_msgs_py.qos import SENSOR
+    from gait_trainer.bagfile import qos_yaml
+    w.add_topic("/t", "std_msgs/msg/String", qos_yaml(SENSOR))
+    for i in range(400):
+        w.write("/t", serialize_message(String(data="x" * 200 + str(i))), 1_000 + i)
+    w.close()
+    files = sorted(p.name for p in (tmp_path / "split").glob("*.mcap"))
+    assert len(files) > 2
+    doc = yaml.safe_load((tmp_path / "split" / "metadata.yaml").read_text())
+    info = doc["rosbag2_bagfile_information"]
+    assert sorted(info["relative_file_paths"]) == files
+    assert sum(f["message_count"] for f in info["files"]) == 400
+    got = read_bag(tmp_path / "split")["/t"]
+    assert [m.data for m in got] == ["x" * 200 + str(i) for i in range(400)]
+
+
+def test_an_existing_bag_is_not_overwritten(tmp_path):
+    (tmp_path / "exists").mkdir()
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        BagWriter(tmp_path / "exists")
+    r = run_cli("gait_trainer.launch", "--bag", tmp_path / "exists")
+    assert r.returncode == 2 and "already exists" in r.stderr

@@ -1,0 +1,40 @@
+"""A test subscriber: ``python probe.py SECONDS TOPIC:TYPE ...`` prints one JSON line per message
+(topic, arrival time, the serialized bytes as hex) and exits SECONDS after the last message (or 60 s
+after starting if none comes)."""
+import json
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from climber_msgs_py.codec import msg_class
+
+
+def main() -> None:
+    idle = float(sys.argv[1])
+    rclpy.init()
+    node = Node("probe")
+    last = [time.monotonic() + 60.0 - idle]
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+
+    def cb(topic):
+        def f(data):
+            last[0] = time.monotonic()
+            print(json.dumps({"topic": topic, "t": time.monotonic(), "data": bytes(data).hex()}),
+                  flush=True)
+        return f
+    for spec in sys.argv[2:]:
+        topic, type_name = spec.split(":")
+        node.create_subscription(msg_class(type_name), topic, cb(topic), qos, raw=True)
+    print(json.dumps({"ready": True}), flush=True)
+    while time.monotonic() - last[0] < idle:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
