@@ -44,9 +44,10 @@ def test_same_seed_gives_identical_q_runs():
         np.testing.assert_array_equal(la.table, lb.table)
 
 
-@pytest.mark.parametrize("structure", ["per-leg", "joint"])
+@pytest.mark.parametrize("structure", ["per-leg", "joint", "per-leg-best"])
 def test_checkpoint_resumes_to_the_identical_result(tmp_path, structure):
-    cfg = TrainConfig(seed=5, seal_failure=0.05, structure=structure, **SMALL)
+    cfg = TrainConfig(seed=5, seal_failure=0.05, structure=structure, restart_after=2,
+                      matching="partial", **SMALL)
     straight = ga_result(cfg)
     half = GARun(cfg)
     for _ in range(3):

@@ -11,6 +11,7 @@ from typing import Any, Callable, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 
 from .config import ConfigError
 
@@ -65,6 +66,28 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
                 closer()
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+class ContractNode(Node):
+    """A node of the climber graph: rejects bad messages once per reason, spins its executor."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.rejected: dict[str, int] = {}
+        self._warned: set[str] = set()
+
+    def reject(self, topic: str, reason: str) -> None:
+        """Count a malformed message on ``topic``; log each distinct reason once."""
+        self.rejected[topic] = self.rejected.get(topic, 0) + 1
+        key = f"{topic}: {reason}"
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warning(f"rejected a message on {topic}: {reason}")
+
+    def run(self) -> None:
+        ex = make_executor(getattr(getattr(self, "cfg", None), "executor", "single"))
+        ex.add_node(self)
+        ex.spin()
 
 
 def diagnostic_array(node: Any, level: bytes, message: str, values: dict[str, Any]) -> Any:

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
 from climber_msgs_py.config import option
@@ -42,7 +41,7 @@ class SimNodeConfig:
     executor: str = option("single", "rclpy executor", choices=("single", "events"))
 
 
-class SimNode(Node):
+class SimNode(runtime.ContractNode):
     def __init__(self) -> None:
         super().__init__("climber_sim")
         self.cfg = declare(self, SimNodeConfig)
@@ -73,22 +72,12 @@ class SimNode(Node):
         self.server: LockstepServer | None = None
         self.run_id: str | None = None
         self.pending_episode: Any = None
-        self.rejected: dict[str, int] = {}
-        self._warned: set[str] = set()
         self.create_timer(0.02, self.on_poll)
         self.create_timer(1.0, self.on_diagnostics)
         if self.cfg.viz_rate > 0:
             self.create_timer(1.0 / self.cfg.viz_rate, self.on_viz)
         self.get_logger().info(f"simulator ready: {n} legs, plant {self.cfg.plant}, "
                                f"leg timeout {self.cfg.leg_timeout}s")
-
-    # --- bad input: rejected, counted, logged once per reason
-    def reject(self, topic: str, reason: str) -> None:
-        self.rejected[topic] = self.rejected.get(topic, 0) + 1
-        key = f"{topic}: {reason}"
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(f"rejected a message on {topic}: {reason}")
 
     def make_plant(self, run: dict[str, Any]) -> Any:
         params = SimParams(legs=int(run["legs"]), stability=run["stability"],
@@ -191,11 +180,6 @@ class SimNode(Node):
             if s.dead.any():
                 level, text = DiagnosticStatus.WARN, f"legs lost: {values['lost_legs']}"
         self.pub_diag.publish(runtime.diagnostic_array(self, level, text, values))
-
-    def run(self) -> None:
-        ex = runtime.make_executor(self.cfg.executor)
-        ex.add_node(self)
-        ex.spin()
 
 
 def main(args: list[str] | None = None) -> int:

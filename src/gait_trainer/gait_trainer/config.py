@@ -47,6 +47,8 @@ class TrainConfig:
     elite: int = option(0, "best individuals copied unchanged into the next generation", low=0)
     structure: str = option("per-leg", "one population per leg, or one joint genome",
                             choices=STRUCTURES)
+    restart_after: int = option(0, "restart the population (keeping the best so far) after this "
+                                "many generations without a better best; 0 = never", low=0)
     stroke_credit: str = option("any", "which strokes pay a leg: every one (paper), or a return "
                                 "only after the leg's own power stroke", choices=STROKE_CREDITS)
     progress: str = option("forward", "what a move is worth: every forward move (paper), or "

@@ -35,6 +35,8 @@ class GARun:
         #: per-leg-best: the best member of each leg's population so far (initially the first)
         self.collaborators = self.population[0].copy()
         self.generation = 0
+        self.improved_at = 0
+        self.restarts = 0
         self.history: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
         self.best_genomes: np.ndarray | None = None
@@ -92,6 +94,7 @@ class GARun:
                               "max": int(res.forward.max())},
                   "best_total": float(total[j]), "best_forward": int(res.forward[j])}
         if self.best is None or total[j] > self.best["total"]:
+            self.improved_at = self.generation
             self.best = {"generation": self.generation, "total": float(total[j]),
                          "fitness_per_leg": res.fitness[j].tolist(),
                          "forward": int(res.forward[j])}
@@ -101,6 +104,12 @@ class GARun:
             best = fitness.argmax(axis=0)
             self.collaborators = self.population[best, np.arange(self.cfg.legs)].copy()
         self.population = breed(self.population, fitness, self.rng, self.ga)
+        if self.cfg.restart_after and self.generation - self.improved_at >= self.cfg.restart_after:
+            # stagnation: a fresh random population (the best so far is kept in self.best)
+            self.population = random_population(self.rng, *self.population.shape)
+            self.improved_at = self.generation
+            self.restarts += 1
+            record["restart"] = True
         self.generation += 1
         return record
 
@@ -113,6 +122,7 @@ class GARun:
         if self.best_genomes is not None:
             arrays["best_genomes"] = self.best_genomes
         meta = {"config": dataclasses.asdict(self.cfg), "generation": self.generation,
+                "improved_at": self.improved_at, "restarts": self.restarts,
                 "rng": self.rng.bit_generator.state, "sim_rng": self.sim_rng.bit_generator.state,
                 "history": self.history, "best": self.best}
         return checkpoint.save(path, arrays, meta)
@@ -132,6 +142,7 @@ class GARun:
         run.rng.bit_generator.state = meta["rng"]
         run.sim_rng.bit_generator.state = meta["sim_rng"]
         run.history, run.best = meta["history"], meta["best"]
+        run.improved_at, run.restarts = int(meta["improved_at"]), int(meta["restarts"])
         run.best_genomes = arrays.get("best_genomes")
         run.collaborators = arrays.get("collaborators", run.collaborators)
         return run

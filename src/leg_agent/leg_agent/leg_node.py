@@ -11,7 +11,6 @@ import sys
 from dataclasses import dataclass
 from typing import Any
 
-from rclpy.node import Node
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
 from climber_msgs_py.config import option
@@ -35,7 +34,7 @@ class LegNodeConfig:
                               f"{self.legs - 1}] for {self.legs} legs")
 
 
-class LegNode(Node):
+class LegNode(runtime.ContractNode):
     def __init__(self) -> None:
         super().__init__("leg_agent")
         self.cfg = declare(self, LegNodeConfig)
@@ -57,18 +56,9 @@ class LegNode(Node):
         for k in set(self.agent.slots.tolist()) - {NO_LEG}:
             self.create_subscription(S(layouts.ACTION.msg_type), topics.leg_action(k),
                                      lambda msg, k=k: self.on_neighbour(msg, k), qos.LOCKSTEP)
-        self.rejected: dict[str, int] = {}
-        self._warned: set[str] = set()
         self.create_timer(1.0, self.on_diagnostics)
         self.get_logger().info(f"leg {leg} ({leg_name(leg)}) of {n} ready; neighbours "
                                f"{[int(k) for k in self.agent.slots if k != NO_LEG]}")
-
-    def reject(self, topic: str, reason: str) -> None:
-        self.rejected[topic] = self.rejected.get(topic, 0) + 1
-        key = f"{topic}: {reason}"
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(f"rejected a message on {topic}: {reason}")
 
     def send(self, outs: list[tuple]) -> None:
         for kind, head, data in outs:
@@ -131,11 +121,6 @@ class LegNode(Node):
                   "last_step": list(self.agent.last)}
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(runtime.diagnostic_array(self, level, "running", values))
-
-    def run(self) -> None:
-        ex = runtime.make_executor(self.cfg.executor)
-        ex.add_node(self)
-        ex.spin()
 
 
 def main(args: list[str] | None = None) -> int:
