@@ -117,12 +117,27 @@ def test_a_silent_leg_is_lost_after_the_timeout_and_the_run_goes_on():
     # leg 2 never answers: the episode stalls at step 0 until the deadline passes
     assert deliver(server, agents, outs, random.Random(2), drop_leg=2) is None
     assert server.poll() == []
-    server.clock.now = 11.0
+    server.clock.now = 31.0
     outs = server.poll()
     assert outs[0].kind == "event" and outs[0].data["event"] == "leg_lost"
     assert server.dead.tolist() == [False, False, True, False]
     fit = deliver(server, agents, outs, random.Random(3), drop_leg=2)
     assert fit is not None and server.counters.legs_lost == 1
+
+
+def test_losing_every_leg_still_ends_the_episode():
+    cfg = TrainConfig(legs=4, seed=1, population=2, generations=1)
+    server, _ = make(cfg)
+    server.start_episode(1, 0, 2, 5, np.zeros(4, bool))
+    server.clock.now = 31.0
+    outs = server.poll()
+    assert sum(o.kind == "event" for o in outs) == 4
+    kinds = [o.kind for o in outs]
+    for _ in range(10):
+        if "fitness" in kinds:
+            break
+        kinds += [o.kind for o in server.poll()]
+    assert "fitness" in kinds and server.ep is None
 
 
 def test_stale_duplicate_and_malformed_actions_are_dropped():

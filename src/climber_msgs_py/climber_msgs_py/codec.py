@@ -66,7 +66,9 @@ def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
     head = _header_elems(layout, header)
     msg.layout.data_offset = len(head)
     body = np.concatenate([head, a.astype(layout.dtype, copy=False).ravel()])
-    msg.data = array.array(_TYPECODE[layout.dtype], body.astype(layout.dtype).tobytes())
+    raw = body.astype(layout.dtype).tobytes()
+    # bytes for an octet sequence: rclpy serializes it ~50x faster than an array('B')
+    msg.data = raw if layout.dtype is np.uint8 else array.array(_TYPECODE[layout.dtype], raw)
     return msg
 
 

@@ -77,7 +77,7 @@ def state_words(state: RobotState, out: StepOutcome | None) -> np.ndarray:
 
 class LockstepServer:
     def __init__(self, legs: int, plant: Plant, run: dict[str, Any], clock: Callable[[], float],
-                 leg_timeout: float = 2.0, startup_timeout: float = 10.0) -> None:
+                 leg_timeout: float = 5.0, startup_timeout: float = 30.0) -> None:
         self.legs, self.plant, self.clock = legs, plant, clock
         self.leg_timeout, self.startup_timeout = leg_timeout, startup_timeout
         self.algo = run.get("algo", "ga")
@@ -169,6 +169,8 @@ class LockstepServer:
         ep = self.ep
         if ep is None:
             return []
+        if np.all(ep.received | ~self._live()):  # nobody left to wait for (every leg lost)
+            return self._step()
         waited = self.clock() - ep.sent_at
         limit = np.where(self.heard, self.leg_timeout, self.startup_timeout)
         missing = self._live() & ~ep.received & (waited >= limit)

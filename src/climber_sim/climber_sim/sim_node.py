@@ -28,10 +28,10 @@ PLANTS = ("model", "bridge")
 @dataclass
 class SimNodeConfig:
     legs: int = option(4, "number of legs of the robot", choices=LEG_COUNTS)
-    leg_timeout: float = option(2.0, "seconds a live leg may take to answer a step before it is "
+    leg_timeout: float = option(5.0, "seconds a live leg may take to answer a step before it is "
                                 "treated as lost (disabled)", low=0.01, high=3600.0)
-    startup_timeout: float = option(10.0, "the same for step 0 of an episode (legs may still be "
-                                    "receiving their rule sets)", low=0.01, high=3600.0)
+    startup_timeout: float = option(30.0, "the same for a leg not heard from yet in this run "
+                                    "(still starting up)", low=0.01, high=3600.0)
     viz_rate: float = option(10.0, "Hz of joint_states, range and markers of robot 0 (0 = off)",
                              low=0.0, high=1000.0)
     plant: str = option("model", "what stands behind the contract: the model, or a robot driver "

@@ -33,7 +33,7 @@ EXIT_INTERRUPTED = 130
 class LaunchConfig:
     namespace: str = option("/climber", "namespace of the robot's graph")
     domain_id: int = option(-1, "ROS_DOMAIN_ID for every node (-1 = inherit)", low=-1, high=232)
-    leg_timeout: float = option(2.0, "seconds before a silent leg is treated as lost",
+    leg_timeout: float = option(5.0, "seconds before a silent leg is treated as lost",
                                 low=0.01, high=3600.0)
     plant: str = option("model", "what the simulator node drives", choices=("model", "bridge"))
     eval_batch: int = option(0, "robots per episode (0 = whole population)", low=0)

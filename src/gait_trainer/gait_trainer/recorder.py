@@ -1,18 +1,26 @@
 """Record topics of the graph into a rosbag2 bag, inside any node (the trainer by default).
 
 Subscriptions take the serialized bytes (``raw=True``), so nothing is decoded on the way; the log
-time is the receive time and the publish time the source timestamp, as rosbag2 records them.
+time is the receive time and the publish time the source timestamp, as rosbag2 records them. Each
+subscription has the contract's reliability and durability but a deep queue (``RECORD_DEPTH``): the
+recorder shares its process with the trainer and may fall many steps behind the lock-step, and a
+shallow queue would then drop messages.
 """
 from __future__ import annotations
 
 import functools
+import time
 from pathlib import Path
 from typing import Any, Iterable
+
+from rclpy.qos import HistoryPolicy, QoSProfile
 
 from climber_msgs_py import codec, qos as contract_qos
 from climber_msgs_py.topics import TopicInfo
 
 from .bagfile import BagWriter, qos_yaml
+
+RECORD_DEPTH = 10000
 
 
 class Recorder:
@@ -26,13 +34,18 @@ class Recorder:
                                 split_seconds=split_seconds)
         self._subs = []
         for t in topics:
-            profile = contract_qos.PROFILES[t.qos]
+            offered = contract_qos.PROFILES[t.qos]
+            profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+                                 reliability=offered.reliability, durability=offered.durability)
             name = node.resolve_topic_name(t.name)
-            self.writer.add_topic(name, t.type, qos_yaml(profile))
+            self.writer.add_topic(name, t.type, qos_yaml(offered))
             self._subs.append(node.create_subscription(
                 codec.msg_class(t.type), t.name,
                 functools.partial(self._on, name), profile, raw=True))
         self._timer = node.create_timer(flush_period, self.writer.flush)
+        #: monotonic time of the last lock-step or latched message recorded (see ``drain``)
+        self.last_control = time.monotonic()
+        self._control = {node.resolve_topic_name(t.name) for t in topics if t.qos != "sensor"}
 
     def _on(self, name: str, data: bytes, info: Any) -> None:
         if self.writer is None:
@@ -41,6 +54,15 @@ class Recorder:
         recv = int(info.get("received_timestamp") or now)
         src = int(info.get("source_timestamp") or recv)
         self.writer.write(name, bytes(data), log_time=recv, publish_time=src)
+        if name in self._control:
+            self.last_control = time.monotonic()
+
+    def drain(self, spin_once: Any, quiet: float = 0.5, limit: float = 5.0) -> None:
+        """Spin until no control message has arrived for ``quiet`` s (at most ``limit`` s), so
+        the queued end of a run reaches the bag before it is closed."""
+        end = time.monotonic() + limit
+        while time.monotonic() < end and time.monotonic() - self.last_control < quiet:
+            spin_once(timeout_sec=0.05)
 
     @property
     def path(self) -> Path:

@@ -47,7 +47,7 @@ class TrainerNodeConfig:
     json: str = option("", "write the JSON summary here ('' = none)")
     ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
                                   "appear", low=0.1, high=3600.0)
-    sim_timeout: float = option(10.0, "seconds without any progress from the simulator before "
+    sim_timeout: float = option(40.0, "seconds without any progress from the simulator before "
                                 "the run is abandoned", low=0.1, high=3600.0)
     eval_batch: int = option(0, "robots per episode when evaluating a generation (0 = the whole "
                              "population in one episode; 1 for a hardware bridge)", low=0)
@@ -283,10 +283,7 @@ class TrainerNode(Node):
                     json.dumps({"genomes": self.ga_run.best_genomes.tolist(), **best}).encode())
             self.recorder.writer.add_metadata("climber_result", {
                 k: json.dumps(v) for k, v in best.items()})
-            # let the last messages arrive before the bag is closed
-            end = time.monotonic() + 0.3
-            while time.monotonic() < end:
-                self.executor_.spin_once(timeout_sec=0.05)
+            self.recorder.drain(self.executor_.spin_once)  # the run's last messages
         if self.node_cfg.json:
             Path(self.node_cfg.json).write_text(json.dumps(summary, indent=1) + "\n")
         self.get_logger().info(
