@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import importlib
+import inspect
 import sys
 import time
 from dataclasses import dataclass
@@ -87,7 +88,12 @@ class SimNode(runtime.ContractNode):
         from .bridge import BridgePlant
         mod, _, cls = self.cfg.driver.partition(":")
         driver_cls = getattr(importlib.import_module(mod), cls)
-        driver = driver_cls(params.legs, seed=int(run["seed"]), seal_failure=params.seal_failure)
+        # a driver takes the leg count; a simulated one may also take the run's seed and seal
+        # failure probability
+        accepted = inspect.signature(driver_cls).parameters
+        extra = {k: v for k, v in (("seed", int(run["seed"])),
+                                   ("seal_failure", params.seal_failure)) if k in accepted}
+        driver = driver_cls(params.legs, **extra)
         return BridgePlant(params, driver)
 
     def on_run_config(self, msg: Any) -> None:
