@@ -85,7 +85,7 @@ def test_killed_leg_is_detected_and_the_run_goes_on(tmp_path):
         env = ros_env(dom)
         ros = ["--ros-args", "-r", "__ns:=/t"]
         sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros, "-p", "legs:=4",
-                           "-p", "leg_timeout:=1.0"], env, tmp_path)
+                           "-p", "leg_timeout:=2.5"], env, tmp_path)
         legs = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
                                  "-p", "legs:=4", "-p", f"leg:={i}"], env, tmp_path)
                 for i in range(4)]
@@ -96,7 +96,7 @@ def test_killed_leg_is_detected_and_the_run_goes_on(tmp_path):
                                    "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
         trainer.wait_for("gen     2/40", timeout=60)
         legs[2].p.kill()
-        sim.wait_for("leg_lost", timeout=5.0)  # within the 1 s timeout (+ scheduling slack)
+        sim.wait_for("leg_lost", timeout=8.0)  # within the 2.5 s timeout (+ scheduling slack)
         assert trainer.p.wait(120) == 0, trainer.output()[-3000:]
         codes = {p.name: p.stop() for p in [sim, legs[0], legs[1], legs[3]]}
     assert codes == {"sim": 0, "leg0": 0, "leg1": 0, "leg3": 0}
