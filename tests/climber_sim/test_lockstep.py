@@ -10,7 +10,6 @@ from climber_sim.plant import ModelPlant
 from climber_sim.bridge import BridgePlant, ModelledDriver
 from climber_sim.model import SimParams
 from gait_trainer.config import TrainConfig
-from gait_trainer.episode import run_episode
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from leg_agent.agent import LegAgent

@@ -2,7 +2,6 @@
 import dataclasses
 import hashlib
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from gait_trainer.bagfile import SEPARATOR, BagWriter, message_definition, msg_text, type_hash
+from gait_trainer.bagfile import SEPARATOR, BagWriter, msg_text, type_hash
 from helpers import ROOT, Proc, read_bag, ros_domain, ros_env, run_cli
 
 

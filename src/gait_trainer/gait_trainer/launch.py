@@ -9,7 +9,6 @@ host unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is already set (e.g. to ``SUBNET``
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import signal

@@ -33,15 +33,17 @@ class Recorder:
                                 chunk_size=chunk_size, split_bytes=split_bytes,
                                 split_seconds=split_seconds)
         self._subs = []
+        self._by_name: dict[str, Any] = {}
         for t in topics:
             offered = contract_qos.PROFILES[t.qos]
             profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                                  reliability=offered.reliability, durability=offered.durability)
             name = node.resolve_topic_name(t.name)
             self.writer.add_topic(name, t.type, qos_yaml(offered))
-            self._subs.append(node.create_subscription(
-                codec.msg_class(t.type), t.name,
-                functools.partial(self._on, name), profile, raw=True))
+            sub = node.create_subscription(codec.msg_class(t.type), t.name,
+                                           functools.partial(self._on, name), profile, raw=True)
+            self._subs.append(sub)
+            self._by_name[t.name] = sub
         self._timer = node.create_timer(flush_period, self.writer.flush)
         #: monotonic time of the last lock-step or latched message recorded (see ``drain``)
         self.last_control = time.monotonic()
@@ -56,6 +58,10 @@ class Recorder:
         self.writer.write(name, bytes(data), log_time=recv, publish_time=src)
         if name in self._control:
             self.last_control = time.monotonic()
+
+    def publisher_count(self, topic: str) -> int:
+        """Publishers the recorder's subscription to ``topic`` (contract name) has matched."""
+        return self._by_name[topic].get_publisher_count()
 
     def drain(self, spin_once: Any, quiet: float = 0.5, limit: float = 5.0) -> None:
         """Spin until no control message has arrived for ``quiet`` s (at most ``limit`` s), so

@@ -181,6 +181,11 @@ class TrainerNode(Node):
             missing += [f"leg {i}" for i in range(n)
                         if self.count_subscribers(topics.leg_genomes(i)) < 1
                         or self.count_publishers(topics.leg_action(i)) < 1]
+            if self.recorder is not None:  # the bag must not miss the first steps
+                missing += [f"recorder match on {t}" for t in
+                            [topics.STATE, topics.REWARD, topics.FITNESS]
+                            + [topics.leg_action(i) for i in range(n)]
+                            if self.recorder.publisher_count(t) < 1]
             if not missing:
                 return
             if time.monotonic() > deadline:
