@@ -6,6 +6,8 @@ parameters (the message names the parameter and its allowed range).
 """
 from __future__ import annotations
 
+import faulthandler
+import os
 import sys
 from typing import Any, Callable, Sequence
 
@@ -29,9 +31,22 @@ def make_executor(kind: str = "single") -> Any:
     return SingleThreadedExecutor()
 
 
+def exit_process(code: int) -> None:
+    """Leave the process with ``code`` once a node has been shut down cleanly.
+
+    Skips the interpreter's teardown of the rclpy/Fast DDS extension objects, which was seen to
+    crash (SIGSEGV) after a peer process had been SIGKILLed; everything that matters (bag
+    closed, node destroyed, rclpy shut down) is done before this is called.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         executor: str = "single") -> int:
     """Run one node until it finishes (``node.finished``), fails, or the process is signalled."""
+    faulthandler.enable()  # a native crash prints where it happened
     rclpy.init(args=args)
     node = None
     try:

@@ -193,4 +193,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv))
+    runtime.exit_process(main(sys.argv))
