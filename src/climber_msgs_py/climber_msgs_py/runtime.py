@@ -49,6 +49,7 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
     faulthandler.enable()  # a native crash prints where it happened
     rclpy.init(args=args)
     node = None
+    code = EXIT_OK
     try:
         node = make_node()
         runner = getattr(node, "run", None)
@@ -58,29 +59,53 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
             ex = make_executor(executor)
             ex.add_node(node)
             ex.spin()
-        return int(getattr(node, "exit_code", EXIT_OK))
+        code = int(getattr(node, "exit_code", EXIT_OK))
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
-        return EXIT_USAGE
+        code = EXIT_USAGE
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_OK
+        code = EXIT_OK
     except NodeFailure as exc:
         if node is not None:
             node.get_logger().error(str(exc))
         else:
             print(f"error: {exc}", file=sys.stderr, flush=True)
-        return EXIT_ERROR
+        code = EXIT_ERROR
     except Exception:
-        if not rclpy.ok():  # an rcl call that failed because a signal shut the context down
-            return EXIT_OK
-        raise
+        if rclpy.ok():
+            code = EXIT_ERROR
+            raise
+        code = EXIT_OK  # an rcl call that failed because a signal shut the context down
     finally:
         if node is not None:
             closer = getattr(node, "close", None)
             if callable(closer):
-                closer()
+                closer()  # the node's own state (the bag) first, with no time limit
+        _arm_shutdown_watchdog(code)
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code
+
+
+#: seconds the native teardown (node, DDS participant) may take before the process leaves anyway
+SHUTDOWN_WATCHDOG_S = 3.0
+
+
+def _arm_shutdown_watchdog(code: int) -> None:
+    """If tearing down rclpy/Fast DDS hangs (seen in a CI run), print where and leave with the
+    node's exit code: the node's own state (e.g. the bag) is closed first, in ``close()``, and
+    what hangs is only the middleware's goodbye."""
+    import threading
+
+    def fire() -> None:
+        print(f"[runtime] shutdown still running after {SHUTDOWN_WATCHDOG_S}s; leaving "
+              f"(stacks below)", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr)
+        os._exit(code)
+    t = threading.Timer(SHUTDOWN_WATCHDOG_S, fire)
+    t.daemon = True
+    t.start()
 
 
 class ContractNode(Node):
