@@ -12,7 +12,6 @@ import numpy as np
 NONE, FORWARD, BACKWARD = 0, 1, 2
 UP, DOWN = FORWARD, BACKWARD
 N_ACTIONS = 9
-COMMAND_NAMES = ("none", "forward", "backward")
 
 
 def pack(lift: np.ndarray | int, swing: np.ndarray | int) -> np.ndarray:

@@ -23,7 +23,7 @@ import numpy as np
 
 from .actions import BACKWARD, DOWN, FORWARD, UP, unpack
 from .geometry import check_legs
-from .stability import RULES, stability_table
+from .stability import RULES, is_stable
 
 OK, UNSTABLE, OPPOSED, DRAGGED = 0, 1, 2, 3
 FAILURE_NAMES = ("ok", "unstable", "opposed", "dragged")
@@ -139,8 +139,7 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
 
     # 2. stability of the planted set
     planted = new_contact
-    weights = 1 << np.arange(params.legs, dtype=np.int64)
-    stable = stability_table(params.legs, params.stability)[(planted * weights).sum(axis=1)]
+    stable = is_stable(planted, params.stability)
 
     # 3. swing phase
     to_front = live & (swing_cmd == FORWARD) & ~state.swing

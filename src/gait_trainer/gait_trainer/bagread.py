@@ -12,6 +12,7 @@ import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, Iterator
 
 import yaml
@@ -273,10 +274,10 @@ def reindex(path: str | Path) -> dict[str, Any]:
                                                                              ""),
                                            "count": 0})
             agg["count"] += t["count"]
-        file_rows.append(type("F", (), {"path": f.name, "start": st["start"], "end": st["end"],
-                                        "count": st["count"]})())
-    rows = [type("T", (), {"name": n, "type": t["type"], "qos": t["qos"], "hash": t["hash"],
-                           "count": t["count"]})() for n, t in topics.items()]
+        file_rows.append(SimpleNamespace(path=f.name, start=st["start"], end=st["end"],
+                                         count=st["count"]))
+    rows = [SimpleNamespace(name=n, type=t["type"], qos=t["qos"], hash=t["hash"],
+                            count=t["count"]) for n, t in topics.items()]
     (p / "metadata.yaml").write_text(metadata_yaml(rows, file_rows))
     return {"files": [f.name for f in files], "repaired": repaired,
             "messages": sum(r.count for r in file_rows)}

@@ -20,7 +20,7 @@ from climber_sim import seeding
 from climber_sim.geometry import NO_LEG, neighbours
 from climber_sim.rewards import leg_rewards
 
-from .classifier import RuleSets
+from .classifier import ClassifierController, RuleSets
 from .observation import action_message, compose, detector, state_message
 from .qlearning import QLearner, QParams
 
@@ -74,7 +74,7 @@ class LegAgent:
         self.learner: QLearner | None = None
         self.detector: GaitDetector | None = None
         self.genomes: dict[int, np.ndarray] = {}
-        self.rules: dict[int, RuleSets] = {}
+        self.rules: dict[int, ClassifierController] = {}
         self.states: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
         self.actions: dict[tuple[int, int], dict[int, np.ndarray]] = {}
         self.last: tuple[int, int] = (-1, -1)
@@ -183,8 +183,8 @@ class LegAgent:
             act = self.learner.decide(obs, explore=not frozen)
         else:
             if e not in self.rules:
-                self.rules[e] = RuleSets(self.genomes[e], matching=self.matching)
-            act = self.rules[e].act(obs)
+                self.rules[e] = ClassifierController(self.genomes[e], matching=self.matching)
+            act = self.rules[e].decide(obs)
         self.counters.acted += 1
         out.append(("action", {"episode": e, "step": t, "leg": me}, act.astype(np.uint8)))
         return out

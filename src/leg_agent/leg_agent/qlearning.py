@@ -67,7 +67,3 @@ class QLearner:
     def reset_episode(self) -> None:
         """Forget the pending transition (no bootstrap across an episode boundary)."""
         self._last, self._reward = None, None
-
-    def greedy_action(self, observation: np.ndarray) -> np.ndarray:
-        s = np.asarray(observation, dtype=np.int64).reshape(-1)
-        return self.table[self._rows, s].argmax(axis=1)
