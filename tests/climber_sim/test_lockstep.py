@@ -63,9 +63,10 @@ def make(cfg, plant=None):
 
 def test_ga_generations_match_in_process():
     rng = random.Random(0)
-    for legs, message in [(4, "action"), (6, "state"), (8, "action")]:
+    for legs, message, observe in [(4, "action", "full"), (6, "state", "full"),
+                                   (8, "action", "full"), (4, "state", "compact")]:
         cfg = TrainConfig(legs=legs, seed=2, population=40, generations=3, message=message,
-                          seal_failure=0.1, disable_leg=1, at=2)
+                          seal_failure=0.1, disable_leg=1, at=2, observe=observe)
         ref = GARun(cfg)
         server, agents = make(cfg)
         episode = 0
@@ -92,10 +93,12 @@ def test_ga_generations_match_in_process():
 
 def test_q_run_matches_in_process():
     rng = random.Random(1)
-    for legs, message in [(4, "action"), (6, "state")]:
+    for legs, message, extra in [(4, "action", {}), (6, "state", {}),
+                                 (4, "state", {"observe": "compact", "hysteresis": 0.2,
+                                               "q_init": 0.5, "progress": "net"})]:
         cfg = TrainConfig(algo="q", legs=legs, seed=3, steps=600, message=message,
                           seal_failure=0.05, freeze=True, gait_window=5, gait_threshold=0.2,
-                          disable_leg=2, at=300)
+                          disable_leg=2, at=300, **extra)
         ref = QRun(cfg)
         while not ref.done():
             ref.step()

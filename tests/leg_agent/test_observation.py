@@ -23,3 +23,22 @@ def test_observation_word_layout():
     obs = compose(det, gather_slots(msgs, 4))
     # L1 (leg 0): lateral R1's message in bits 4-7, nobody ahead, behind L2 in bits 12-15
     assert int(obs[0, 0]) == 0b0111 | (0b0100 << 4) | (0 << 8) | (0b0010 << 12)
+
+
+def test_compact_word_keeps_moved_up_front_and_two_bits_per_message():
+    from leg_agent.observation import obs_bits
+    assert obs_bits("full") == 16 and obs_bits("compact") == 9
+    det = np.array([[0b1111, 0b0110]], dtype=np.uint64)
+    slots = np.array([[[0b1011, 0b0110, 0], [0b0001, 0, 0b1110]]], dtype=np.uint64)
+    obs = compose(det, slots, "compact")
+    # detector bits 0-2, then each slot's low two bits
+    assert int(obs[0, 0]) == 0b111 | (0b11 << 3) | (0b10 << 5) | (0 << 7)
+    assert int(obs[0, 1]) == 0b110 | (0b01 << 3) | (0 << 5) | (0b10 << 7)
+    assert int(obs.max()) < 2 ** 9
+
+
+def test_unknown_observation_form_is_named():
+    import pytest
+    from leg_agent.observation import obs_bits
+    with pytest.raises(ValueError, match="observe must be one of"):
+        obs_bits("tiny")

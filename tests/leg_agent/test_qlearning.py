@@ -46,3 +46,20 @@ def test_same_seed_same_choices():
     a, b = run(5), run(5)
     assert a[0] == b[0] and np.array_equal(a[1], b[1])
     assert run(6)[0] != a[0]
+
+
+
+def test_hysteretic_update_lowers_values_at_the_smaller_rate():
+    tables = {}
+    for name, beta in (("plain", None), ("hysteretic", 0.1)):
+        learner = QLearner(QParams(alpha=0.5, gamma=0.0, beta=beta, q_init=1.0),
+                           np.random.default_rng(0), obs_bits=2)
+        assert np.all(learner.table == 1.0)
+        down = learner.decide(np.array([1]))[0]
+        learner.update(np.array([0.0]))      # target 0 below 1: a decrease
+        up = learner.decide(np.array([2]))[0]
+        learner.update(np.array([3.0]))      # target 3 above 1: an increase
+        learner.decide(np.array([0]))
+        tables[name] = (learner.table[0, 1, down], learner.table[0, 2, up])
+    assert tables["plain"] == (0.5, 2.0)
+    assert tables["hysteretic"][0] == 0.9 and tables["hysteretic"][1] == 2.0

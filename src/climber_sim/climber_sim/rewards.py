@@ -5,7 +5,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-STROKE_CREDITS = ("any", "alternating")
+#: "any": every power or return stroke pays (the paper); "alternating": a return stroke pays only
+#: after the leg's own power stroke; "cycle": strokes pay only in turn, return then power then
+#: return..., so neither swinging in the air nor rocking the body back and forth pays twice
+STROKE_CREDITS = ("any", "alternating", "cycle", "none")
 #: what a move is worth: every forward move (the paper), or forward minus backward moves ("net"),
 #: which stops a gait from earning by rocking back and forth
 PROGRESS = ("forward", "net")
@@ -47,10 +50,19 @@ class StrokeCounter:
         """Count one step's (P, N) power and return strokes; return the credited ones."""
         if self.credit == "any":
             paid = power | ret
-        else:
+        elif self.credit == "none":
+            paid = np.zeros(self.shape, dtype=bool)
+        elif self.credit == "cycle":
+            paid_return = ret & self.after_power
+            paid_power = power & ~self.after_power
+            paid = paid_return | paid_power
+            self.after_power = (self.after_power & ~paid_return) | paid_power
+        elif self.credit == "alternating":
             paid_return = ret & self.after_power
             paid = power | paid_return
             self.after_power = (self.after_power & ~paid_return) | power
+        else:
+            raise ValueError(f"stroke credit must be one of {STROKE_CREDITS}, got {self.credit!r}")
         self.strokes += paid
         return paid
 

@@ -1,6 +1,7 @@
 """The experiment/trainer configuration: one dataclass, the source of CLI flags and ROS parameters."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Optional
 
@@ -10,7 +11,7 @@ from climber_sim.model import SimParams
 from climber_sim.rewards import PROGRESS
 from climber_sim.stability import RULES
 from leg_agent.classifier import MATCHING
-from leg_agent.observation import MESSAGE_KINDS
+from leg_agent.observation import MESSAGE_KINDS, OBSERVATIONS
 from leg_agent.qlearning import QParams
 
 from .episode import STROKE_CREDITS, EpisodeParams
@@ -32,6 +33,9 @@ class TrainConfig:
     seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0, high=1.0)
     message: str = option("action", "what a leg posts on its neighbours' message list",
                           choices=MESSAGE_KINDS)
+    observe: str = option("full", "what a leg's rules see: the full 16-bit word (paper reading), or "
+                          "a compact 9-bit one (moved, own up/front, each neighbour's first two "
+                          "message bits)", choices=OBSERVATIONS)
     disable_leg: Optional[int] = option(None, "leg index to disable during the run", low=0, high=7)
     at: int = option(0, "when to disable it: generation (ga) or step (q)", low=0)
     # --- GA
@@ -60,6 +64,10 @@ class TrainConfig:
     alpha: float = option(0.2, "Q-learning rate", low=0.0, high=1.0)
     gamma: float = option(0.9, "Q-learning discount", low=0.0, high=1.0)
     temperature: float = option(0.1, "Boltzmann exploration temperature", low=1e-6, high=100.0)
+    hysteresis: float = option(1.0, "learning rate for Q-value decreases as a fraction of alpha "
+                               "(hysteretic Q-learning); 1 = plain Q-learning (paper)",
+                               low=0.0, high=1.0)
+    q_init: float = option(0.0, "initial Q-value (paper: 0)", low=-100.0, high=100.0)
     freeze: bool = option(False, "stop learning (act greedily) once a gait is detected")
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction in the window that counts as a gait",
@@ -79,7 +87,7 @@ class TrainConfig:
     def episode_params(self) -> EpisodeParams:
         return EpisodeParams(steps=self.episode_steps, message=self.message,
                              stroke_credit=self.stroke_credit, matching=self.matching,
-                             progress=self.progress)
+                             progress=self.progress, observe=self.observe)
 
     def ga_params(self) -> GAParams:
         return GAParams(selection=self.selection, tournament_size=self.tournament_size,
@@ -87,4 +95,4 @@ class TrainConfig:
                         elite=self.elite, structure=self.structure)
 
     def q_params(self) -> QParams:
-        return QParams(alpha=self.alpha, gamma=self.gamma, temperature=self.temperature)
+        return QParams.from_settings(dataclasses.asdict(self))

@@ -13,8 +13,8 @@ import numpy as np
 from climber_sim.model import RobotState, SimParams, initial, transition
 from climber_sim.rewards import STROKE_CREDITS, StrokeCounter, ga_step_reward
 from leg_agent.classifier import RuleSets
-from leg_agent.observation import (MESSAGE_KINDS, action_message, compose, detector,
-                                   gather_slots, state_message)
+from leg_agent.observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose,
+                                   detector, gather_slots, obs_bits, state_message)
 
 
 
@@ -30,8 +30,12 @@ class EpisodeParams:
     matching: str = "exact"
     #: what a move is worth to the fitness (climber_sim.rewards.PROGRESS)
     progress: str = "forward"
+    #: the observation word's form (leg_agent.observation): "full" (16 bits) or "compact" (9)
+    observe: str = "full"
 
     def __post_init__(self) -> None:
+        if self.observe not in OBSERVATIONS:
+            raise ValueError(f"observe must be one of {OBSERVATIONS}, got {self.observe!r}")
         if self.message not in MESSAGE_KINDS:
             raise ValueError(f"message must be one of {MESSAGE_KINDS}, got {self.message!r}")
         if self.stroke_credit not in STROKE_CREDITS:
@@ -45,13 +49,14 @@ def leg_messages(kind: str, actions: np.ndarray, state: RobotState) -> np.ndarra
     return state_message(state.lift, state.swing, state.contact, state.disabled)
 
 
-def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray) -> np.ndarray:
+def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray,
+                    observe: str = "full") -> np.ndarray:
     """(P, N) observation words of every leg. A leg that ``state`` marks disabled is silent: its
     neighbours read 0 from it, whatever it posted before (so a leg lost mid-run reads the same in
     process and through the graph)."""
     det = detector(moved, state.lift, state.swing, state.contact)
     heard = np.where(state.disabled, np.uint64(0), messages).astype(np.uint64)
-    return compose(det, gather_slots(heard, state.lift.shape[1]))
+    return compose(det, gather_slots(heard, state.lift.shape[1]), observe)
 
 
 @dataclass
@@ -69,7 +74,7 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
                 record: bool = False) -> EpisodeResult:
     """Evaluate (P, N, B) classifier genomes for one episode from the paper's start."""
     p, n, _ = genomes.shape
-    rules = RuleSets(genomes, matching=ep.matching)
+    rules = RuleSets(genomes, obs_bits(ep.observe), matching=ep.matching)
     state = initial(sim, p, disabled)
     moved = np.zeros(p, dtype=np.int8)
     messages = np.zeros((p, n), dtype=np.uint64)
@@ -78,7 +83,8 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
     fitness = np.zeros((p, n))
     trace_p, trace_a, trace_m = [state.contact.copy()], [], []
     for _ in range(ep.steps):
-        actions = np.where(state.disabled, 0, rules.act(leg_observation(moved, state, messages)))
+        actions = np.where(state.disabled, 0, rules.act(leg_observation(moved, state, messages,
+                                                                          ep.observe)))
         state, out = transition(state, actions, sim, rng)
         messages = leg_messages(ep.message, actions, state)
         moved = out.moved

@@ -13,6 +13,7 @@ import numpy as np
 
 from climber_sim import seeding
 from leg_agent.classifier import genome_bits
+from leg_agent.observation import obs_bits
 
 from . import checkpoint
 from .config import TrainConfig
@@ -31,7 +32,7 @@ class GARun:
         self.rng = seeding.rng(cfg.seed, "ga")
         self.sim_rng = seeding.rng(cfg.seed, "sim")
         self.population = random_population(seeding.rng(cfg.seed, "init"), cfg.population,
-                                            cfg.legs, genome_bits())
+                                            cfg.legs, genome_bits(obs_bits(cfg.observe)))
         #: per-leg-best: the best member of each leg's population so far (initially the first)
         self.collaborators = self.population[0].copy()
         self.generation = 0

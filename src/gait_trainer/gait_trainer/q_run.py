@@ -15,6 +15,7 @@ from climber_sim import seeding
 from climber_sim.model import disable, initial, transition
 from climber_sim.rewards import leg_rewards
 from leg_agent.agent import GaitDetector
+from leg_agent.observation import obs_bits
 from leg_agent.qlearning import QLearner
 
 from .config import TrainConfig
@@ -58,7 +59,8 @@ class QRun:
         self.cfg = cfg
         self.sim = cfg.sim_params()
         self.sim_rng = seeding.rng(cfg.seed, "sim")
-        self.learners = [QLearner(cfg.q_params(), seeding.rng(cfg.seed, "leg", i))
+        self.learners = [QLearner(cfg.q_params(), seeding.rng(cfg.seed, "leg", i),
+                                  obs_bits(cfg.observe))
                          for i in range(cfg.legs)]
         self.state = initial(self.sim, 1)
         self.moved = np.zeros(1, dtype=np.int8)
@@ -73,7 +75,7 @@ class QRun:
         if cfg.disable_leg is not None and self.t == cfg.at:
             self.state = disable(self.state, cfg.disable_leg)
             self.events.append({"step": self.t, "event": "disable", "leg": cfg.disable_leg})
-        obs = leg_observation(self.moved, self.state, self.messages)
+        obs = leg_observation(self.moved, self.state, self.messages, cfg.observe)
         explore = not (self.detector and self.detector.frozen)
         actions = np.zeros((1, cfg.legs), dtype=np.int64)
         for i, learner in enumerate(self.learners):

@@ -20,8 +20,8 @@ from climber_sim import seeding
 from climber_sim.geometry import NO_LEG, neighbours
 from climber_sim.rewards import leg_rewards
 
-from .classifier import ClassifierController, RuleSets
-from .observation import action_message, compose, detector, state_message
+from .classifier import ClassifierController, RuleSets, genome_bits
+from .observation import action_message, compose, detector, obs_bits, state_message
 from .qlearning import QLearner, QParams
 
 
@@ -71,6 +71,7 @@ class LegAgent:
         self.run: dict[str, Any] | None = None
         self.algo = "ga"
         self.message = "action"
+        self.matching, self.observe = "exact", "full"
         self.learner: QLearner | None = None
         self.detector: GaitDetector | None = None
         self.genomes: dict[int, np.ndarray] = {}
@@ -94,11 +95,15 @@ class LegAgent:
         self.run = run
         self.algo, self.message = run.get("algo", "ga"), run.get("message", "action")
         self.matching = run.get("matching", "exact")
+        self.observe = run.get("observe", "full")
+        for e, g in list(self.genomes.items()):  # genomes that came before the configuration
+            if g.shape[-1] != genome_bits(obs_bits(self.observe)):
+                del self.genomes[e]
         self.rules.clear()
         if self.algo == "q":
-            self.learner = QLearner(QParams(alpha=run["alpha"], gamma=run["gamma"],
-                                            temperature=run["temperature"]),
-                                    seeding.rng(int(run["seed"]), "leg", self.leg))
+            self.learner = QLearner(QParams.from_settings(run),
+                                    seeding.rng(int(run["seed"]), "leg", self.leg),
+                                    obs_bits(self.observe))
             self.detector = GaitDetector(run["gait_window"], run["gait_threshold"]) \
                 if run.get("freeze") else None
         else:
@@ -106,7 +111,8 @@ class LegAgent:
 
     def set_genomes(self, episode: int, genomes: np.ndarray) -> list[tuple]:
         """Rule sets for an episode (decoded when first used, with the run's matching rule)."""
-        RuleSets(genomes)  # validate now: a bad genome is refused on arrival
+        if self.run is not None:  # validate now: a bad genome is refused on arrival
+            RuleSets(genomes, obs_bits(self.observe))
         self.genomes[episode] = genomes
         for e in [e for e in self.genomes if e < episode - 1]:
             del self.genomes[e]
@@ -183,7 +189,8 @@ class LegAgent:
             act = self.learner.decide(obs, explore=not frozen)
         else:
             if e not in self.rules:
-                self.rules[e] = ClassifierController(self.genomes[e], matching=self.matching)
+                self.rules[e] = ClassifierController(self.genomes[e], obs_bits(self.observe),
+                                                     matching=self.matching)
             act = self.rules[e].decide(obs)
         self.counters.acted += 1
         out.append(("action", {"episode": e, "step": t, "leg": me}, act.astype(np.uint8)))
@@ -206,4 +213,4 @@ class LegAgent:
             else:
                 slots[:, j] = state_message(f["lift"][:, k], f["swing"][:, k], f["contact"][:, k],
                                             f["disabled"][:, k])
-        return compose(det, slots)
+        return compose(det, slots, self.observe)

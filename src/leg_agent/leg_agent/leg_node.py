@@ -18,7 +18,6 @@ from climber_msgs_py.ros_params import declare
 from climber_sim.geometry import LEG_COUNTS, NO_LEG, leg_name
 
 from .agent import LegAgent
-from .classifier import genome_bits
 
 
 @dataclass
@@ -88,9 +87,6 @@ class LegNode(runtime.ContractNode):
             head, genomes = codec.decode(layouts.GENOMES, msg)
             if head["leg"] != self.cfg.leg:
                 raise codec.CodecError(f"genomes are for leg {head['leg']}")
-            if genomes.shape[1] != genome_bits() or genomes.max(initial=0) > 1:
-                raise codec.CodecError(f"a genome must be {genome_bits()} bits of 0/1, "
-                                       f"got {genomes.shape[1]}")
             self.send(self.agent.set_genomes(head["episode"], genomes))
         except (codec.CodecError, ValueError) as exc:
             self.reject(topic, str(exc))

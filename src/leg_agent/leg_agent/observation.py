@@ -7,6 +7,13 @@ An observation is an integer bit string (one per leg and robot):
 * bits 4-15, three 4-bit message slots from the neighbours (lateral, ahead, behind, see
   :func:`climber_sim.geometry.neighbours`); an absent or silent neighbour reads as 0.
 
+With ``observe="compact"`` (an option, not the paper's) the word keeps only what coordination
+needs: bits 0-2 of the detector (moved, up, front) and bits 0-1 of each message (for a state
+message: the neighbour's foot up and swing at the front; for an action message: it commanded up,
+it commanded forward), 9 bits in all. Shorter conditions make random rules match far more often
+(3/4 per ternary symbol: 1 % of random 16-symbol conditions match a given word, 7.5 % of 9-symbol
+ones), which is what lets the GA and Q-learning find their way (see README, results).
+
 A message is either what the sender did (``action``: its lift and swing commands, 2 bits each,
 0 none / 1 forward / 2 backward) or what it is (``state``: foot up, swing front, sealed, disabled).
 """
@@ -21,6 +28,17 @@ DETECTOR_BITS = 4
 MESSAGE_BITS = 4
 MESSAGE_KINDS = ("action", "state")
 OBS_BITS = DETECTOR_BITS + MESSAGE_BITS * len(NEIGHBOUR_SLOTS)
+OBSERVATIONS = ("full", "compact")
+COMPACT_DETECTOR_BITS, COMPACT_MESSAGE_BITS = 3, 2
+
+
+def obs_bits(observe: str = "full") -> int:
+    """Bits in an observation word of the given form."""
+    if observe == "full":
+        return OBS_BITS
+    if observe == "compact":
+        return COMPACT_DETECTOR_BITS + COMPACT_MESSAGE_BITS * len(NEIGHBOUR_SLOTS)
+    raise ValueError(f"observe must be one of {OBSERVATIONS}, got {observe!r}")
 
 
 def detector(moved: np.ndarray, lift: np.ndarray, swing: np.ndarray,
@@ -54,10 +72,15 @@ def gather_slots(messages: np.ndarray, n_legs: int) -> np.ndarray:
     return np.where(nb == NO_LEG, np.uint64(0), slots).astype(np.uint64)
 
 
-def compose(det: np.ndarray, slots: np.ndarray) -> np.ndarray:
+def compose(det: np.ndarray, slots: np.ndarray, observe: str = "full") -> np.ndarray:
     """Observation words from detector words (...) and slot messages (..., 3)."""
-    obs = np.asarray(det, dtype=np.uint64).copy()
+    obs_bits(observe)  # validates
+    if observe == "compact":
+        d_bits, m_bits = COMPACT_DETECTOR_BITS, COMPACT_MESSAGE_BITS
+    else:
+        d_bits, m_bits = DETECTOR_BITS, MESSAGE_BITS
+    obs = np.asarray(det, dtype=np.uint64) & np.uint64((1 << d_bits) - 1)
     for k in range(slots.shape[-1]):
-        obs |= (slots[..., k].astype(np.uint64) & np.uint64(0xF)) << np.uint64(
-            DETECTOR_BITS + MESSAGE_BITS * k)
+        obs = obs | (slots[..., k].astype(np.uint64) & np.uint64((1 << m_bits) - 1)) << np.uint64(
+            d_bits + m_bits * k)
     return obs

@@ -21,6 +21,21 @@ class QParams:
     alpha: float = 0.2
     gamma: float = 0.9
     temperature: float = 0.1
+    #: learning rate for updates that lower a Q-value (hysteretic Q-learning, Matignon et al.
+    #: 2007); None means alpha (plain Q-learning, the paper). A smaller value keeps a leg from
+    #: unlearning a good action because a teammate explored at the same moment.
+    beta: float | None = None
+    #: initial Q-value of every (observation, action): 0 in the paper
+    q_init: float = 0.0
+
+    @classmethod
+    def from_settings(cls, settings: dict) -> "QParams":
+        """From run settings (a TrainConfig as a dict): ``hysteresis`` is beta / alpha."""
+        alpha, hysteresis = float(settings["alpha"]), float(settings.get("hysteresis", 1.0))
+        return cls(alpha=alpha, gamma=float(settings["gamma"]),
+                   temperature=float(settings["temperature"]),
+                   beta=None if hysteresis == 1.0 else alpha * hysteresis,
+                   q_init=float(settings.get("q_init", 0.0)))
 
 
 class QLearner:
@@ -31,7 +46,7 @@ class QLearner:
         if obs_bits > 20:
             raise ValueError(f"a Q-table over {obs_bits} observation bits is too large")
         self.params, self.rng, self.obs_bits = params, rng, obs_bits
-        self.table = np.zeros((batch, 2 ** obs_bits, N_ACTIONS))
+        self.table = np.full((batch, 2 ** obs_bits, N_ACTIONS), float(params.q_init))
         self.learning = True
         self._rows = np.arange(batch)
         self._last: tuple[np.ndarray, np.ndarray] | None = None
@@ -44,7 +59,11 @@ class QLearner:
             ps, pa = self._last
             q = self.table[self._rows, ps, pa]
             target = self._reward + self.params.gamma * self.table[self._rows, s].max(axis=1)
-            self.table[self._rows, ps, pa] = q + self.params.alpha * (target - q)
+            delta = target - q
+            rate = self.params.alpha
+            if self.params.beta is not None:
+                rate = np.where(delta < 0, self.params.beta, self.params.alpha)
+            self.table[self._rows, ps, pa] = q + rate * delta
         self._reward = None
         qs = self.table[self._rows, s]
         # one uniform draw per robot every step keeps the stream independent of ``explore``
