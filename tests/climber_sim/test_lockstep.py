@@ -72,15 +72,20 @@ def test_ga_generations_match_in_process():
         episode = 0
 
         def graph_eval(pop, disabled):
+            # a generation in two batches, as the trainer's --eval-batch does: the seal draws
+            # are keyed by (generation, robot), so the result must not depend on the split
             nonlocal episode
-            episode += 1
-            for a in agents:
-                a.set_genomes(episode, pop[:, a.leg])
-            mask = np.zeros(legs, bool) if disabled is None else disabled
-            outs = server.start_episode(episode, 0, len(pop), cfg.episode_steps, mask)
-            fit = deliver(server, agents, outs, rng)
             from gait_trainer.episode import EpisodeResult
-            f = fit.data.astype(float)
+            mask = np.zeros(legs, bool) if disabled is None else disabled
+            parts = []
+            for lo, hi in ((0, 13), (13, len(pop))):
+                episode += 1
+                for a in agents:
+                    a.set_genomes(episode, pop[lo:hi, a.leg])
+                outs = server.start_episode(episode, graph.generation, hi - lo,
+                                            cfg.episode_steps, mask, lo)
+                parts.append(deliver(server, agents, outs, rng).data.astype(float))
+            f = np.concatenate(parts)
             forward = f[:, -1].astype(np.int64)
             return EpisodeResult(fitness=f[:, :-1], forward=forward,
                                  strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))

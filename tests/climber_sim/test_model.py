@@ -115,7 +115,7 @@ def test_seal_failure_uses_the_rng_and_is_reproducible():
     sealed = a.contact[:, [0, 3]]
     assert 0.45 < sealed.mean() < 0.55
     assert not a.lift[:, [0, 3]].any()
-    with pytest.raises(ValueError, match="rng is required"):
+    with pytest.raises(ValueError, match="seal draws .* are required"):
         transition(s, cmd, params)
 
 
@@ -147,3 +147,20 @@ def test_bad_actions_are_refused():
         transition(s, np.full((1, 4), 9), P4)
     with pytest.raises(ValueError, match="seal_failure"):
         SimParams(legs=4, seal_failure=1.5)
+
+
+def test_counter_seal_draws_do_not_depend_on_batching_or_order():
+    from climber_sim.seeding import SealDraws, counter_uniform
+    whole = SealDraws(5, generation=3).at(7, 10, 4)
+    part = np.concatenate([SealDraws(5, 3, 0).at(7, 4, 4), SealDraws(5, 3, 4).at(7, 6, 4)])
+    np.testing.assert_array_equal(whole, part)
+    assert whole.min() >= 0.0 and whole.max() < 1.0
+    # other seeds, generations, steps and legs give other numbers
+    assert not np.array_equal(whole, SealDraws(6, 3).at(7, 10, 4))
+    assert not np.array_equal(whole, SealDraws(5, 4).at(7, 10, 4))
+    assert not np.array_equal(whole, SealDraws(5, 3).at(8, 10, 4))
+    assert len(np.unique(whole)) == whole.size
+    # roughly uniform: 20000 draws, each decile within 10 % of its share
+    u = counter_uniform(1, np.arange(20000))
+    counts = np.histogram(u, bins=10, range=(0, 1))[0]
+    assert np.all(np.abs(counts - 2000) < 200)

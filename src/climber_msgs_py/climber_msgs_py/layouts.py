@@ -34,9 +34,10 @@ class Layout:
 I32, U8 = "std_msgs/msg/Int32MultiArray", "std_msgs/msg/UInt8MultiArray"
 F32, F64 = "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray"
 
-#: trainer -> simulator: start an episode; data = disabled-leg mask (N,)
-EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps"), ("leg",),
-                 np.int32)
+#: trainer -> simulator: start an episode of robots ``first ..`` of a generation; data =
+#: disabled-leg mask (N,)
+EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps", "first"),
+                 ("leg",), np.int32)
 #: simulator -> legs: the state at a step, with the outcome of the step before (words below)
 STATE = Layout("state", I32, ("episode", "step", "final"), ("robot", "leg"), np.int32)
 #: leg -> simulator, neighbours: one action (0..8) per robot

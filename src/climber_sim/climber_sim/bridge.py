@@ -74,7 +74,8 @@ class BridgePlant:
                           contact=(sealed & ~lift)[None], disabled=self._disabled[None].copy(),
                           distance=np.array([self.driver.read_distance()]))
 
-    def reset(self, population: int, disabled: np.ndarray) -> RobotState:
+    def reset(self, population: int, disabled: np.ndarray, generation: int = 0,
+              first: int = 0) -> RobotState:
         if population != 1:
             raise ValueError(f"a hardware bridge drives one robot, not a population of "
                              f"{population} (use --eval-batch 1)")

@@ -105,7 +105,9 @@ class LockstepServer:
         return mask
 
     def start_episode(self, episode: int, generation: int, population: int, steps: int,
-                      disabled: np.ndarray) -> list[Out]:
+                      disabled: np.ndarray, first: int = 0) -> list[Out]:
+        """Start robots ``first .. first + population - 1`` of ``generation`` (a GA generation may
+        come in several episodes, each a batch of its robots)."""
         if episode <= self.last_episode:
             self.counters.stale += 1
             return []
@@ -118,7 +120,7 @@ class LockstepServer:
                 out.append(Out("event", {}, {"event": "leg_rejoined", "leg": int(leg),
                                              "episode": episode}))
         mask = np.asarray(disabled, bool) | self.dead | self._scheduled_mask(0)
-        state = self.plant.reset(population, mask)
+        state = self.plant.reset(population, mask, generation, first)
         self.last_episode = episode
         ep = _Episode(episode, generation, population, steps, state,
                       received=np.zeros(self.legs, bool),

@@ -111,11 +111,14 @@ def disable(state: RobotState, legs: np.ndarray | list[int] | int) -> RobotState
 
 
 def transition(state: RobotState, actions: np.ndarray, params: SimParams,
-               rng: np.random.Generator | None = None) -> tuple[RobotState, StepOutcome]:
+               rng: np.random.Generator | None = None, *,
+               seal_u: np.ndarray | None = None) -> tuple[RobotState, StepOutcome]:
     """Step every robot once with ``actions`` (P, N) in 0..8; return the new state and outcome.
 
-    ``rng`` is required when ``params.seal_failure > 0``; it is drawn from once per (robot, leg)
-    every step, so a run's random stream does not depend on what the legs did.
+    When ``params.seal_failure > 0`` a lowered foot seals if its uniform draw is at least the
+    failure probability. The draws are ``seal_u`` (P, N) when given (see
+    :class:`climber_sim.seeding.SealDraws`, what the runs use), else one ``rng.random((P, N))``
+    per step, so the randomness never depends on what the legs did.
     """
     actions = np.asarray(actions)
     if actions.shape != state.lift.shape:
@@ -130,9 +133,12 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
                         np.where(live & (lift_cmd == DOWN), False, state.lift)) | state.disabled
     lowered = state.lift & ~new_lift
     if params.seal_failure > 0.0:
-        if rng is None:
-            raise ValueError("an rng is required when seal_failure > 0")
-        seals = rng.random(state.lift.shape) >= params.seal_failure
+        if seal_u is None:
+            if rng is None:
+                raise ValueError("seal draws (seal_u or an rng) are required when "
+                                 "seal_failure > 0")
+            seal_u = rng.random(state.lift.shape)
+        seals = np.asarray(seal_u) >= params.seal_failure
     else:
         seals = True
     new_contact = ~new_lift & np.where(lowered, seals, state.contact)

@@ -16,8 +16,10 @@ from .model import RobotState, SimParams, StepOutcome, disable, initial, transit
 class Plant(Protocol):
     params: SimParams
 
-    def reset(self, population: int, disabled: np.ndarray) -> RobotState:
-        """The start state of ``population`` robots with legs ``disabled`` (N,) held up."""
+    def reset(self, population: int, disabled: np.ndarray, generation: int = 0,
+              first: int = 0) -> RobotState:
+        """The start state of ``population`` robots with legs ``disabled`` (N,) held up; they are
+        robots ``first ..`` of ``generation`` (which fixes a simulator's random draws)."""
 
     def step(self, state: RobotState, actions: np.ndarray) -> tuple[RobotState, StepOutcome]:
         """Apply (P, N) actions; return the new state and what happened."""
@@ -27,17 +29,23 @@ class Plant(Protocol):
 
 
 class ModelPlant:
-    """The simulated robot population, with the run's ``sim`` random stream (vacuum seals)."""
+    """The simulated robot population; vacuum seals fail by the run's counter-based draws."""
 
     def __init__(self, params: SimParams, seed: int) -> None:
-        self.params = params
-        self.rng = seeding.rng(seed, "sim")
+        self.params, self.seed = params, seed
+        self.draws, self.t = seeding.SealDraws(seed), 0
 
-    def reset(self, population: int, disabled: np.ndarray) -> RobotState:
+    def reset(self, population: int, disabled: np.ndarray, generation: int = 0,
+              first: int = 0) -> RobotState:
+        self.draws, self.t = seeding.SealDraws(self.seed, generation, first), 0
         return initial(self.params, population, np.asarray(disabled, bool))
 
     def step(self, state: RobotState, actions: np.ndarray) -> tuple[RobotState, StepOutcome]:
-        return transition(state, actions, self.params, self.rng)
+        u = None
+        if self.params.seal_failure > 0.0:
+            u = self.draws.at(self.t, state.population, self.params.legs)
+        self.t += 1
+        return transition(state, actions, self.params, seal_u=u)
 
     def disable(self, state: RobotState, legs: np.ndarray) -> RobotState:
         return disable(state, np.asarray(legs, bool))

@@ -128,7 +128,8 @@ class SimNode(runtime.ContractNode):
             if head["population"] < 1 or head["steps"] < 1:
                 raise codec.CodecError("population and steps must be >= 1")
             outs = self.server.start_episode(head["episode"], head["generation"],
-                                             head["population"], head["steps"], mask != 0)
+                                             head["population"], head["steps"], mask != 0,
+                                             head["first"])
         except (codec.CodecError, ValueError) as exc:
             self.reject(topics.EPISODE, str(exc))
             return

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from climber_sim.model import RobotState, SimParams, initial, transition
+from climber_sim.seeding import SealDraws
 from climber_sim.rewards import STROKE_CREDITS, StrokeCounter, ga_step_reward
 from leg_agent.classifier import RuleSets
 from leg_agent.observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose,
@@ -70,9 +71,11 @@ class EpisodeResult:
 
 
 def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
-                rng: np.random.Generator | None = None, disabled: np.ndarray | None = None,
+                seals: SealDraws | None = None, disabled: np.ndarray | None = None,
                 record: bool = False) -> EpisodeResult:
-    """Evaluate (P, N, B) classifier genomes for one episode from the paper's start."""
+    """Evaluate (P, N, B) classifier genomes for one episode from the paper's start.
+
+    ``seals`` gives the vacuum-seal draws (required when ``sim.seal_failure > 0``)."""
     p, n, _ = genomes.shape
     rules = RuleSets(genomes, obs_bits(ep.observe), matching=ep.matching)
     state = initial(sim, p, disabled)
@@ -82,10 +85,13 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
     forward = np.zeros(p, dtype=np.int64)
     fitness = np.zeros((p, n))
     trace_p, trace_a, trace_m = [state.contact.copy()], [], []
-    for _ in range(ep.steps):
+    if sim.seal_failure > 0.0 and seals is None:
+        raise ValueError("seal draws are required when seal_failure > 0")
+    for t in range(ep.steps):
         actions = np.where(state.disabled, 0, rules.act(leg_observation(moved, state, messages,
                                                                           ep.observe)))
-        state, out = transition(state, actions, sim, rng)
+        u = seals.at(t, p, n) if sim.seal_failure > 0.0 else None
+        state, out = transition(state, actions, sim, seal_u=u)
         messages = leg_messages(ep.message, actions, state)
         moved = out.moved
         forward += out.moved > 0

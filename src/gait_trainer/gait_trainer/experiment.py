@@ -34,7 +34,7 @@ WALK_PER_100 = 90.0
 def replay_best(run: GARun) -> dict[str, Any]:
     """Re-run the best controller for one recorded episode; its trace gives the gait."""
     genomes = run.best_genomes[None]
-    res = run_episode(genomes, run.sim, run.ep, seeding.rng(run.cfg.seed, "sim", 1),
+    res = run_episode(genomes, run.sim, run.ep, seeding.SealDraws(run.cfg.seed, seeding.REPLAY),
                       run.disabled_mask(), record=True)
     planted, moved = res.planted[:, 0], res.moved[:, 0]
     return {"forward_moves": int(res.forward[0]), "fitness_per_leg": res.fitness[0].tolist(),

@@ -30,7 +30,6 @@ class GARun:
         self.cfg = cfg
         self.sim, self.ep, self.ga = cfg.sim_params(), cfg.episode_params(), cfg.ga_params()
         self.rng = seeding.rng(cfg.seed, "ga")
-        self.sim_rng = seeding.rng(cfg.seed, "sim")
         self.population = random_population(seeding.rng(cfg.seed, "init"), cfg.population,
                                             cfg.legs, genome_bits(obs_bits(cfg.observe)))
         #: per-leg-best: the best member of each leg's population so far (initially the first)
@@ -45,7 +44,8 @@ class GARun:
 
     def _evaluate_in_process(self, population: np.ndarray,
                              disabled: np.ndarray | None) -> EpisodeResult:
-        return run_episode(population, self.sim, self.ep, self.sim_rng, disabled)
+        return run_episode(population, self.sim, self.ep,
+                           seeding.SealDraws(self.cfg.seed, self.generation), disabled)
 
     @property
     def evaluations(self) -> int:
@@ -124,7 +124,7 @@ class GARun:
             arrays["best_genomes"] = self.best_genomes
         meta = {"config": dataclasses.asdict(self.cfg), "generation": self.generation,
                 "improved_at": self.improved_at, "restarts": self.restarts,
-                "rng": self.rng.bit_generator.state, "sim_rng": self.sim_rng.bit_generator.state,
+                "rng": self.rng.bit_generator.state,
                 "history": self.history, "best": self.best}
         return checkpoint.save(path, arrays, meta)
 
@@ -141,7 +141,6 @@ class GARun:
         run.population = arrays["population"]
         run.generation = int(meta["generation"])
         run.rng.bit_generator.state = meta["rng"]
-        run.sim_rng.bit_generator.state = meta["sim_rng"]
         run.history, run.best = meta["history"], meta["best"]
         run.improved_at, run.restarts = int(meta["improved_at"]), int(meta["restarts"])
         run.best_genomes = arrays.get("best_genomes")

@@ -58,7 +58,7 @@ class QRun:
     def __init__(self, cfg: TrainConfig) -> None:
         self.cfg = cfg
         self.sim = cfg.sim_params()
-        self.sim_rng = seeding.rng(cfg.seed, "sim")
+        self.seals = seeding.SealDraws(cfg.seed)
         self.learners = [QLearner(cfg.q_params(), seeding.rng(cfg.seed, "leg", i),
                                   obs_bits(cfg.observe))
                          for i in range(cfg.legs)]
@@ -81,7 +81,8 @@ class QRun:
         for i, learner in enumerate(self.learners):
             if not self.state.disabled[0, i]:
                 actions[:, i] = learner.decide(obs[:, i], explore=explore)
-        self.state, out = transition(self.state, actions, self.sim, self.sim_rng)
+        u = self.seals.at(self.t, 1, cfg.legs) if self.sim.seal_failure > 0.0 else None
+        self.state, out = transition(self.state, actions, self.sim, seal_u=u)
         rewards = leg_rewards(out.moved, out.culprit, cfg.progress)
         for i, learner in enumerate(self.learners):
             if not self.state.disabled[0, i]:

@@ -159,7 +159,7 @@ def evaluate(info: BagInfo) -> int:
             mask = np.zeros(cfg.legs, bool)
             mask[cfg.disable_leg] = True
         res = run_episode(genomes[None], cfg.sim_params(), cfg.episode_params(),
-                          seeding.rng(cfg.seed, "sim", 1), mask)
+                          seeding.SealDraws(cfg.seed, seeding.REPLAY), mask)
         got = {"forward_moves": int(res.forward[0]),
                "replay_fitness_per_leg": res.fitness[0].tolist()}
         for k, v in got.items():

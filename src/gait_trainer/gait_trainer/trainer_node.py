@@ -211,7 +211,8 @@ class TrainerNode(Node):
                     chunk[:, i]))
             self.pub_episode.publish(codec.encode(
                 layouts.EPISODE, {"episode": e, "generation": self.generation,
-                                  "population": len(chunk), "steps": self.cfg.episode_steps},
+                                  "population": len(chunk), "steps": self.cfg.episode_steps,
+                                  "first": lo},
                 mask))
             self.spin_until(lambda: e in self.fitness, f"the fitness of episode {e}")
             parts.append(self.fitness.pop(e))
@@ -246,7 +247,7 @@ class TrainerNode(Node):
         self.episode = 1
         self.pub_episode.publish(codec.encode(
             layouts.EPISODE, {"episode": 1, "generation": 0, "population": 1,
-                              "steps": cfg.steps}, np.zeros(cfg.legs, np.int32)))
+                              "steps": cfg.steps, "first": 0}, np.zeros(cfg.legs, np.int32)))
         every = max(100, cfg.steps // 20)
         shown = [0]
 
