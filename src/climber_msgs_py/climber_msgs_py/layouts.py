@@ -13,6 +13,7 @@ Pure numpy: the ROS message classes are built by :mod:`climber_msgs_py.codec`.
 """
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,23 +36,33 @@ I32, U8 = "std_msgs/msg/Int32MultiArray", "std_msgs/msg/UInt8MultiArray"
 F32, F64 = "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray"
 
 #: trainer -> simulator: start an episode of robots ``first ..`` of a generation; data =
-#: disabled-leg mask (N,)
-EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps", "first"),
-                 ("leg",), np.int32)
+#: disabled-leg mask (N,). ``run`` (here and below) is :func:`run_token` of the run: a node that
+#: outlives a run (e.g. the simulator when the trainer restarts) stamps its messages with it, so
+#: a new subscriber's late-joining copies of an old run's messages are never taken for the new one.
+EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps", "first",
+                                  "run"), ("leg",), np.int32)
 #: simulator -> legs: the state at a step, with the outcome of the step before (words below)
-STATE = Layout("state", I32, ("episode", "step", "final"), ("robot", "leg"), np.int32)
+STATE = Layout("state", I32, ("episode", "step", "final", "run"), ("robot", "leg"), np.int32)
 #: leg -> simulator, neighbours: one action (0..8) per robot
 ACTION = Layout("action", U8, ("episode", "step", "leg"), ("robot",), np.uint8)
 #: simulator -> legs: per robot and leg reward of a step (double, so learners match exactly)
-REWARD = Layout("reward", F64, ("episode", "step"), ("robot", "leg"), np.float64)
+REWARD = Layout("reward", F64, ("episode", "step", "run"), ("robot", "leg"), np.float64)
 #: simulator -> trainer: per robot, N leg fitness columns then the forward-move count
-FITNESS = Layout("fitness", F32, ("episode", "generation"), ("robot", "column"), np.float32)
+FITNESS = Layout("fitness", F32, ("episode", "generation", "run"), ("robot", "column"),
+                 np.float32)
 #: trainer -> leg: one genome (bits) per robot
 GENOMES = Layout("genomes", U8, ("episode", "generation", "leg"), ("robot", "bit"), np.uint8)
 #: trainer: per leg min, mean, max fitness of a generation
 GA_STATS = Layout("ga_stats", F32, ("generation", "nevals"), ("leg", "stat"), np.float32)
 #: leg: its Q-table
 QTABLE = Layout("qtable", F32, ("leg", "steps"), ("state", "action"), np.float32)
+
+
+
+def run_token(run_id: str | None) -> int:
+    """A run's 24-bit stamp (exact in every header type); 0 for no run."""
+    return 0 if not run_id else zlib.crc32(run_id.encode()) & 0xFFFFFF
+
 
 ALL = (EPISODE, STATE, ACTION, REWARD, FITNESS, GENOMES, GA_STATS, QTABLE)
 

@@ -122,6 +122,9 @@ class SimNode(runtime.ContractNode):
             return
         try:
             head, mask = codec.decode(layouts.EPISODE, msg)
+            if head["run"] != layouts.run_token(self.run_id):
+                self.pending_episode = msg  # of a run whose configuration is still on its way
+                return
             if mask.shape != (self.cfg.legs,):
                 raise codec.CodecError(f"disabled mask has {mask.shape[0]} legs, "
                                        f"expected {self.cfg.legs}")
@@ -154,12 +157,13 @@ class SimNode(runtime.ContractNode):
 
     def send(self, outs: list[Out]) -> None:
         for o in outs:
+            head = {**o.header, "run": layouts.run_token(self.run_id)}
             if o.kind == "state":
-                self.pub_state.publish(codec.encode(layouts.STATE, o.header, o.data))
+                self.pub_state.publish(codec.encode(layouts.STATE, head, o.data))
             elif o.kind == "reward":
-                self.pub_reward.publish(codec.encode(layouts.REWARD, o.header, o.data))
+                self.pub_reward.publish(codec.encode(layouts.REWARD, head, o.data))
             elif o.kind == "fitness":
-                self.pub_fitness.publish(codec.encode(layouts.FITNESS, o.header, o.data))
+                self.pub_fitness.publish(codec.encode(layouts.FITNESS, head, o.data))
             elif o.kind == "event":
                 self.get_logger().warning(f"event: {o.data}")
                 self.pub_events.publish(codec.encode_json({"source": "simulator", **o.data}))

@@ -11,6 +11,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from climber_msgs_py.config import ConfigError
 from climber_sim import seeding
 from leg_agent.classifier import genome_bits
 from leg_agent.observation import obs_bits
@@ -146,3 +147,19 @@ class GARun:
         run.best_genomes = arrays.get("best_genomes")
         run.collaborators = arrays.get("collaborators", run.collaborators)
         return run
+
+
+def resumed_config(path: str, given: TrainConfig) -> tuple[TrainConfig, dict[str, Any]]:
+    """The run settings of a checkpoint (``generations`` may be extended by ``given``)."""
+    try:
+        _, meta = checkpoint.load(path)
+        saved = TrainConfig(**meta["config"])
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ConfigError("resume", str(exc)) from None
+    if saved.algo != "ga":
+        raise ConfigError("resume", f"{path} is a {saved.algo} run; only GA runs resume")
+    if saved.legs != given.legs:
+        raise ConfigError("resume", f"{path} is a {saved.legs}-leg run, but the graph has "
+                          f"{given.legs} legs")
+    cfg = dataclasses.replace(saved, generations=max(saved.generations, given.generations))
+    return cfg, {"checkpoint": str(path), "generation": int(meta["generation"])}

@@ -9,6 +9,7 @@ host unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is already set (e.g. to ``SUBNET``
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import signal
@@ -82,6 +83,14 @@ def stop_all(children: list[Child], sigint_grace: float, sigterm_grace: float) -
         c.thread.join(timeout=2.0)
 
 
+def _checkpoint_meta(path: str) -> tuple[dict, dict]:
+    from . import checkpoint
+    try:
+        return checkpoint.load(path)
+    except ValueError as exc:
+        raise ConfigError("resume", str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m gait_trainer.launch",
                                 description="Train a gait through the ROS 2 graph: simulator, "
@@ -101,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="write the JSON summary here "
                    "(default: next to the bag, BAG.json)")
     p.add_argument("--plot", metavar="PATH", help="draw the learning curve and gait diagram")
+    p.add_argument("--checkpoint", metavar="PATH", help="GA: keep the latest checkpoint here "
+                   "(default: next to the bag, BAG.ckpt.npz)")
+    p.add_argument("--checkpoint-every", type=int, default=1, metavar="N",
+                   help="GA: generations between checkpoints (default 1)")
+    p.add_argument("--resume", metavar="CKPT", help="GA: continue the run in this checkpoint "
+                   "(its settings are used; --generations only extends it); records a new bag")
     return p
 
 
@@ -112,6 +127,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         lc = from_args(LaunchConfig, ns)
     except ConfigError as exc:
         parser.error(str(exc))
+    if ns.resume:
+        from .ga_run import resumed_config
+        try:
+            _, meta = _checkpoint_meta(ns.resume)
+            saved_legs = int(meta["config"]["legs"])
+            cfg, _ = resumed_config(ns.resume, dataclasses.replace(cfg, legs=saved_legs))
+        except ConfigError as exc:
+            parser.error(str(exc))
+    if ns.checkpoint_every < 1:
+        parser.error(f"--checkpoint-every: {ns.checkpoint_every} is out of range; allowed >= 1")
+    if ns.checkpoint and not Path(ns.checkpoint).resolve().parent.is_dir():
+        parser.error(f"--checkpoint: directory of {ns.checkpoint} does not exist")
     if ns.max_bag_size < 0 or ns.max_bag_duration < 0:
         parser.error("--max-bag-size / --max-bag-duration: must be >= 0")
     if not lc.namespace.startswith("/"):
@@ -157,6 +184,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         trainer_args += ["-p", f"bag:={bag}", "-p", f"overwrite:={'true' if ns.overwrite else 'false'}"]
     if json_path is not None:
         trainer_args += ["-p", f"json:={json_path}"]
+    if ns.checkpoint:
+        trainer_args += ["-p", f"checkpoint:={ns.checkpoint}"]
+    trainer_args += ["-p", f"checkpoint_every:={ns.checkpoint_every}"]
+    if ns.resume:
+        trainer_args += ["-p", f"resume:={ns.resume}"]
     trainer = Child("trainer", [py, "-m", "gait_trainer.trainer_node", *trainer_args], env)
     children.append(trainer)
     print(f"[launch] {len(children)} processes on namespace {lc.namespace}, discovery "

@@ -30,7 +30,7 @@ from climber_msgs_py.runtime import NodeFailure
 from .config import TrainConfig
 from .episode import EpisodeResult
 from .experiment import ga_progress_line, summarize_ga, summarize_q
-from .ga_run import GARun
+from .ga_run import GARun, resumed_config
 from .q_run import QTrace
 
 
@@ -51,6 +51,12 @@ class TrainerNodeConfig:
                                 "the run is abandoned", low=0.1, high=3600.0)
     eval_batch: int = option(0, "robots per episode when evaluating a generation (0 = the whole "
                              "population in one episode; 1 for a hardware bridge)", low=0)
+    checkpoint: str = option("", "GA: keep a checkpoint here, replaced atomically every "
+                             "checkpoint_every generations ('' = BAG.ckpt.npz next to the bag "
+                             "when recording, else none)")
+    checkpoint_every: int = option(1, "GA: generations between checkpoints", low=1)
+    resume: str = option("", "GA: continue the run saved in this checkpoint; its settings are "
+                         "used, and generations only if larger ('' = a new run)")
 
 
 class TrainerNode(Node):
@@ -58,6 +64,9 @@ class TrainerNode(Node):
         super().__init__("gait_trainer")
         self.cfg = declare(self, TrainConfig)
         self.node_cfg = declare(self, TrainerNodeConfig)
+        self.resumed: dict[str, Any] | None = None
+        if self.node_cfg.resume:
+            self.cfg, self.resumed = resumed_config(self.node_cfg.resume, self.cfg)
         n = self.cfg.legs
         S = codec.msg_class
         self.pub_run = self.create_publisher(S("std_msgs/msg/String"), topics.RUN_CONFIG,
@@ -98,10 +107,15 @@ class TrainerNode(Node):
             meta = {"config": json.dumps(dataclasses.asdict(self.cfg), sort_keys=True),
                     "seed": str(self.cfg.seed), "algo": self.cfg.algo,
                     "versions": json.dumps(_versions(), sort_keys=True)}
+            if self.resumed is not None:
+                meta["resumed_from"] = json.dumps(self.resumed)
             self.recorder.writer.add_metadata("climber_run", meta)
         self.executor_ = runtime.make_executor("single")
         self.executor_.add_node(self)
         self.run_id = uuid.uuid4().hex[:12]
+        self.token = layouts.run_token(self.run_id)
+        #: lock-step messages of other runs seen (late-joining copies from before this run)
+        self.other_runs = 0
         self.episode = 0
         self.fitness: dict[int, np.ndarray] = {}
         self.progress_at = time.monotonic()
@@ -109,6 +123,13 @@ class TrainerNode(Node):
         self.trace: QTrace | None = None
         self.qtables: dict[int, np.ndarray] = {}
         self.exit_code = runtime.EXIT_OK
+
+    def checkpoint_path(self) -> Path | None:
+        if self.node_cfg.checkpoint:
+            return Path(self.node_cfg.checkpoint)
+        if self.bag_path is not None and self.cfg.algo == "ga":
+            return self.bag_path.with_name(self.bag_path.name + ".ckpt.npz")
+        return None
 
     def _bag_path(self) -> Path:
         if self.node_cfg.bag:
@@ -124,6 +145,8 @@ class TrainerNode(Node):
         except codec.CodecError as exc:
             self.get_logger().warning(f"rejected a fitness message: {exc}")
             return
+        if not self._this_run(head):
+            return
         self.fitness[head["episode"]] = data
         self.progress_at = time.monotonic()
 
@@ -132,7 +155,7 @@ class TrainerNode(Node):
             head, words = codec.decode(layouts.STATE, msg)
         except codec.CodecError:
             return
-        if head["episode"] != self.episode:
+        if not self._this_run(head) or head["episode"] != self.episode:
             return
         self.progress_at = time.monotonic()
         t = head["step"]
@@ -140,6 +163,15 @@ class TrainerNode(Node):
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
                               (f["power"] | f["ret"])[0])
+
+    def _this_run(self, head: dict[str, int]) -> bool:
+        if head["run"] == self.token:
+            return True
+        if self.other_runs == 0:
+            self.get_logger().info("ignoring lock-step messages of an earlier run (the simulator "
+                                   "outlived its trainer)")
+        self.other_runs += 1
+        return False
 
     def on_qtable(self, msg: Any, leg: int) -> None:
         try:
@@ -212,7 +244,7 @@ class TrainerNode(Node):
             self.pub_episode.publish(codec.encode(
                 layouts.EPISODE, {"episode": e, "generation": self.generation,
                                   "population": len(chunk), "steps": self.cfg.episode_steps,
-                                  "first": lo},
+                                  "first": lo, "run": self.token},
                 mask))
             self.spin_until(lambda: e in self.fitness, f"the fitness of episode {e}")
             parts.append(self.fitness.pop(e))
@@ -228,13 +260,22 @@ class TrainerNode(Node):
 
     def run_ga(self) -> tuple[dict[str, Any], np.ndarray]:
         cfg = self.cfg
-        ga = GARun(cfg, evaluate=self.evaluate)
+        if self.resumed is not None:
+            ga = GARun.resume(self.node_cfg.resume, evaluate=self.evaluate,
+                              generations=cfg.generations)
+            self.get_logger().info(f"resumed {self.node_cfg.resume} at generation "
+                                   f"{ga.generation} of {cfg.generations}")
+        else:
+            ga = GARun(cfg, evaluate=self.evaluate)
+        ckpt, save_every = self.checkpoint_path(), self.node_cfg.checkpoint_every
         t0 = time.perf_counter()
         every = max(1, cfg.generations // 20)
         while not ga.done():
             self.generation = ga.generation
             rec = ga.step()
             self.publish_stats(rec)
+            if ckpt is not None and (ga.generation % save_every == 0 or ga.done()):
+                ga.save(ckpt)
             if rec["gen"] % every == 0 or ga.done():
                 self.get_logger().info(ga_progress_line(rec, cfg))
         self.ga_run = ga
@@ -247,7 +288,8 @@ class TrainerNode(Node):
         self.episode = 1
         self.pub_episode.publish(codec.encode(
             layouts.EPISODE, {"episode": 1, "generation": 0, "population": 1,
-                              "steps": cfg.steps, "first": 0}, np.zeros(cfg.legs, np.int32)))
+                              "steps": cfg.steps, "first": 0, "run": self.token},
+            np.zeros(cfg.legs, np.int32)))
         every = max(100, cfg.steps // 20)
         shown = [0]
 

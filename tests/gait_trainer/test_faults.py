@@ -1,0 +1,132 @@
+"""Fault injection on the real graph: a killed trainer resumes, a killed simulator is reported.
+
+rostest style: each test starts every node as its own process on its own ROS domain.
+"""
+import json
+import os
+import time
+
+import numpy as np
+import pytest
+
+from gait_trainer import checkpoint
+from gait_trainer.config import TrainConfig
+from gait_trainer.ga_run import GARun
+from helpers import Proc, read_bag, ros_domain, ros_env, run_cli
+
+pytestmark = pytest.mark.graph
+ROS = ["--ros-args", "-r", "__ns:=/f"]
+
+
+def cpu_seconds(pid):
+    """User + system CPU time a process has used so far."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def idle_fraction(procs, seconds=2.0):
+    """The largest share of one core any of ``procs`` used over ``seconds``."""
+    before = [cpu_seconds(p.p.pid) for p in procs]
+    time.sleep(seconds)
+    return max((cpu_seconds(p.p.pid) - b) / seconds for p, b in zip(procs, before))
+
+
+def start_sim_and_legs(env, tmp_path, legs=4):
+    sim = Proc("sim", ["-m", "climber_sim.sim_node", *ROS, "-p", f"legs:={legs}"], env, tmp_path)
+    agents = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ROS, "-r", f"__node:=leg_{i}",
+                               "-p", f"legs:={legs}", "-p", f"leg:={i}"], env, tmp_path)
+              for i in range(legs)]
+    for p in [sim, *agents]:
+        p.wait_for("ready")
+    return sim, agents
+
+
+def wait_for_checkpoint(path, generation, proc, timeout=90.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.exists():
+            try:
+                if checkpoint.load(path)[1]["generation"] >= generation:
+                    return
+            except ValueError:
+                pass  # being replaced right now
+        assert proc.p.poll() is None, proc.output()[-3000:]
+        time.sleep(0.05)
+    raise AssertionError(f"no checkpoint at generation {generation} in {timeout}s")
+
+
+def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_result(tmp_path):
+    cfg = TrainConfig(legs=4, seed=4, population=30, generations=40, seal_failure=0.05)
+    params = ["-p", "seed:=4", "-p", "population:=30", "-p", "generations:=40",
+              "-p", "seal_failure:=0.05"]
+    ckpt = tmp_path / "run.ckpt.npz"
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        sim, agents = start_sim_and_legs(env, tmp_path)
+        first = Proc("trainer1", ["-m", "gait_trainer.trainer_node", *ROS, *params,
+                                  "-p", f"bag:={tmp_path / 'bag1'}",
+                                  "-p", f"checkpoint:={ckpt}"], env, tmp_path)
+        wait_for_checkpoint(ckpt, 3, first)
+        time.sleep(1.5)  # past the recorder's 1 s flush, so the bag has something to recover
+        first.p.kill()
+        first.p.wait(10)
+        time.sleep(1.0)
+        # the simulator and the legs wait for a new run without spinning a core
+        assert all(p.p.poll() is None for p in [sim, *agents])
+        assert idle_fraction([sim, *agents]) < 0.15
+        # the killed trainer's bag is recoverable
+        r = run_cli("gait_trainer.bag", "reindex", tmp_path / "bag1", timeout=60)
+        assert r.returncode == 0, r.stderr
+        states = read_bag(tmp_path / "bag1")["/f/state"]   # up to the last 1 s flush
+        heads = [tuple(m.data[:2]) for m in states]           # (episode, step)
+        assert heads[:21] == [(1, t) for t in range(min(21, len(heads)))]
+        resumed_at = checkpoint.load(ckpt)[1]["generation"]
+        second = Proc("trainer2", ["-m", "gait_trainer.trainer_node", *ROS, *params,
+                                   "-p", f"resume:={ckpt}", "-p", f"bag:={tmp_path / 'bag2'}",
+                                   "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
+        assert second.p.wait(120) == 0, second.output()[-3000:]
+        assert f"resumed {ckpt} at generation {resumed_at}" in second.output()
+        codes = {p.name: p.stop() for p in [sim, *agents]}
+    assert set(codes.values()) == {0}, codes
+    ref = GARun(cfg)
+    while not ref.done():
+        ref.step()
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["history"] == ref.history
+    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
+    # the new bag holds only the resumed generations and says where it came from
+    bag2 = read_bag(tmp_path / "bag2")
+    assert len(bag2["/f/ga_stats"]) == 40 - resumed_at
+    from gait_trainer.bagread import read_mcap_metadata, read_info
+    info = read_info(tmp_path / "bag2")
+    meta = read_mcap_metadata(info)[0]["climber_run"]
+    assert json.loads(meta["resumed_from"])["generation"] == resumed_at
+
+
+def test_killed_simulator_stops_the_trainer_with_an_error_and_a_closed_bag(tmp_path):
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        sim, agents = start_sim_and_legs(env, tmp_path)
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS,
+                                   "-p", "population:=20", "-p", "generations:=400",
+                                   "-p", "sim_timeout:=8.0", "-p", f"bag:={tmp_path / 'bag'}"],
+                       env, tmp_path)
+        trainer.wait_for("gen    20/400", timeout=60)
+        sim.p.kill()
+        t0 = time.monotonic()
+        code = trainer.p.wait(30)
+        took = time.monotonic() - t0
+        assert code == 1, trainer.output()[-3000:]
+        assert took < 8.0 + 5.0
+        assert "no progress from the simulator" in trainer.output()
+        assert "bag closed" in trainer.output()
+        # the legs stay up, idle
+        assert all(p.p.poll() is None for p in agents)
+        assert idle_fraction(agents) < 0.15
+        codes = {p.name: p.stop() for p in agents}
+    assert set(codes.values()) == {0}, codes
+    bag = read_bag(tmp_path / "bag")   # closed properly: no reindex needed
+    stats = bag["/f/ga_stats"]
+    assert len(stats) >= 2
+    steps = [m.data[1] for m in bag["/f/state"]]  # header: episode, step, final
+    assert np.all(np.array(steps) >= 0)
