@@ -1,0 +1,423 @@
+"""The benchmark's graph sections: the real ROS 2 graph, started by :mod:`gait_trainer.launch`.
+
+Nothing here changes a node. Each measurement runs ``python -m gait_trainer.launch`` as a child
+process (with a bag, as the default job does) and reads three things:
+
+* the launch's JSON summary (``wall_s``: the trainer's run time, from the first episode to the last
+  fitness);
+* the bag: every message carries its source time (``publish_time``), so per-generation times
+  (between ``ga_stats`` messages), the episode part of a generation (``episode`` command to
+  ``fitness``) and every lock-step round trip (``state`` to the next ``state``, split at the last
+  leg's ``action``) follow without instrumenting the nodes;
+* ``/proc/<pid>``: a watcher thread samples each node process's ``VmHWM`` (peak resident set),
+  ``VmRSS`` and CPU time while the graph runs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bench import Sizes, Timing, proc_status
+from .config import TrainConfig
+from .ga_run import GARun
+from .q_run import QRun
+
+NODE_MODULES = {"climber_sim.sim_node": "sim", "leg_agent.leg_node": "leg",
+                "gait_trainer.trainer_node": "trainer", "gait_trainer.launch": "launch"}
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+#: (source time ns, header) of the bag's control messages, by topic suffix
+Control = dict[str, list[tuple[int, dict[str, int]]]]
+
+
+# --- processes
+def _stat(pid: int) -> tuple[int, float] | None:
+    """(parent pid, CPU seconds user + system) of a process, or None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            rest = fh.read().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError, IndexError, PermissionError):
+        return None
+    return int(rest[1]), (int(rest[11]) + int(rest[12])) / CLK_TCK
+
+
+def _node_name(pid: int) -> str | None:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            args = fh.read().decode(errors="replace").split("\0")
+    except (FileNotFoundError, ProcessLookupError, PermissionError):
+        return None
+    for mod, name in NODE_MODULES.items():
+        if mod in args:
+            if name == "leg":
+                node = next((a for a in args if a.startswith("__node:=")), "__node:=leg")
+                return node.split(":=", 1)[1]
+            return name
+    return None
+
+
+class ProcWatch(threading.Thread):
+    """Samples a process tree's memory and CPU time every ``period`` seconds until stopped."""
+
+    def __init__(self, root: int, period: float = 0.2) -> None:
+        super().__init__(daemon=True)
+        self.root, self.period = root, period
+        self.procs: dict[int, dict[str, Any]] = {}
+        self._halt = threading.Event()
+
+    def _tree(self) -> list[int]:
+        parents: dict[int, list[int]] = {}
+        for entry in os.scandir("/proc"):
+            if entry.name.isdigit():
+                st = _stat(int(entry.name))
+                if st is not None:
+                    parents.setdefault(st[0], []).append(int(entry.name))
+        out, todo = [], [self.root]
+        while todo:
+            pid = todo.pop()
+            out.append(pid)
+            todo += parents.get(pid, [])
+        return out
+
+    def sample(self) -> None:
+        for pid in self._tree():
+            rec = self.procs.get(pid)
+            if rec is None:
+                name = _node_name(pid)
+                if name is None or (name == "launch" and pid != self.root):
+                    continue  # not a node, or forked by the launcher and not yet exec'ed
+                rec = self.procs[pid] = {"name": name, "pid": pid, "VmHWM_kB": 0,
+                                         "VmRSS_max_kB": 0, "cpu_s": 0.0, "cpu_trace": []}
+            mem, st = proc_status(pid), _stat(pid)
+            if mem:
+                rec["VmHWM_kB"] = max(rec["VmHWM_kB"], mem.get("VmHWM_kB", 0))
+                rec["VmRSS_max_kB"] = max(rec["VmRSS_max_kB"], mem.get("VmRSS_kB", 0))
+            if st is not None:
+                rec["cpu_s"] = st[1]
+                rec["cpu_trace"].append((time.time_ns(), st[1]))  # the bag's clock
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            self.sample()
+            self._halt.wait(self.period)
+
+    def stop(self) -> dict[str, dict[str, Any]]:
+        self._halt.set()
+        self.join(timeout=5.0)
+        out: dict[str, dict[str, Any]] = {}
+        for r in sorted(self.procs.values(), key=lambda r: r["pid"]):
+            out[r["name"] if r["name"] not in out else f"{r['name']}_{r['pid']}"] = r
+        return out
+
+
+def run_launch(args: list[str], workdir: Path, name: str, domain_id: int,
+               timeout: float) -> dict[str, Any]:
+    """Run the launcher with ``args``, recording to ``workdir/name``; watch its processes."""
+    bag, summary_path, log_path = workdir / name, workdir / f"{name}.json", workdir / f"{name}.log"
+    cmd = [sys.executable, "-m", "gait_trainer.launch", *map(str, args), "--bag", str(bag),
+           "--json", str(summary_path)]
+    if domain_id >= 0:
+        cmd += ["--domain-id", str(domain_id)]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    t0 = time.perf_counter()
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, cwd=workdir, env=env)
+        watch = ProcWatch(proc.pid)
+        watch.start()
+        timed_out = False
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            timed_out = True
+            proc.send_signal(signal.SIGINT)  # the launcher stops its nodes in order
+            try:
+                proc.wait(30.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        procs = watch.stop()
+    if timed_out:  # any node the launcher left behind, by the pids this run started
+        for rec in procs.values():
+            if rec["name"] != "launch":
+                try:
+                    os.kill(rec["pid"], signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+    out: dict[str, Any] = {"args": list(map(str, args)), "returncode": proc.returncode,
+                           "timed_out": timed_out, "process_wall_s": time.perf_counter() - t0,
+                           "processes": procs}
+    if summary_path.is_file() and proc.returncode == 0:
+        out["summary"] = json.loads(summary_path.read_text())
+    else:
+        out["log_tail"] = log_path.read_text()[-3000:]
+    out["bag"] = str(bag) if (bag / "metadata.yaml").is_file() else None
+    return out
+
+
+# --- bags
+def read_control(bag: str | Path) -> Control:
+    """(source time ns, header) of every lock-step and trainer message, by topic suffix."""
+    from rclpy.serialization import deserialize_message
+
+    from climber_msgs_py import codec, layouts
+
+    from . import bagread
+    wanted = {"state": layouts.STATE, "episode": layouts.EPISODE, "fitness": layouts.FITNESS,
+              "ga_stats": layouts.GA_STATS, "action": layouts.ACTION}
+    out: Control = {}
+    for m in bagread.iter_messages(bagread.read_info(bag)):
+        key = m.topic.rsplit("/", 1)[-1]
+        layout = wanted.get(key)
+        if layout is None:
+            continue
+        head, _ = codec.decode(layout, deserialize_message(m.data, codec.msg_class(m.type)))
+        out.setdefault(key, []).append((m.publish_time, head))
+    return out
+
+
+def _ms_stats(values_s: list[float] | np.ndarray) -> dict[str, float] | None:
+    v = np.asarray(values_s, float) * 1e3
+    if v.size == 0:
+        return None
+    return {"n": int(v.size), "median_ms": float(np.median(v)), "mean_ms": float(v.mean()),
+            "p90_ms": float(np.percentile(v, 90)), "p99_ms": float(np.percentile(v, 99)),
+            "max_ms": float(v.max())}
+
+
+def step_times(msgs: Control) -> dict[str, Any]:
+    """Lock-step round trips: ``state`` (t) to ``state`` (t + 1) of one episode, split into the
+    legs' part (to the last leg's ``action`` for t) and the simulator's (from it to the next
+    ``state``)."""
+    state = {(h["episode"], h["step"]): t for t, h in msgs.get("state", [])}
+    last_action: dict[tuple[int, int], int] = {}
+    first_action: dict[tuple[int, int], int] = {}
+    for t, h in msgs.get("action", []):
+        k = (h["episode"], h["step"])
+        last_action[k] = max(last_action.get(k, t), t)
+        first_action[k] = min(first_action.get(k, t), t)
+    step, legs, first, sim = [], [], [], []
+    for (e, s), t in state.items():
+        nxt = state.get((e, s + 1))
+        if nxt is None:
+            continue
+        step.append((nxt - t) / 1e9)
+        if (e, s) in last_action:
+            legs.append((last_action[(e, s)] - t) / 1e9)
+            first.append((first_action[(e, s)] - t) / 1e9)
+            sim.append((nxt - last_action[(e, s)]) / 1e9)
+    return {"step": _ms_stats(step), "state_to_first_action": _ms_stats(first),
+            "state_to_last_action": _ms_stats(legs), "last_action_to_next_state": _ms_stats(sim)}
+
+
+def generation_times(msgs: Control) -> dict[str, Any]:
+    """Per generation: the interval between ``ga_stats`` messages, and within it the episode
+    (``episode`` command to ``fitness``); the rest is the trainer (GA, genomes out, fitness in)."""
+    stats = sorted((h["generation"], t) for t, h in msgs.get("ga_stats", []))
+    start = {h["episode"]: (h["generation"], t) for t, h in msgs.get("episode", [])}
+    fit = {h["episode"]: t for t, h in msgs.get("fitness", [])}
+    episode_s: dict[int, float] = {}
+    for e, (g, t) in start.items():
+        if e in fit:
+            episode_s[g] = episode_s.get(g, 0.0) + (fit[e] - t) / 1e9
+    gen, ep, rest = [], [], []
+    for (g0, t0), (g1, t1) in zip(stats, stats[1:]):
+        gen.append((t1 - t0) / 1e9)
+        if g1 in episode_s:
+            ep.append(episode_s[g1])
+            rest.append(gen[-1] - episode_s[g1])
+    return {"generations_in_bag": len(stats), "generation": _ms_stats(gen),
+            "episode": _ms_stats(ep), "trainer_and_transport": _ms_stats(rest)}
+
+
+# --- the section
+def cpu_between(trace: list[tuple[int, float]], t0: int, t1: int) -> float | None:
+    """CPU seconds a process used between two wall-clock times (ns), from its sampled trace."""
+    if len(trace) < 2 or t1 <= t0:
+        return None
+    ts = np.array([t for t, _ in trace], float)
+    cpu = np.array([c for _, c in trace], float)
+    return float(np.interp(t1, ts, cpu) - np.interp(t0, ts, cpu))
+
+
+def _process_table(procs: dict[str, dict[str, Any]], window: tuple[int, int] | None = None,
+                   per: int = 0) -> dict[str, dict[str, Any]]:
+    """Each process's memory and CPU; with a (start, end) window of the bag's source times,
+    the CPU used in it, and per unit of work (``per`` steps or generations) in milliseconds."""
+    out = {}
+    for name, r in procs.items():
+        row = {k: r[k] for k in ("pid", "VmHWM_kB", "VmRSS_max_kB", "cpu_s")}
+        if window is not None:
+            used = cpu_between(r["cpu_trace"], *window)
+            row["cpu_s_in_window"] = used
+            if used is not None and per:
+                row["cpu_ms_per_unit"] = 1e3 * used / per
+        out[name] = row
+    return out
+
+
+def _control_or_none(run: dict[str, Any]) -> Control:
+    """The bag's control messages, or nothing (noted in ``run``) if the bag is unreadable."""
+    from .bagread import BagError
+    if not run["bag"]:
+        return {}
+    try:
+        return read_control(run["bag"])
+    except BagError as exc:
+        run["bag_error"] = str(exc)
+        return {}
+
+
+
+
+def _window(msgs: Control, topic: str) -> tuple[int, int] | None:
+    times = [t for t, _ in msgs.get(topic, [])]
+    return (min(times), max(times)) if len(times) >= 2 else None
+
+
+def bench_graph(sz: Sizes, domain_id: int, keep: str | None) -> dict[str, Any]:
+    if keep:
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        ctx: Any = None
+        workdir = Path(keep).resolve()
+    else:
+        ctx = tempfile.TemporaryDirectory(prefix="climber-bench-")
+        workdir = Path(ctx.name)
+    try:
+        return _bench_graph(sz, domain_id, workdir)
+    finally:
+        if ctx is not None:
+            ctx.cleanup()
+
+
+def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
+    p, g = sz.graph_ga_population, sz.graph_ga_generations
+    out: dict[str, Any] = {"skipped": False, "workdir": str(workdir),
+                           "what": "python -m gait_trainer.launch with a bag (the default job's "
+                                   "way); times from the summary and the bag's source times, "
+                                   "memory and CPU of each node process from /proc"}
+    # (a) a GA generation through the graph against in process
+    cfg = TrainConfig(population=p, generations=g)
+    in_proc = GARun(cfg)
+    timing = Timing()
+    while not in_proc.done():
+        timing.add(in_proc.step)
+    run = run_launch(["--population", p, "--generations", g], workdir, "ga", domain_id,
+                     sz.graph_timeout)
+    ga: dict[str, Any] = {"population": p, "legs": cfg.legs, "generations": g,
+                          "returncode": run["returncode"], "process_wall_s": run["process_wall_s"],
+                          "in_process_s_per_generation": sum(timing.wall) / g,
+                          "in_process_cpu_s_per_generation": sum(timing.cpu) / g}
+    msgs = _control_or_none(run)
+    window = _window(msgs, "ga_stats")
+    ga["processes"] = _process_table(run["processes"], window,
+                                     len(msgs.get("ga_stats", [])) - 1)
+    ga["cpu_window"] = "between the first and last ga_stats message; ms per generation"
+    ga.update({k: run[k] for k in ("bag_error",) if k in run})
+    if "summary" in run:
+        s = run["summary"]
+        ga["wall_s"] = s["wall_s"]
+        ga["graph_s_per_generation"] = s["wall_s"] / s["generations"]
+        ga["ratio_graph_to_in_process"] = (ga["graph_s_per_generation"]
+                                           / ga["in_process_s_per_generation"])
+        ga["history_matches_in_process"] = s["history"] == in_proc.history
+    else:
+        ga["log_tail"] = run.get("log_tail")
+    if msgs:
+        ga["from_bag"] = generation_times(msgs)
+        ga["from_bag"]["steps"] = step_times(msgs)
+    out["ga"] = ga
+    # (b) lock-step rate of one robot (Q-learning: one long episode) and (c) memory
+    out["lockstep"] = []
+    for legs in sz.graph_q_legs:
+        steps = sz.graph_q_steps
+        qcfg = TrainConfig(algo="q", legs=legs, steps=steps)
+        ref_s = _time_q(qcfg)
+        run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps], workdir,
+                         f"q{legs}", domain_id, sz.graph_timeout)
+        msgs = _control_or_none(run)
+        window = _window(msgs, "state")
+        row: dict[str, Any] = {"legs": legs, "steps": steps, "returncode": run["returncode"],
+                               "process_wall_s": run["process_wall_s"],
+                               "in_process_steps_per_s": steps / ref_s,
+                               "processes": _process_table(run["processes"], window,
+                                                           len(msgs.get("state", [])) - 1),
+                               "cpu_window": "between the first and last state message; ms "
+                                             "per step"}
+        row.update({k: run[k] for k in ("bag_error",) if k in run})
+        if "summary" in run:
+            row["wall_s"] = run["summary"]["wall_s"]
+            row["steps_per_s"] = steps / run["summary"]["wall_s"]
+        else:
+            row["log_tail"] = run.get("log_tail")
+        if msgs:
+            row["from_bag"] = step_times(msgs)
+            if window:
+                row["from_bag"]["steps_per_s"] = (len(msgs["state"]) - 1) / (
+                    (window[1] - window[0]) / 1e9)
+        out["lockstep"].append(row)
+    return out
+
+
+def _time_q(cfg: TrainConfig) -> float:
+    run = QRun(cfg)
+    t0 = time.perf_counter()
+    while not run.done():
+        run.step()
+    return time.perf_counter() - t0
+
+
+# --- text
+def format_graph(g: dict[str, Any]) -> list[str]:
+    if g.get("skipped"):
+        return ["\n[graph] skipped (--no-graph)"]
+    lines = ["\n[graph] through the ROS 2 graph (launch, bag recorded)"]
+    add = lines.append
+    ga = g["ga"]
+    if "graph_s_per_generation" in ga:
+        add(f"  GA P={ga['population']}, {ga['legs']} legs, {ga['generations']} generations: "
+            f"{ga['graph_s_per_generation']:.3f} s/generation through the graph, "
+            f"{ga['in_process_s_per_generation']:.4f} in process "
+            f"({ga['ratio_graph_to_in_process']:.0f}x); same history as in process: "
+            f"{ga['history_matches_in_process']}")
+    else:
+        add(f"  GA run FAILED (exit {ga['returncode']})")
+    fb = ga.get("from_bag") or {}
+    if fb.get("generation"):
+        add(f"    from the bag: generation median {fb['generation']['median_ms']:.0f} ms, of "
+            f"which episode {fb['episode']['median_ms']:.0f} ms, trainer and transport "
+            f"{fb['trainer_and_transport']['median_ms']:.0f} ms; lock-step round trip median "
+            f"{fb['steps']['step']['median_ms']:.1f} ms, p99 {fb['steps']['step']['p99_ms']:.1f}")
+    add("    processes (peak RSS MiB / CPU per generation): " + _procs_line(ga["processes"]))
+    for q in g["lockstep"]:
+        if "steps_per_s" not in q:
+            add(f"  lock-step {q['legs']} legs FAILED (exit {q['returncode']})")
+            continue
+        st = (q.get("from_bag") or {}).get("step") or {}
+        legs_part = (q.get("from_bag") or {}).get("state_to_last_action") or {}
+        add(f"  lock-step, 1 robot, {q['legs']} legs, {q['steps']} steps: "
+            f"{q['steps_per_s']:.0f} steps/s through the graph "
+            f"({q['in_process_steps_per_s']:.0f} in process); step latency median "
+            f"{st.get('median_ms', float('nan')):.1f} ms, p99 {st.get('p99_ms', float('nan')):.1f}"
+            f" ms (legs' part median {legs_part.get('median_ms', float('nan')):.1f} ms)")
+        add("    processes (peak RSS MiB / CPU per step): " + _procs_line(q["processes"]))
+    return lines
+
+
+def _procs_line(procs: dict[str, dict[str, Any]]) -> str:
+    """name peak-RSS-MiB/CPU-ms-per-unit (or total CPU s when there is no window)."""
+    def cpu(r: dict[str, Any]) -> str:
+        per = r.get("cpu_ms_per_unit")
+        return f"{per:.1f}ms" if per is not None else f"{r['cpu_s']:.1f}s"
+    line = ", ".join(f"{n} {r['VmHWM_kB'] / 1024:.0f}/{cpu(r)}" for n, r in procs.items())
+    per = [r["cpu_ms_per_unit"] for r in procs.values() if r.get("cpu_ms_per_unit") is not None]
+    return line + (f"; all processes {sum(per):.1f}ms CPU" if per else "")
