@@ -1,0 +1,156 @@
+"""The per-robot baseline against the batched episode, and the benchmark's report."""
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from climber_sim.model import SimParams
+from gait_trainer import baseline
+from gait_trainer.bench_graph import generation_times, step_times
+from gait_trainer.episode import EpisodeParams, run_episode
+from gait_trainer.ga import random_population
+from helpers import ros_domain, run_cli
+from leg_agent.classifier import encode_rules
+
+#: legs in phase with L1 in a gait that the paper's stability rule accepts (the rest are in
+#: anti-phase): diagonal pairs for 4 legs, tripods for 6, two tripods' union for 8
+PHASE_A = {4: {0, 3}, 6: {0, 3, 4}, 8: {0, 3, 5, 6}}
+LEAD = encode_rules([("#00#", 4), ("#11#", 8), ("", 0)])
+#: the anti-phase legs start when their lateral neighbour has just lifted and swung forward:
+#: its action message says "up, forward" (1010), its state message "up, front" (1100)
+FOLLOW = {"action": encode_rules([("#11#", 8), ("#00#1010", 4), ("#00#", 0), ("", 0)]),
+          "state": encode_rules([("#11#", 8), ("#00#1100", 4), ("#00#", 0), ("", 0)])}
+
+
+def walker(legs, message="action"):
+    """A hand-written gait (19 forward moves in 20 steps); 'do nothing' when nothing else fits,
+    so partial matching walks the same way."""
+    return np.stack([LEAD if i in PHASE_A[legs] else FOLLOW[message] for i in range(legs)])
+
+
+def mixed_population(rng, legs, message="action", robots=36):
+    """Robots that do something: mutated walkers, rule sets with many wildcards (rules that
+    often match), and uniformly random ones (the GA's generation 0)."""
+    k = robots // 3
+    walkers = np.repeat(walker(legs, message)[None], k, axis=0)
+    walkers ^= (rng.random(walkers.shape) < rng.choice([0.003, 0.01, 0.03])).astype(np.uint8)
+    loose = random_population(rng, k, legs, LEAD.size).reshape(k, legs, 6, 36)
+    loose[..., 0:32:2] = rng.random((k, legs, 6, 16)) < rng.uniform(0.6, 0.97)
+    rand = random_population(rng, robots - 2 * k, legs, LEAD.size)
+    return np.concatenate([walkers, loose.reshape(k, legs, -1), rand])
+
+
+def compare(pop, sim, ep, seed, disabled=None):
+    batched = run_episode(pop, sim, ep, np.random.default_rng(seed), disabled)
+    ref = baseline.evaluate_population(pop.tolist(), sim, ep, np.random.default_rng(seed),
+                                       None if disabled is None else disabled.tolist())
+    np.testing.assert_array_equal(np.array([r[0] for r in ref], float), batched.fitness)
+    np.testing.assert_array_equal([r[1] for r in ref], batched.forward)
+    np.testing.assert_array_equal([r[2] for r in ref], batched.strokes)
+    return batched
+
+
+def test_baseline_walks_the_hand_written_gaits(opposite_stance_genomes):
+    fit, fwd, _ = baseline.evaluate_robot(opposite_stance_genomes.tolist())
+    assert fwd == 19 and min(fit) >= 38
+    for legs in (4, 6, 8):
+        for matching in ("exact", "partial"):
+            for message in ("action", "state"):
+                fit, fwd, _ = baseline.evaluate_robot(walker(legs, message).tolist(),
+                                                      matching=matching, message=message)
+                assert fwd == 19 and min(fit) >= 38, (legs, matching, message)
+
+
+def test_paper_stability_table_matches_the_model():
+    from climber_sim.stability import stability_table
+    for legs in (4, 6, 8):
+        assert baseline.paper_stable_table(legs) == stability_table(legs, "paper").tolist()
+
+
+@pytest.mark.parametrize("legs", [4, 6, 8])
+@pytest.mark.parametrize("matching", ["exact", "partial"])
+@pytest.mark.parametrize("message", ["action", "state"])
+@pytest.mark.parametrize("seal_failure", [0.0, 0.15])
+def test_baseline_equals_batched(legs, matching, message, seal_failure):
+    sim = SimParams(legs=legs, seal_failure=seal_failure)
+    ep = EpisodeParams(message=message, matching=matching)
+    moved = 0
+    for seed in range(4):
+        rng = np.random.default_rng([seed, legs])
+        res = compare(mixed_population(rng, legs, message), sim, ep, seed)
+        moved += int(res.forward.sum())
+    assert moved > 0  # the comparison covered robots that walk
+
+
+@settings(max_examples=60, deadline=None)
+@given(legs=st.sampled_from([4, 6, 8]), matching=st.sampled_from(["exact", "partial"]),
+       message=st.sampled_from(["action", "state"]),
+       credit=st.sampled_from(["any", "alternating"]),
+       progress=st.sampled_from(["forward", "net"]),
+       seal_failure=st.sampled_from([0.0, 0.0, 0.05, 0.3]), steps=st.integers(1, 30),
+       disable=st.one_of(st.none(), st.integers(0, 7)), seed=st.integers(0, 2 ** 32 - 1))
+def test_baseline_equals_batched_everywhere(legs, matching, message, credit, progress,
+                                            seal_failure, steps, disable, seed):
+    rng = np.random.default_rng(seed)
+    disabled = None
+    if disable is not None:
+        disabled = np.zeros(legs, bool)
+        disabled[disable % legs] = True
+    compare(mixed_population(rng, legs, message, 24),
+            SimParams(legs=legs, seal_failure=seal_failure),
+            EpisodeParams(steps=steps, message=message, stroke_credit=credit, matching=matching,
+                          progress=progress), seed, disabled)
+
+
+def test_bag_timing_analysis_on_known_messages():
+    ms = 1_000_000
+    msgs = {"state": [(0, {"episode": 1, "step": 0}), (10 * ms, {"episode": 1, "step": 1}),
+                      (30 * ms, {"episode": 1, "step": 2})],
+            "action": [(3 * ms, {"episode": 1, "step": 0}), (7 * ms, {"episode": 1, "step": 0}),
+                       (25 * ms, {"episode": 1, "step": 1})]}
+    s = step_times(msgs)
+    assert s["step"]["n"] == 2 and s["step"]["median_ms"] == pytest.approx(15.0)
+    assert s["state_to_first_action"]["median_ms"] == pytest.approx(9.0)  # 3 and 15
+    assert s["state_to_last_action"]["median_ms"] == pytest.approx(11.0)  # 7 and 15
+    assert s["last_action_to_next_state"]["median_ms"] == pytest.approx(4.0)  # 3 and 5
+    g = generation_times({
+        "episode": [(0, {"episode": 1, "generation": 0}), (100 * ms, {"episode": 2,
+                                                                     "generation": 1})],
+        "fitness": [(80 * ms, {"episode": 1}), (170 * ms, {"episode": 2})],
+        "ga_stats": [(90 * ms, {"generation": 0}), (200 * ms, {"generation": 1})]})
+    assert g["generation"]["median_ms"] == pytest.approx(110.0)
+    assert g["episode"]["median_ms"] == pytest.approx(70.0)
+    assert g["trainer_and_transport"]["median_ms"] == pytest.approx(40.0)
+
+
+@pytest.mark.graph
+def test_quick_bench_reports_every_section(tmp_path):
+    out = tmp_path / "bench.json"
+    with ros_domain() as dom:
+        r = run_cli("gait_trainer.bench", "--quick", "--json", out, "--plot", tmp_path / "b",
+                    "--domain-id", dom, "--keep", tmp_path / "graph", cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-3000:]
+    rep = json.loads(out.read_text())
+    for key in ("host", "throughput", "scaling", "memory", "walking", "graph"):
+        assert key in rep, key
+    tp = rep["throughput"]
+    assert tp["agree"] and {row["legs"] for row in tp["rows"]} == {4, 8}
+    for row in tp["rows"]:
+        assert row["mismatched_robots"] == 0
+        assert row["batched_robot_steps_per_s"] > 0 and row["baseline_robot_steps_per_s"] > 0
+    assert rep["scaling"]["rows"] and rep["scaling"]["fits"]
+    assert rep["memory"]["final"]["VmHWM_kB"] > 0
+    assert [run["seed"] for run in rep["walking"]["runs"]] == [1]
+    g = rep["graph"]
+    assert g["ga"]["returncode"] == 0 and g["ga"]["history_matches_in_process"] is True
+    assert g["ga"]["from_bag"]["generation"]["n"] >= 1
+    assert {q["legs"] for q in g["lockstep"]} == {4, 8}
+    for q in g["lockstep"]:
+        assert q["returncode"] == 0 and q["from_bag"]["step"]["n"] == q["steps"]
+        names = set(q["processes"])
+        assert {"sim", "trainer"} | {f"leg_{i}" for i in range(q["legs"])} <= names
+        assert all(p["VmHWM_kB"] > 0 for p in q["processes"].values())
+    assert (tmp_path / "b.png").is_file() and (tmp_path / "b.svg").is_file()
+    assert "[throughput]" in r.stdout and "[graph]" in r.stdout
