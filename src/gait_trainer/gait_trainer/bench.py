@@ -101,14 +101,19 @@ class Timing:
                 "cpu_median_s": statistics.median(self.cpu), "cpu_min_s": min(self.cpu)}
 
 
-def linear_fit(x: Sequence[float], y: Sequence[float]) -> dict[str, float]:
-    """Least-squares ``y = slope * x + intercept`` and its R^2."""
+def linear_fit(x: Sequence[float], y: Sequence[float], relative: bool = False) -> dict[str, float]:
+    """Least-squares ``y = slope * x + intercept``, its R^2 and largest relative residual.
+
+    ``relative`` weighs each point by ``1 / y`` (minimising relative errors), so the small
+    populations count as much as the large ones and the intercept is the fixed cost they show.
+    """
     xa, ya = np.asarray(x, float), np.asarray(y, float)
-    slope, intercept = np.polyfit(xa, ya, 1)
-    resid = ya - (slope * xa + intercept)
+    slope, intercept = np.polyfit(xa, ya, 1, w=1.0 / ya if relative else None)
+    pred = slope * xa + intercept
     total = float(((ya - ya.mean()) ** 2).sum())
-    r2 = 1.0 - float((resid ** 2).sum()) / total if total > 0 else 1.0
-    return {"slope_s_per_robot": float(slope), "intercept_s": float(intercept), "r2": r2}
+    r2 = 1.0 - float(((ya - pred) ** 2).sum()) / total if total > 0 else 1.0
+    return {"slope_s_per_robot": float(slope), "intercept_s": float(intercept), "r2": r2,
+            "max_relative_residual": float(np.max(np.abs(ya - pred) / ya))}
 
 
 # --- sections
@@ -174,19 +179,22 @@ def bench_scaling(sz: Sizes) -> dict[str, Any]:
             cfg = TrainConfig(legs=legs, population=p, generations=10 ** 6)
             t = time_generations(cfg, sz.scaling_generations).summary()
             rows.append({"legs": legs, "population": p, **t,
+                         "us_per_robot": 1e6 * t["wall_median_s"] / p,
                          "robot_steps_per_s": p * cfg.episode_steps / t["wall_median_s"]})
     fits = {}
     for legs in sz.scaling_legs:
         sel = [r for r in rows if r["legs"] == legs]
         if len(sel) >= 2:
+            x = [r["population"] for r in sel]
             fits[str(legs)] = {
-                "wall": linear_fit([r["population"] for r in sel],
-                                   [r["wall_median_s"] for r in sel]),
-                "cpu": linear_fit([r["population"] for r in sel],
-                                  [r["cpu_median_s"] for r in sel])}
+                "wall": linear_fit(x, [r["wall_median_s"] for r in sel]),
+                "wall_relative": linear_fit(x, [r["wall_median_s"] for r in sel], True),
+                "cpu": linear_fit(x, [r["cpu_median_s"] for r in sel])}
     return {"what": "seconds per GA generation (GARun.step: evaluate + statistics + breed), "
                     f"median of {sz.scaling_generations} after one warm-up generation, default "
-                    "settings; fit per leg count: seconds = slope * population + intercept",
+                    "settings; fit per leg count: seconds = slope * population + intercept, "
+                    "by ordinary least squares ('wall', 'cpu') and by relative error "
+                    "('wall_relative')",
             "generations_timed": sz.scaling_generations, "rows": rows, "fits": fits}
 
 
@@ -250,16 +258,21 @@ def format_report(rep: dict[str, Any]) -> str:
             f"{_fmt_rate(r['baseline_robot_steps_per_s']):>9} {r['ratio_wall']:>9.1f}x "
             f"{r['ratio_cpu']:>8.1f}x {str(r['agree']):>5}")
     sc = rep["scaling"]
-    add("\n[scaling] seconds per GA generation (GARun.step), in process")
+    add("\n[scaling] seconds per GA generation (GARun.step), in process; "
+        "(us per robot); fits: slope us/robot, intercept ms")
     pops = sorted({r["population"] for r in sc["rows"]})
-    add("legs " + "".join(f"{p:>9}" for p in pops) + "   slope us/robot  intercept ms   R^2")
+    add("legs " + "".join(f"{p:>15}" for p in pops) + "   least squares (R^2)   relative error")
     for legs in sorted({r["legs"] for r in sc["rows"]}):
         by = {r["population"]: r for r in sc["rows"] if r["legs"] == legs}
-        cells = "".join(f"{by[p]['wall_median_s']:>9.4f}" if p in by else f"{'-':>9}"
-                        for p in pops)
-        fit = sc["fits"].get(str(legs), {}).get("wall")
-        tail = (f"   {fit['slope_s_per_robot'] * 1e6:>14.2f} {fit['intercept_s'] * 1e3:>13.2f}"
-                f" {fit['r2']:>5.3f}") if fit else ""
+        cells = "".join(f"{by[p]['wall_median_s']:>8.4f} ({by[p]['us_per_robot']:>3.0f})"
+                        if p in by else f"{'-':>15}" for p in pops)
+        fits = sc["fits"].get(str(legs), {})
+        tail = ""
+        if fits:
+            a, b = fits["wall"], fits["wall_relative"]
+            tail = (f"   {a['slope_s_per_robot'] * 1e6:5.1f} {a['intercept_s'] * 1e3:6.1f} "
+                    f"({a['r2']:.3f})   {b['slope_s_per_robot'] * 1e6:5.1f} "
+                    f"{b['intercept_s'] * 1e3:6.1f}")
         add(f"{legs:>4} {cells}{tail}")
     mem = rep["memory"]
     add(f"\n[memory] this process: VmHWM {mem['final'].get('VmHWM_kB', 0) / 1024:.0f} MiB, "
@@ -294,14 +307,16 @@ def plot_report(rep: dict[str, Any], path: str | Path) -> list[Path]:
         sel = sorted((r for r in sc["rows"] if r["legs"] == legs), key=lambda r: r["population"])
         x = np.array([r["population"] for r in sel], float)
         line = ax1.plot(x, [r["wall_median_s"] for r in sel], "o", label=f"{legs} legs")[0]
-        fit = sc["fits"].get(str(legs), {}).get("wall")
+        fit = sc["fits"].get(str(legs), {}).get("wall_relative")
         if fit:
-            xs = np.linspace(x.min(), x.max(), 50)
+            xs = np.geomspace(x.min(), x.max(), 50)
             ax1.plot(xs, fit["slope_s_per_robot"] * xs + fit["intercept_s"], "-",
                      color=line.get_color(), alpha=0.6)
+    ax1.set_xscale("log")
+    ax1.set_yscale("log")
     ax1.set_xlabel("population (robots)")
     ax1.set_ylabel("seconds per generation")
-    ax1.set_title("GA generation in process (points: median, lines: linear fit)")
+    ax1.set_title("GA generation in process\n(points: median; lines: linear fit, relative error)")
     ax1.legend()
     labels, values, colours = [], [], []
     for r in rep["throughput"]["rows"]:
@@ -323,7 +338,7 @@ def plot_report(rep: dict[str, Any], path: str | Path) -> list[Path]:
     ax2.set_xticks(range(len(values)), labels, fontsize=8)
     ax2.set_yscale("log")
     ax2.set_ylabel("robot-steps per second")
-    ax2.set_title("throughput")
+    ax2.set_title("robot-steps per second\n(in process: one episode; graph GA: whole generation)")
     fig.tight_layout()
     out = _save(fig, path)
     plt.close(fig)
