@@ -358,7 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain-id", type=int, default=-1, metavar="ID",
                    help="ROS_DOMAIN_ID of the graph runs (-1 = inherit; 0..232)")
     p.add_argument("--keep", metavar="DIR", help="keep the graph runs' bags, summaries and logs "
-                   "in DIR (default: a temporary directory, removed)")
+                   "in a new folder DIR/run_<time> (default: a temporary folder, removed)")
     return p
 
 

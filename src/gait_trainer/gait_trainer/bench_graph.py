@@ -285,10 +285,10 @@ def _window(msgs: Control, topic: str) -> tuple[int, int] | None:
 
 
 def bench_graph(sz: Sizes, domain_id: int, keep: str | None) -> dict[str, Any]:
-    if keep:
-        Path(keep).mkdir(parents=True, exist_ok=True)
+    if keep:  # a fresh folder per run: never a stale bag or summary from an earlier one
         ctx: Any = None
-        workdir = Path(keep).resolve()
+        workdir = Path(keep).resolve() / time.strftime("run_%Y%m%d_%H%M%S")
+        workdir.mkdir(parents=True)
     else:
         ctx = tempfile.TemporaryDirectory(prefix="climber-bench-")
         workdir = Path(ctx.name)
@@ -390,7 +390,7 @@ def format_graph(g: dict[str, Any]) -> list[str]:
             f"({ga['ratio_graph_to_in_process']:.0f}x); same history as in process: "
             f"{ga['history_matches_in_process']}")
     else:
-        add(f"  GA run FAILED (exit {ga['returncode']})")
+        add(f"  GA run FAILED (exit {ga['returncode']}): {_last_line(ga.get('log_tail'))}")
     fb = ga.get("from_bag") or {}
     if fb.get("generation"):
         add(f"    from the bag: generation median {fb['generation']['median_ms']:.0f} ms, of "
@@ -400,7 +400,8 @@ def format_graph(g: dict[str, Any]) -> list[str]:
     add("    processes (peak RSS MiB / CPU per generation): " + _procs_line(ga["processes"]))
     for q in g["lockstep"]:
         if "steps_per_s" not in q:
-            add(f"  lock-step {q['legs']} legs FAILED (exit {q['returncode']})")
+            add(f"  lock-step {q['legs']} legs FAILED (exit {q['returncode']}): "
+                f"{_last_line(q.get('log_tail'))}")
             continue
         st = (q.get("from_bag") or {}).get("step") or {}
         legs_part = (q.get("from_bag") or {}).get("state_to_last_action") or {}
@@ -411,6 +412,11 @@ def format_graph(g: dict[str, Any]) -> list[str]:
             f" ms (legs' part median {legs_part.get('median_ms', float('nan')):.1f} ms)")
         add("    processes (peak RSS MiB / CPU per step): " + _procs_line(q["processes"]))
     return lines
+
+
+def _last_line(log: str | None) -> str:
+    lines = [ln for ln in (log or "").splitlines() if ln.strip()]
+    return lines[-1].strip() if lines else "no output"
 
 
 def _procs_line(procs: dict[str, dict[str, Any]]) -> str:
