@@ -2,6 +2,8 @@
 import json
 
 import numpy as np
+
+from climber_sim.seeding import SealDraws
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -43,8 +45,9 @@ def mixed_population(rng, legs, message="action", robots=36):
 
 
 def compare(pop, sim, ep, seed, disabled=None):
-    batched = run_episode(pop, sim, ep, np.random.default_rng(seed), disabled)
-    ref = baseline.evaluate_population(pop.tolist(), sim, ep, np.random.default_rng(seed),
+    seals = SealDraws(seed, generation=seed % 7, first=seed % 5)
+    batched = run_episode(pop, sim, ep, seals, disabled)
+    ref = baseline.evaluate_population(pop.tolist(), sim, ep, seals,
                                        None if disabled is None else disabled.tolist())
     np.testing.assert_array_equal(np.array([r[0] for r in ref], float), batched.fitness)
     np.testing.assert_array_equal([r[1] for r in ref], batched.forward)

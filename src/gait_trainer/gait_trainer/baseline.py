@@ -198,23 +198,26 @@ def evaluate_robot(genome: Sequence[Sequence[int]], *, steps: int = 20, message:
 
 
 def evaluate_population(population: Sequence[Sequence[Sequence[int]]], sim: object, ep: object,
-                        rng: object = None, disabled: Sequence[bool] | None = None,
+                        seals: object = None, disabled: Sequence[bool] | None = None,
                         ) -> list[tuple[list[int], int, list[int]]]:
     """Evaluate robots one after another (``population[j]`` is robot j's per-leg bit lists).
 
     ``sim`` and ``ep`` are a :class:`~climber_sim.model.SimParams` and an
-    :class:`~gait_trainer.episode.EpisodeParams`. With a seal failure probability, the seal
-    numbers are drawn from ``rng`` in the batched model's order (one (robots, legs) block per
-    step), so both implementations see the same vacuum failures.
+    :class:`~gait_trainer.episode.EpisodeParams`. With a seal failure probability, robot j's
+    seal numbers come from the same counter-based source as the batched model's
+    (:class:`climber_sim.seeding.SealDraws`: one number per generation, robot, step and leg), so
+    both implementations see the same vacuum failures.
     """
+    from climber_sim.seeding import counter_uniform
     n_robots = len(population)
     draws: list | None = None
     if sim.seal_failure > 0:
-        if rng is None:
-            raise ValueError("an rng is required when seal_failure > 0")
+        if seals is None:
+            raise ValueError("seal draws are required when seal_failure > 0")
         legs = len(population[0]) if n_robots else 0
-        block = rng.random((ep.steps, n_robots, legs)).tolist()
-        draws = [[block[t][j] for t in range(ep.steps)] for j in range(n_robots)]
+        draws = [[counter_uniform(seals.seed, seals.generation, seals.first + j, t,
+                                  list(range(legs))).tolist() for t in range(ep.steps)]
+                 for j in range(n_robots)]
     kw = dict(steps=ep.steps, message=ep.message, stroke_credit=ep.stroke_credit,
               matching=ep.matching, progress=ep.progress, stability=sim.stability,
               disabled=disabled, seal_failure=sim.seal_failure)

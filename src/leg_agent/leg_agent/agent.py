@@ -20,7 +20,7 @@ from climber_sim import seeding
 from climber_sim.geometry import NO_LEG, neighbours
 from climber_sim.rewards import leg_rewards
 
-from .classifier import ClassifierController, RuleSets, genome_bits
+from .classifier import ClassifierController, genome_bits
 from .observation import action_message, compose, detector, obs_bits, state_message
 from .qlearning import QLearner, QParams
 
@@ -111,8 +111,9 @@ class LegAgent:
 
     def set_genomes(self, episode: int, genomes: np.ndarray) -> list[tuple]:
         """Rule sets for an episode (decoded when first used, with the run's matching rule)."""
-        if self.run is not None:  # validate now: a bad genome is refused on arrival
-            RuleSets(genomes, obs_bits(self.observe))
+        if self.run is not None:  # decode now: a bad genome is refused on arrival
+            self.rules[episode] = ClassifierController(genomes, obs_bits(self.observe),
+                                                       matching=self.matching)
         self.genomes[episode] = genomes
         for e in [e for e in self.genomes if e < episode - 1]:
             del self.genomes[e]
