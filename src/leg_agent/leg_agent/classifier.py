@@ -37,6 +37,14 @@ def genome_bits(obs_bits: int = OBS_BITS, rules: int = RULES) -> int:
     return rules * rule_bits(obs_bits)
 
 
+def _pack_words(bits: np.ndarray) -> np.ndarray:
+    """(..., K) 0/1 uint8 (bit 0 first, K <= 64) as (...) uint64 words."""
+    packed = np.packbits(bits, axis=-1, bitorder="little")
+    full = np.zeros(packed.shape[:-1] + (8,), np.uint8)
+    full[..., :packed.shape[-1]] = packed
+    return full.view("<u8")[..., 0].astype(np.uint64)
+
+
 class RuleSets:
     """Decoded rule sets for arbitrary leading shape (e.g. (population, legs))."""
 
@@ -52,13 +60,12 @@ class RuleSets:
         if g.size and (g.min() < 0 or g.max() > 1):
             raise ValueError("genome bits must be 0 or 1")
         self.obs_bits, self.rules = obs_bits, rules
-        r = g.reshape(g.shape[:-1] + (rules, rule_bits(obs_bits))).astype(np.uint64)
+        r = g.reshape(g.shape[:-1] + (rules, rule_bits(obs_bits))).astype(np.uint8, copy=False)
         cond = r[..., :2 * obs_bits].reshape(r.shape[:-1] + (obs_bits, 2))
-        weights = np.uint64(1) << np.arange(obs_bits, dtype=np.uint64)
-        wild = cond[..., 0]
-        self.care = ((1 - wild) * weights).sum(axis=-1).astype(np.uint64)
-        self.value = (((1 - wild) * cond[..., 1]) * weights).sum(axis=-1).astype(np.uint64)
-        self.specificity = (1 - wild).sum(axis=-1).astype(np.int64)
+        care_bits = 1 - cond[..., 0]
+        self.care = _pack_words(care_bits)
+        self.value = _pack_words(care_bits & cond[..., 1])
+        self.specificity = care_bits.sum(axis=-1, dtype=np.int64)
         act = r[..., 2 * obs_bits:].astype(np.int64)
         lift, swing = act[..., 0] * 2 + act[..., 1], act[..., 2] * 2 + act[..., 3]
         lift[lift == 3] = 0
