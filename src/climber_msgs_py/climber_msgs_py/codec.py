@@ -2,13 +2,19 @@
 
 ``encode(layout, header, array)`` builds the message; ``decode(layout, msg)`` checks everything a
 malformed or foreign message could get wrong (type, dimension labels and sizes, strides, header,
-dtype range, NaN) and raises :class:`CodecError` naming the problem.
+value bounds, NaN) and raises :class:`CodecError` naming the problem. ``encode`` refuses what
+``decode`` would refuse (and values its element type cannot hold) instead of wrapping them.
+
+Every :class:`CodecError` has a ``kind``, one of a few fixed words (the ``KINDS`` below), so a node
+can log each kind of problem once per topic however many messages share it.
 """
 from __future__ import annotations
 
 import array
 import importlib
 import json
+import math
+import operator
 from typing import Any
 
 import numpy as np
@@ -19,9 +25,28 @@ _TYPECODE = {np.int32: "i", np.uint8: "B", np.float32: "f", np.float64: "d"}
 _FLOATS = (np.float32, np.float64)
 _classes: dict[str, Any] = {}
 
+# --- kinds of malformed input (stable words: log keys, diagnostics)
+WRONG_TYPE = "wrong type"        # not the message type or element type of the layout
+LAYOUT = "layout"                # dimension labels, data_offset or strides
+LENGTH = "length"                # element count or shape (robots, legs, bits)
+HEADER = "header"                # a header value missing, negative, too large or not an integer
+NOT_FINITE = "NaN or infinite"   # a float that is NaN or infinite
+OUT_OF_RANGE = "out of range"    # a value outside the layout's or protocol's bounds
+LEG_INDEX = "leg index"          # a leg that does not exist or is not the one expected
+JSON = "not JSON"                # a String that is not one JSON object
+CONTENT = "content"              # JSON fields or a protocol rule (e.g. an unknown run setting)
+KINDS = (WRONG_TYPE, LAYOUT, LENGTH, HEADER, NOT_FINITE, OUT_OF_RANGE, LEG_INDEX, JSON, CONTENT)
+
+#: header values are below 2**31 (int32 on the wire); in a float32 array below 2**24 (exact)
+HEADER_LIMIT, HEADER_LIMIT_F32 = 2 ** 31, 2 ** 24
+
 
 class CodecError(ValueError):
-    """A message does not follow the contract; the text says how."""
+    """A message does not follow the contract; the text says how, ``kind`` says what class."""
+
+    def __init__(self, message: str, kind: str = CONTENT) -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 def msg_class(type_name: str) -> Any:
@@ -34,26 +59,75 @@ def msg_class(type_name: str) -> Any:
     return cls
 
 
+def _header_limit(layout: Layout) -> int:
+    return HEADER_LIMIT_F32 if layout.dtype is np.float32 else HEADER_LIMIT
+
+
 def _header_elems(layout: Layout, header: dict[str, int]) -> np.ndarray:
     missing = [k for k in layout.header if k not in header]
     if missing:
-        raise CodecError(f"{layout.name}: header lacks {missing}")
-    vals = np.array([int(header[k]) for k in layout.header], dtype=np.int64)
-    if np.any(vals < 0) or np.any(vals >= 2 ** 31):
-        raise CodecError(f"{layout.name}: header values must be in [0, 2**31): {vals.tolist()}")
+        raise CodecError(f"{layout.name}: header lacks {missing}", HEADER)
+    try:
+        ints = [operator.index(header[k]) for k in layout.header]
+    except TypeError:
+        raise CodecError(f"{layout.name}: header values must be integers: "
+                         f"{[header[k] for k in layout.header]}", HEADER) from None
+    limit = _header_limit(layout)
+    if any(v < 0 or v >= limit for v in ints):
+        raise CodecError(f"{layout.name}: header values must be in [0, {limit}): {ints}", HEADER)
+    vals = np.array(ints, dtype=np.int64)
     if layout.dtype is np.uint8:
         return vals.astype("<i4").view(np.uint8)
-    if layout.dtype is np.float32 and np.any(vals >= 2 ** 24):
-        raise CodecError(f"{layout.name}: header values must be below 2**24 in a float array")
     return vals.astype(layout.dtype)
+
+
+def _check_bounds(layout: Layout, a: np.ndarray) -> None:
+    """The layout's value bounds, for data already known to be finite numbers."""
+    if not a.size or (layout.low is None and layout.high is None):
+        return
+    lo, hi = a.min(), a.max()
+    if (layout.low is not None and lo < layout.low) or (layout.high is not None
+                                                        and hi > layout.high):
+        raise CodecError(f"{layout.name}: values must be in [{layout.low}, {layout.high}], got "
+                         f"{lo}..{hi}", OUT_OF_RANGE)
+
+
+def _body(layout: Layout, data: Any) -> np.ndarray:
+    """``data`` as an array of the layout's element type, or CodecError (never a silent wrap)."""
+    name = layout.name
+    try:
+        a = np.asarray(data)
+    except (ValueError, TypeError) as exc:  # ragged nested lists and the like
+        raise CodecError(f"{name}: not an array: {exc}", LENGTH) from None
+    if a.dtype.kind not in "biuf":
+        raise CodecError(f"{name}: expected numbers, got an array of {a.dtype}", WRONG_TYPE)
+    if a.ndim != len(layout.dims):
+        raise CodecError(f"{name}: expected {len(layout.dims)} dimensions "
+                         f"{layout.dims}, got shape {a.shape}", LENGTH)
+    if a.dtype.kind == "f" and a.size and not np.all(np.isfinite(a)):
+        raise CodecError(f"{name}: data holds NaN or infinite values", NOT_FINITE)
+    if layout.dtype in _FLOATS:
+        with np.errstate(over="ignore"):
+            out = a.astype(layout.dtype)
+        if out.size and not np.all(np.isfinite(out)):
+            raise CodecError(f"{name}: values too large for {np.dtype(layout.dtype)}",
+                             OUT_OF_RANGE)
+    else:
+        if a.dtype.kind == "f" and np.any(a != np.round(a)):
+            raise CodecError(f"{name}: values must be integers", OUT_OF_RANGE)
+        info = np.iinfo(layout.dtype)
+        if a.size and (a.min() < info.min or a.max() > info.max):
+            raise CodecError(f"{name}: values must fit {info.dtype} ({info.min}..{info.max}), "
+                             f"got {a.min()}..{a.max()}", OUT_OF_RANGE)
+        out = a.astype(layout.dtype)
+    _check_bounds(layout, out)
+    return out
 
 
 def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
     """A ``*MultiArray`` message of ``layout`` carrying ``header`` and ``data``."""
-    a = np.asarray(data)
-    if a.ndim != len(layout.dims):
-        raise CodecError(f"{layout.name}: expected {len(layout.dims)} dimensions "
-                         f"{layout.dims}, got shape {a.shape}")
+    a = _body(layout, data)
+    head = _header_elems(layout, header)
     cls = msg_class(layout.msg_type)
     dim_cls = msg_class("std_msgs/msg/MultiArrayDimension")
     msg = cls()
@@ -63,13 +137,29 @@ def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
         dims.append(dim_cls(label=label, size=int(size), stride=int(stride)))
         stride = stride // int(size) if size else 0
     msg.layout.dim = dims
-    head = _header_elems(layout, header)
     msg.layout.data_offset = len(head)
-    body = np.concatenate([head, a.astype(layout.dtype, copy=False).ravel()])
-    raw = body.astype(layout.dtype).tobytes()
+    raw = np.concatenate([head, a.ravel()]).astype(layout.dtype).tobytes()
     # bytes for an octet sequence: rclpy serializes it ~50x faster than an array('B')
     msg.data = raw if layout.dtype is np.uint8 else array.array(_TYPECODE[layout.dtype], raw)
     return msg
+
+
+def _decode_header(layout: Layout, head: np.ndarray) -> list[int]:
+    name = layout.name
+    if layout.dtype is np.uint8:
+        vals = head.view("<i4").astype(np.int64)
+    elif layout.dtype in _FLOATS:
+        if not np.all(np.isfinite(head)) or np.any(head != np.round(head)):
+            raise CodecError(f"{name}: header values must be integers: {head.tolist()}", HEADER)
+        if np.any(np.abs(head) >= _header_limit(layout)):
+            raise CodecError(f"{name}: header values must be below {_header_limit(layout)}: "
+                             f"{head.tolist()}", HEADER)
+        vals = head.astype(np.int64)
+    else:
+        vals = head.astype(np.int64)
+    if np.any(vals < 0):
+        raise CodecError(f"{name}: negative header values {vals.tolist()}", HEADER)
+    return [int(v) for v in vals]
 
 
 def decode(layout: Layout, msg: Any) -> tuple[dict[str, int], np.ndarray]:
@@ -77,51 +167,72 @@ def decode(layout: Layout, msg: Any) -> tuple[dict[str, int], np.ndarray]:
     name = layout.name
     expected = msg_class(layout.msg_type)
     if not isinstance(msg, expected):
-        raise CodecError(f"{name}: expected {layout.msg_type}, got {type(msg).__name__}")
+        raise CodecError(f"{name}: expected {layout.msg_type}, got {type(msg).__name__}",
+                         WRONG_TYPE)
     dims = list(msg.layout.dim)
     labels = tuple(d.label for d in dims)
     if labels != layout.dims:
-        raise CodecError(f"{name}: dimension labels {labels} are not {layout.dims}")
+        raise CodecError(f"{name}: dimension labels {labels} are not {layout.dims}", LAYOUT)
     off = int(msg.layout.data_offset)
     if off != layout.header_elems:
-        raise CodecError(f"{name}: data_offset {off} is not the header size {layout.header_elems}")
+        raise CodecError(f"{name}: data_offset {off} is not the header size "
+                         f"{layout.header_elems}", LAYOUT)
+    n = len(msg.data)
     raw = np.frombuffer(memoryview(msg.data).cast("B"), dtype=layout.dtype) \
-        if len(msg.data) else np.zeros(0, layout.dtype)
+        if n else np.zeros(0, layout.dtype)
     sizes = [int(d.size) for d in dims]
-    total = int(np.prod(sizes)) if sizes else 0
+    total = math.prod(sizes)  # Python ints: uint32 sizes cannot overflow here
     if len(raw) != off + total:
-        raise CodecError(f"{name}: {len(raw) - off} data elements for dimensions {sizes}")
+        raise CodecError(f"{name}: {len(raw) - off} data elements for dimensions {sizes}",
+                         LENGTH)
     stride = total
     for d, size in zip(dims, sizes):
         if int(d.stride) != stride:
-            raise CodecError(f"{name}: stride of {d.label!r} is {d.stride}, expected {stride}")
+            raise CodecError(f"{name}: stride of {d.label!r} is {d.stride}, expected {stride}",
+                             LAYOUT)
         stride = stride // size if size else 0
-    head = raw[:off]
-    if layout.dtype is np.uint8:
-        hv = head.view("<i4").astype(np.int64)
-    else:
-        if layout.dtype in _FLOATS and (not np.all(np.isfinite(head))
-                                           or np.any(head != np.round(head))):
-            raise CodecError(f"{name}: header values must be integers: {head.tolist()}")
-        hv = head.astype(np.int64)
-    if np.any(hv < 0):
-        raise CodecError(f"{name}: negative header values {hv.tolist()}")
+    hv = _decode_header(layout, raw[:off])
     body = raw[off:].reshape(sizes)
     if layout.dtype in _FLOATS and not np.all(np.isfinite(body)):
-        raise CodecError(f"{name}: data holds NaN or infinite values")
-    return dict(zip(layout.header, (int(v) for v in hv))), body.copy()
+        raise CodecError(f"{name}: data holds NaN or infinite values", NOT_FINITE)
+    _check_bounds(layout, body)
+    return dict(zip(layout.header, hv)), body.copy()
+
+
+def _finite_float(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v):
+        raise CodecError(f"JSON number {text} is not finite", NOT_FINITE)
+    return v
+
+
+def _no_constant(text: str) -> Any:
+    raise CodecError(f"JSON holds {text}, which is not a number", NOT_FINITE)
 
 
 def encode_json(payload: dict[str, Any]) -> Any:
-    """A ``std_msgs/String`` holding a JSON object."""
-    return msg_class("std_msgs/msg/String")(data=json.dumps(payload, sort_keys=True))
+    """A ``std_msgs/String`` holding a JSON object (strict JSON: no NaN or infinity)."""
+    try:
+        text = json.dumps(payload, sort_keys=True, allow_nan=False)
+    except ValueError as exc:
+        raise CodecError(f"cannot encode as JSON: {exc}", NOT_FINITE) from None
+    except TypeError as exc:
+        raise CodecError(f"cannot encode as JSON: {exc}", WRONG_TYPE) from None
+    return msg_class("std_msgs/msg/String")(data=text)
 
 
 def decode_json(msg: Any) -> dict[str, Any]:
+    """The JSON object in a ``std_msgs/String``; strict JSON (no NaN or infinite numbers)."""
+    if not isinstance(msg, msg_class("std_msgs/msg/String")):
+        raise CodecError(f"expected std_msgs/msg/String, got {type(msg).__name__}", WRONG_TYPE)
     try:
-        out = json.loads(msg.data)
-    except (json.JSONDecodeError, TypeError) as exc:
-        raise CodecError(f"not a JSON object: {exc}") from None
+        out = json.loads(msg.data, parse_float=_finite_float, parse_constant=_no_constant)
+    except CodecError:
+        raise
+    except RecursionError:
+        raise CodecError("not a JSON object: nested too deeply", JSON) from None
+    except (ValueError, TypeError) as exc:  # JSONDecodeError, an int of too many digits
+        raise CodecError(f"not a JSON object: {exc}", JSON) from None
     if not isinstance(out, dict):
-        raise CodecError("not a JSON object")
+        raise CodecError(f"not a JSON object but a {type(out).__name__}", JSON)
     return out

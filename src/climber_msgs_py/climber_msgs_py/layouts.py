@@ -9,6 +9,10 @@ axis, strides as in the ROS message definition). Header values are non-negative 
 * ``Float32MultiArray``: one element per field, an exact integer below 2**24;
 * ``Float64MultiArray``: one element per field, an exact integer.
 
+A layout may also bound its data values (``low``..``high``, inclusive): an action is 0..8, a
+genome bit or a disabled-leg flag 0 or 1, a state word uses only the bits listed below. The codec
+refuses to encode or decode anything outside those bounds.
+
 Pure numpy: the ROS message classes are built by :mod:`climber_msgs_py.codec`.
 """
 from __future__ import annotations
@@ -25,6 +29,9 @@ class Layout:
     header: tuple[str, ...]
     dims: tuple[str, ...]
     dtype: type
+    #: inclusive bounds of the data values (None = any value of ``dtype``; floats must be finite)
+    low: int | None = None
+    high: int | None = None
 
     @property
     def header_elems(self) -> int:
@@ -32,21 +39,25 @@ class Layout:
 
 
 I32, U8 = "std_msgs/msg/Int32MultiArray", "std_msgs/msg/UInt8MultiArray"
+#: the highest state word: bits 0..10 (see the state word constants below)
+STATE_WORD_MAX = (1 << 11) - 1
 F32, F64 = "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray"
 
 #: trainer -> simulator: start an episode; data = disabled-leg mask (N,)
 EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps"), ("leg",),
-                 np.int32)
+                 np.int32, 0, 1)
 #: simulator -> legs: the state at a step, with the outcome of the step before (words below)
-STATE = Layout("state", I32, ("episode", "step", "final"), ("robot", "leg"), np.int32)
+STATE = Layout("state", I32, ("episode", "step", "final"), ("robot", "leg"), np.int32, 0,
+               STATE_WORD_MAX)
 #: leg -> simulator, neighbours: one action (0..8) per robot
-ACTION = Layout("action", U8, ("episode", "step", "leg"), ("robot",), np.uint8)
+ACTION = Layout("action", U8, ("episode", "step", "leg"), ("robot",), np.uint8, 0, 8)
 #: simulator -> legs: per robot and leg reward of a step (double, so learners match exactly)
 REWARD = Layout("reward", F64, ("episode", "step"), ("robot", "leg"), np.float64)
 #: simulator -> trainer: per robot, N leg fitness columns then the forward-move count
 FITNESS = Layout("fitness", F32, ("episode", "generation"), ("robot", "column"), np.float32)
 #: trainer -> leg: one genome (bits) per robot
-GENOMES = Layout("genomes", U8, ("episode", "generation", "leg"), ("robot", "bit"), np.uint8)
+GENOMES = Layout("genomes", U8, ("episode", "generation", "leg"), ("robot", "bit"), np.uint8,
+                 0, 1)
 #: trainer: per leg min, mean, max fitness of a generation
 GA_STATS = Layout("ga_stats", F32, ("generation", "nevals"), ("leg", "stat"), np.float32)
 #: leg: its Q-table

@@ -1,0 +1,297 @@
+"""Property tests of every codec of the contract: whatever arrives, ``decode`` gives a valid value
+or a CodecError naming the problem (never another exception), and valid values round-trip, also
+through the wire format."""
+import array
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis.extra import numpy as hnp
+
+from climber_msgs_py import codec, layouts
+from climber_msgs_py.codec import CodecError
+
+FUZZ = settings(max_examples=150, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+LAYOUTS = {lay.name: lay for lay in layouts.ALL}
+ELEMENT = {layouts.I32: "i", layouts.U8: "B", layouts.F32: "f", layouts.F64: "d"}
+
+
+def header_limit(lay):
+    return codec.HEADER_LIMIT_F32 if lay.dtype is np.float32 else codec.HEADER_LIMIT
+
+
+def valid_values(lay):
+    """Elements a layout accepts."""
+    if lay.dtype in (np.float32, np.float64):
+        width = 32 if lay.dtype is np.float32 else 64
+        return st.floats(allow_nan=False, allow_infinity=False, width=width)
+    info = np.iinfo(lay.dtype)
+    lo = info.min if lay.low is None else lay.low
+    hi = info.max if lay.high is None else lay.high
+    return st.integers(lo, hi)
+
+
+@st.composite
+def valid_message_parts(draw, lay):
+    header = {k: draw(st.integers(0, header_limit(lay) - 1)) for k in lay.header}
+    shape = tuple(draw(st.integers(0, 5)) for _ in lay.dims)
+    data = draw(hnp.arrays(lay.dtype, shape, elements=valid_values(lay)))
+    return header, data
+
+
+def check_error(exc, lay_name=None):
+    assert isinstance(exc, CodecError)
+    assert exc.kind in codec.KINDS, exc.kind
+    text = str(exc)
+    assert text and (lay_name is None or text.startswith(f"{lay_name}:")), text
+
+
+def decode_or_error(lay, msg):
+    """decode's result checked against the layout, or the CodecError it raised; any other
+    exception fails the test."""
+    try:
+        head, body = codec.decode(lay, msg)
+    except CodecError as exc:
+        check_error(exc, lay.name)
+        return exc
+    assert set(head) == set(lay.header)
+    assert all(isinstance(v, int) and 0 <= v < header_limit(lay) for v in head.values())
+    assert body.dtype == lay.dtype and body.ndim == len(lay.dims)
+    if body.size:
+        if lay.dtype in (np.float32, np.float64):
+            assert np.all(np.isfinite(body))
+        if lay.low is not None:
+            assert body.min() >= lay.low and body.max() <= lay.high
+    return head, body
+
+
+@pytest.mark.parametrize("name", LAYOUTS)
+@FUZZ
+@given(data=st.data())
+def test_valid_values_round_trip_through_the_wire(name, data):
+    from rclpy.serialization import deserialize_message, serialize_message
+    lay = LAYOUTS[name]
+    header, body = data.draw(valid_message_parts(lay))
+    msg = codec.encode(lay, header, body)
+    wire = deserialize_message(serialize_message(msg), codec.msg_class(lay.msg_type))
+    for m in (msg, wire):
+        head, got = codec.decode(lay, m)
+        assert head == header
+        np.testing.assert_array_equal(got, body)
+        assert got.dtype == lay.dtype and got.shape == body.shape
+
+
+@st.composite
+def arbitrary_message(draw, lay):
+    """A message of the layout's ROS type with any labels, sizes, strides, offset and data."""
+    cls = codec.msg_class(lay.msg_type)
+    dim_cls = codec.msg_class("std_msgs/msg/MultiArrayDimension")
+    labels = st.sampled_from(lay.dims + ("", "x", "robots"))
+    small = st.integers(0, 8) | st.sampled_from([2 ** 31, 2 ** 32 - 1])
+    dims = draw(st.lists(st.builds(lambda lab, size, stride: dim_cls(label=lab, size=size,
+                                                                     stride=stride),
+                                   labels, small, small | st.integers(0, 64)),
+                         max_size=3))
+    msg = cls()
+    msg.layout.dim = dims
+    msg.layout.data_offset = draw(st.sampled_from([lay.header_elems]) | small)
+    code = ELEMENT[lay.msg_type]
+    if code == "B":
+        msg.data = draw(st.binary(max_size=64))
+    elif code == "i":
+        msg.data = array.array("i", draw(st.lists(st.integers(-2 ** 31, 2 ** 31 - 1),
+                                                  max_size=48)))
+    else:
+        width = 32 if code == "f" else 64
+        msg.data = array.array(code, draw(st.lists(st.floats(width=width), max_size=48)))
+    return msg
+
+
+@pytest.mark.parametrize("name", LAYOUTS)
+@FUZZ
+@given(data=st.data())
+def test_arbitrary_messages_decode_or_raise_codec_error(name, data):
+    lay = LAYOUTS[name]
+    decode_or_error(lay, data.draw(arbitrary_message(lay)))
+
+
+@pytest.mark.parametrize("name", LAYOUTS)
+@FUZZ
+@given(data=st.data())
+def test_a_message_of_another_layouts_type_is_refused(name, data):
+    lay = LAYOUTS[name]
+    other = data.draw(st.sampled_from([x for x in layouts.ALL if x.msg_type != lay.msg_type]))
+    msg = data.draw(arbitrary_message(other))
+    err = decode_or_error(lay, msg)
+    assert isinstance(err, CodecError) and err.kind == codec.WRONG_TYPE
+    for junk in (None, "state", 3, b"\x00" * 16):
+        with pytest.raises(CodecError, match=lay.msg_type):
+            codec.decode(lay, junk)
+
+
+MUTATIONS = ["label", "offset", "extra element", "missing element", "stride", "size",
+             "negative header", "float header", "nan", "bounds"]
+
+
+@st.composite
+def mutated(draw, lay):
+    """A valid message with one thing broken, and the kind of error that must follow."""
+    header, body = draw(valid_message_parts(lay))
+    msg = codec.encode(lay, header, body)
+    how = draw(st.sampled_from(MUTATIONS))
+    code = ELEMENT[lay.msg_type]
+    data = bytearray(msg.data) if code == "B" else list(msg.data)
+    off = lay.header_elems
+    if how == "label":
+        d = msg.layout.dim
+        d[draw(st.integers(0, len(d) - 1))].label = "wrong"
+        msg.layout.dim = d
+        return msg, codec.LAYOUT
+    if how == "offset":
+        msg.layout.data_offset = draw(st.integers(0, 64).filter(lambda v: v != off))
+        return msg, codec.LAYOUT
+    if how == "extra element":
+        data += bytes(draw(st.integers(1, 4))) if code == "B" else [0] * draw(st.integers(1, 4))
+        kind = codec.LENGTH
+    elif how == "missing element":
+        assume(body.size)
+        del data[-1]
+        kind = codec.LENGTH
+    elif how == "stride":
+        d = msg.layout.dim
+        d[0].stride = d[0].stride + draw(st.integers(1, 5))
+        msg.layout.dim = d
+        return msg, codec.LAYOUT
+    elif how == "size":
+        d = msg.layout.dim
+        d[-1].size = d[-1].size + draw(st.integers(1, 3))
+        assume(math.prod(x.size for x in d) != body.size)  # (0, 3) -> (0, 5) is still valid
+        msg.layout.dim = d
+        return msg, codec.LENGTH
+    elif how == "negative header":
+        if code == "B":
+            data[0:4] = (-draw(st.integers(1, 2 ** 31))).to_bytes(4, "little", signed=True)
+        else:
+            data[0] = -draw(st.integers(1, 1000))
+        kind = codec.HEADER
+    elif how == "float header":
+        assume(code in "fd")
+        data[0] = draw(st.sampled_from([0.5, math.nan, math.inf, 1e30]))
+        kind = codec.HEADER
+    elif how == "nan":
+        assume(code in "fd" and body.size)
+        data[off + draw(st.integers(0, body.size - 1))] = draw(st.sampled_from([math.nan,
+                                                                                math.inf,
+                                                                                -math.inf]))
+        kind = codec.NOT_FINITE
+    else:  # a value outside the layout's bounds
+        assume(lay.high is not None and body.size)
+        i = off + draw(st.integers(0, body.size - 1))
+        data[i] = draw(st.integers(lay.high + 1, 255 if code == "B" else 2 ** 31 - 1))
+        kind = codec.OUT_OF_RANGE
+    msg.data = bytes(data) if code == "B" else array.array(code, data)
+    return msg, kind
+
+
+@pytest.mark.parametrize("name", LAYOUTS)
+@FUZZ
+@given(data=st.data())
+def test_each_broken_rule_is_named(name, data):
+    lay = LAYOUTS[name]
+    msg, kind = data.draw(mutated(lay))
+    err = decode_or_error(lay, msg)
+    assert isinstance(err, CodecError), f"accepted a message that breaks the {kind} rule"
+    assert err.kind == kind, (err.kind, str(err))
+
+
+ANY_ARRAY = st.one_of(
+    hnp.arrays(st.sampled_from([np.bool_, np.int8, np.int16, np.int32, np.int64, np.uint8,
+                                np.uint16, np.uint32, np.uint64, np.float16, np.float32,
+                                np.float64, np.complex64]),
+               hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=4)),
+    hnp.arrays(st.sampled_from(["U3", object]), hnp.array_shapes(max_dims=2, max_side=3),
+               elements=st.just("a")),
+    st.builds(lambda n: np.zeros(n, "S2"), st.integers(0, 3)),
+    st.lists(st.lists(st.integers(0, 9), max_size=3), max_size=3),  # maybe ragged
+)
+ANY_HEADER_VALUE = st.one_of(st.integers(-2 ** 40, 2 ** 40), st.floats(), st.text(max_size=2),
+                             st.none(), st.booleans())
+
+
+@pytest.mark.parametrize("name", LAYOUTS)
+@FUZZ
+@given(data=st.data())
+def test_encode_refuses_what_it_cannot_carry_exactly(name, data):
+    lay = LAYOUTS[name]
+    body = data.draw(ANY_ARRAY)
+    keys = data.draw(st.lists(st.sampled_from(lay.header), unique=True,
+                              min_size=len(lay.header) - 1, max_size=len(lay.header)))
+    header = {k: data.draw(ANY_HEADER_VALUE) for k in keys}
+    try:
+        msg = codec.encode(lay, header, body)
+    except CodecError as exc:
+        check_error(exc, lay.name)
+        return
+    head, got = codec.decode(lay, msg)  # what encode accepts, decode accepts
+    assert head == {k: int(header[k]) for k in lay.header}
+    np.testing.assert_array_equal(got, np.asarray(body).astype(lay.dtype))
+
+
+JSON_VALUES = st.recursive(st.none() | st.booleans() | st.integers() | st.floats()
+                           | st.text(max_size=5),
+                           lambda inner: st.lists(inner, max_size=3)
+                           | st.dictionaries(st.text(max_size=3), inner, max_size=3),
+                           max_leaves=10)
+
+
+@FUZZ
+@given(text=st.one_of(st.text(max_size=60), st.builds(str, JSON_VALUES),
+                      JSON_VALUES.map(lambda v: __import__("json").dumps(v))))
+def test_json_strings_decode_to_an_object_or_raise_codec_error(text):
+    msg = codec.msg_class("std_msgs/msg/String")(data=text)
+    try:
+        out = codec.decode_json(msg)
+    except CodecError as exc:
+        check_error(exc)
+        return
+    assert isinstance(out, dict)
+    assert codec.decode_json(codec.encode_json(out)) == out  # strict JSON: it round-trips
+
+
+@FUZZ
+@given(payload=st.dictionaries(st.text(max_size=4), JSON_VALUES, max_size=4))
+def test_json_round_trip_or_refused_when_not_finite(payload):
+    try:
+        msg = codec.encode_json(payload)
+    except CodecError as exc:
+        check_error(exc)
+        assert exc.kind == codec.NOT_FINITE
+        return
+    assert codec.decode_json(msg) == payload
+
+
+@pytest.mark.parametrize("text, kind", [
+    ("[" * 100_000, codec.JSON),           # deeper than the parser's recursion limit
+    ("1" * 5000, codec.JSON),              # more digits than int() takes
+    ('{"a": NaN}', codec.NOT_FINITE), ('{"a": -Infinity}', codec.NOT_FINITE),
+    ('{"a": 1e999}', codec.NOT_FINITE),
+    ("[1, 2]", codec.JSON), ("", codec.JSON), ('{"a": 1', codec.JSON),
+])
+def test_json_edge_cases_are_codec_errors(text, kind):
+    with pytest.raises(CodecError) as err:
+        codec.decode_json(codec.msg_class("std_msgs/msg/String")(data=text))
+    assert err.value.kind == kind
+
+
+def test_huge_dimension_sizes_do_not_overflow():
+    lay = layouts.STATE
+    msg = codec.encode(lay, {"episode": 1, "step": 0, "final": 0}, np.zeros((1, 4), np.int32))
+    d = msg.layout.dim
+    d[0].size, d[1].size = 2 ** 32 - 1, 2 ** 32 - 1
+    d[0].stride, d[1].stride = 0, 2 ** 32 - 1
+    msg.layout.dim = d
+    with pytest.raises(CodecError) as err:
+        codec.decode(lay, msg)
+    assert err.value.kind == codec.LENGTH
