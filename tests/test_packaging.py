@@ -10,7 +10,8 @@ from helpers import ROOT
 
 PACKAGES = ["climber_msgs_py", "climber_sim", "leg_agent", "gait_trainer"]
 CORE_MODULES = ["climber_msgs_py.config", "climber_msgs_py.codec", "climber_msgs_py.layouts",
-                "climber_sim.model", "climber_sim.stability",
+                "climber_sim.model", "climber_sim.stability", "climber_sim.lockstep",
+                "leg_agent.agent", "gait_trainer.inbox",
                 "climber_sim.seeding", "leg_agent.classifier", "leg_agent.qlearning",
                 "leg_agent.observation", "gait_trainer.ga", "gait_trainer.episode",
                 "gait_trainer.ga_run", "gait_trainer.q_run", "gait_trainer.experiment"]

@@ -4,7 +4,10 @@ import dataclasses
 import random
 
 import numpy as np
+import pytest
 
+from climber_msgs_py import codec
+from climber_msgs_py.codec import CodecError
 from climber_sim.lockstep import LockstepServer
 from climber_sim.plant import ModelPlant
 from climber_sim.bridge import BridgePlant, ModelledDriver
@@ -145,13 +148,19 @@ def test_stale_duplicate_and_malformed_actions_are_dropped():
     server.start_episode(1, 0, 3, 20, np.zeros(4, bool))
     assert server.on_action(1, 1, 0, np.zeros(3)) == []        # wrong step
     assert server.on_action(0, 0, 0, np.zeros(3)) == []        # old episode
-    assert server.on_action(1, 0, 0, np.zeros(2)) == []        # wrong length
-    assert server.on_action(1, 0, 0, np.full(3, 9)) == []      # out of range
-    assert server.on_action(1, 0, 9, np.zeros(3)) == []        # no such leg
+    for leg, actions, kind in [(0, np.zeros(2), codec.LENGTH),           # wrong length
+                               (0, np.zeros((3, 1)), codec.LENGTH),      # wrong layout
+                               (0, np.full(3, 9), codec.OUT_OF_RANGE),   # out of range
+                               (0, np.full(3, -1), codec.OUT_OF_RANGE),
+                               (9, np.zeros(3), codec.LEG_INDEX),        # no such leg
+                               (-1, np.zeros(3), codec.LEG_INDEX)]:
+        with pytest.raises(CodecError) as err:
+            server.on_action(1, 0, leg, actions)
+        assert err.value.kind == kind
     assert server.on_action(1, 0, 0, np.zeros(3)) == []        # accepted, waiting for others
     assert server.on_action(1, 0, 0, np.ones(3)) == []         # duplicate
     c = server.counters
-    assert (c.stale, c.malformed, c.duplicate) == (2, 3, 1)
+    assert (c.stale, c.duplicate) == (2, 1)
     assert server.ep.actions[:, 0].tolist() == [0, 0, 0]
     assert server.start_episode(1, 0, 3, 20, np.zeros(4, bool)) == []  # replayed command
 

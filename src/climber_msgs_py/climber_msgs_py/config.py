@@ -10,7 +10,7 @@ import argparse
 import dataclasses
 import math
 import typing
-from typing import Any, Sequence, TypeVar
+from typing import Any, Mapping, Sequence, TypeVar
 
 T = TypeVar("T")
 
@@ -20,7 +20,7 @@ class ConfigError(ValueError):
 
     def __init__(self, name: str, message: str) -> None:
         super().__init__(f"--{name.replace('_', '-')}: {message}")
-        self.option = name
+        self.option, self.detail = name, message
 
 
 def option(default: Any, help: str, *, choices: Sequence[Any] | None = None,
@@ -73,11 +73,14 @@ def check_value(f: dataclasses.Field, tp: type, optional: bool, value: Any) -> N
         if not isinstance(value, (bool, int)) or value not in (0, 1):
             raise ConfigError(f.name, f"expected true or false, got {value!r}")
         return
+    if tp is str and not isinstance(value, str):
+        raise ConfigError(f.name, f"expected a string, got {value!r}; allowed {allowed(f)}")
     if tp in (int, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f.name, f"expected a number, got {value!r}")
+            raise ConfigError(f.name, f"expected a number, got {value!r}; allowed {allowed(f)}")
         if tp is int and int(value) != value:
-            raise ConfigError(f.name, f"expected an integer, got {value!r}")
+            raise ConfigError(f.name, f"expected an integer, got {value!r}; "
+                              f"allowed {allowed(f)}")
         if not math.isfinite(value):
             raise ConfigError(f.name, f"{value!r} is not finite; allowed {allowed(f)}")
     m = f.metadata
@@ -130,6 +133,26 @@ def from_args(cls: type[T], ns: argparse.Namespace, **overrides: Any) -> T:
     return validate(cls(**kwargs))
 
 
+def from_mapping(cls: type[T], data: Mapping[str, Any], *, required: Sequence[str] = ()) -> T:
+    """Build and validate a ``cls`` from a JSON-like mapping, e.g. a received run configuration.
+
+    Keys that are not fields are ignored; a missing field keeps its default unless it is
+    ``required``; every value is checked like a flag (type, choices, range, finite), so a message
+    can never hand a node a value its own flags would refuse.
+    """
+    kwargs = {}
+    for f, tp, optional in field_specs(cls):
+        if f.name not in data:
+            if f.name in required:
+                raise ConfigError(f.name, "is missing")
+            continue
+        value = data[f.name]
+        check_value(f, tp, optional, value)
+        kwargs[f.name] = value if value is None else tp(value)  # 4.0 -> 4, 1 -> True
+    return validate(cls(**kwargs))
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain JSON-ready dict of a config."""
     return dataclasses.asdict(cfg)
+

@@ -109,20 +109,37 @@ def _arm_shutdown_watchdog(code: int) -> None:
 
 
 class ContractNode(Node):
-    """A node of the climber graph: rejects bad messages once per reason, spins its executor."""
+    """A node of the climber graph: rejects bad messages, spins its executor.
 
-    def __init__(self, name: str) -> None:
-        super().__init__(name)
+    ``reject`` counts every rejected message per topic and kind of problem (the ``kind`` of a
+    :class:`~climber_msgs_py.codec.CodecError`) and logs the first of each (topic, kind) only,
+    so a flood of bad messages costs one log line per problem, not one per message; the counts
+    go out on ``/diagnostics`` (:meth:`rejection_values`).
+    """
+
+    def __init__(self, name: str, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
         self.rejected: dict[str, int] = {}
-        self._warned: set[str] = set()
+        self.rejected_kinds: dict[tuple[str, str], int] = {}
 
-    def reject(self, topic: str, reason: str) -> None:
-        """Count a malformed message on ``topic``; log each distinct reason once."""
+    def reject(self, topic: str, error: Exception | str) -> None:
+        """Count a malformed message on ``topic``; log the first of each kind of problem."""
+        kind = getattr(error, "kind", None) or "content"
+        key = (topic, kind)
         self.rejected[topic] = self.rejected.get(topic, 0) + 1
-        key = f"{topic}: {reason}"
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(f"rejected a message on {topic}: {reason}")
+        first = key not in self.rejected_kinds
+        self.rejected_kinds[key] = self.rejected_kinds.get(key, 0) + 1
+        if first:
+            self.get_logger().warning(
+                f"rejected a message on {topic} [{kind}]: {error} (logged once per topic and "
+                f"kind; every rejection is counted on /diagnostics)")
+
+    def rejection_values(self) -> dict[str, int]:
+        """Diagnostic values: the total, and the count per topic and kind."""
+        out = {"rejected": sum(self.rejected.values())}
+        for (topic, kind), n in sorted(self.rejected_kinds.items()):
+            out[f"rejected {topic} [{kind}]"] = n
+        return out
 
     def run(self) -> None:
         ex = make_executor(getattr(getattr(self, "cfg", None), "executor", "single"))

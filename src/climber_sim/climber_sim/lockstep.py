@@ -8,8 +8,13 @@ and after the last step ``state`` marked final and ``fitness``.
 Policies (documented in the README):
 
 * an action for another episode or step than the one awaited is stale and dropped; a second action
-  from a leg for the same step is a duplicate and dropped (the first one counts); an action of the
-  wrong length or with values outside 0..8 is malformed and dropped;
+  from a leg for the same step is a duplicate and dropped (the first one counts); both are
+  counted;
+* malformed input raises :class:`~climber_msgs_py.codec.CodecError` naming the problem, and
+  changes nothing: a run configuration with a value the trainer's own flags would refuse
+  (:class:`SimRun`), an episode command with a disabled mask of the wrong length or a population
+  or length out of range (:func:`check_episode`), an action from a leg that does not exist, of
+  the wrong length or with values outside 0..8;
 * a live leg that has not answered ``leg_timeout`` seconds after the state was sent is lost
   (``startup_timeout`` for a leg not heard from yet in this run): it is treated as disabled from
   then on (held up, its neighbours hear nothing), an event says so, and the step goes ahead with
@@ -19,15 +24,79 @@ Policies (documented in the README):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 
+from climber_msgs_py.codec import CONTENT, LENGTH, LEG_INDEX, OUT_OF_RANGE, CodecError
+from climber_msgs_py.config import ConfigError, from_mapping, option
 from climber_msgs_py.layouts import pack_state_words
 
-from .model import RobotState, StepOutcome
+from .geometry import LEG_COUNTS
+from .model import RobotState, SimParams, StepOutcome
 from .plant import Plant
-from .rewards import StrokeCounter, ga_step_reward, leg_rewards
+from .rewards import PROGRESS, STROKE_CREDITS, StrokeCounter, ga_step_reward, leg_rewards
+from .stability import RULES
+
+ALGOS = ("ga", "q")
+#: the largest population and episode an episode command may ask for (the trainer's own bounds)
+MAX_POPULATION = 1_000_000
+MAX_STEPS = 100_000_000
+
+
+@dataclass
+class SimRun:
+    """What the simulator reads from the trainer's run configuration: the same fields, defaults
+    and ranges as the trainer's flags (a test keeps them in step)."""
+
+    run_id: str = option("", "identifies the run; a repeated configuration is ignored")
+    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
+    seed: int = option(1, "run seed", low=0, high=2**32 - 1)
+    algo: str = option("ga", "learning algorithm", choices=ALGOS)
+    stability: str = option("paper", "stability rule", choices=RULES)
+    seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0,
+                                 high=1.0)
+    stroke_credit: str = option("any", "which strokes pay a leg", choices=STROKE_CREDITS)
+    progress: str = option("forward", "what a move is worth", choices=PROGRESS)
+    disable_leg: Optional[int] = option(None, "leg to disable during the run", low=0, high=7)
+    at: int = option(0, "when to disable it (q: step)", low=0)
+
+    def check(self) -> None:
+        if self.disable_leg is not None and self.disable_leg >= self.legs:
+            raise ConfigError("disable_leg", f"{self.disable_leg} is out of range; allowed in "
+                              f"[0, {self.legs - 1}] for {self.legs} legs")
+
+    def sim_params(self) -> SimParams:
+        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure)
+
+
+def parse_run(run: Mapping[str, Any] | SimRun, legs: int) -> SimRun:
+    """The simulator's part of a run configuration, or CodecError naming the bad field."""
+    if isinstance(run, SimRun):
+        spec = run
+    else:
+        try:
+            spec = from_mapping(SimRun, run, required=("legs", "seed"))
+        except ConfigError as exc:
+            raise CodecError(f"run_config: {exc.option} {exc.detail}", CONTENT) from None
+    if spec.legs != legs:
+        raise CodecError(f"run_config: the run has {spec.legs} legs, this simulator {legs}",
+                         CONTENT)
+    return spec
+
+
+def check_episode(population: int, steps: int, disabled: np.ndarray, legs: int) -> None:
+    """Raise CodecError unless an episode command can be carried out."""
+    mask = np.asarray(disabled)
+    if mask.shape != (legs,):
+        raise CodecError(f"episode: disabled mask of shape {mask.shape}, expected ({legs},)",
+                         LENGTH)
+    if not 1 <= population <= MAX_POPULATION:
+        raise CodecError(f"episode: population {population} is out of range; allowed in "
+                         f"[1, {MAX_POPULATION}]", OUT_OF_RANGE)
+    if not 1 <= steps <= MAX_STEPS:
+        raise CodecError(f"episode: steps {steps} is out of range; allowed in [1, {MAX_STEPS}]",
+                         OUT_OF_RANGE)
 
 
 @dataclass
@@ -45,7 +114,6 @@ class Counters:
     episodes: int = 0
     stale: int = 0
     duplicate: int = 0
-    malformed: int = 0
     legs_lost: int = 0
 
 
@@ -76,15 +144,15 @@ def state_words(state: RobotState, out: StepOutcome | None) -> np.ndarray:
 
 
 class LockstepServer:
-    def __init__(self, legs: int, plant: Plant, run: dict[str, Any], clock: Callable[[], float],
-                 leg_timeout: float = 5.0, startup_timeout: float = 30.0) -> None:
+    def __init__(self, legs: int, plant: Plant, run: Mapping[str, Any] | SimRun,
+                 clock: Callable[[], float], leg_timeout: float = 5.0,
+                 startup_timeout: float = 30.0) -> None:
         self.legs, self.plant, self.clock = legs, plant, clock
         self.leg_timeout, self.startup_timeout = leg_timeout, startup_timeout
-        self.algo = run.get("algo", "ga")
-        self.credit = run.get("stroke_credit", "any")
-        self.progress = run.get("progress", "forward")
-        self.scheduled_leg = run.get("disable_leg") if self.algo == "q" else None
-        self.scheduled_at = int(run.get("at", 0))
+        spec = parse_run(run, legs)
+        self.algo, self.credit, self.progress = spec.algo, spec.stroke_credit, spec.progress
+        self.scheduled_leg = spec.disable_leg if self.algo == "q" else None
+        self.scheduled_at = spec.at
         self.dead = np.zeros(legs, bool)
         self.heard = np.zeros(legs, bool)  # legs that have answered a step in this run
         self.heard_while_dead = np.zeros(legs, bool)
@@ -106,6 +174,7 @@ class LockstepServer:
 
     def start_episode(self, episode: int, generation: int, population: int, steps: int,
                       disabled: np.ndarray) -> list[Out]:
+        check_episode(population, steps, disabled, self.legs)
         if episode <= self.last_episode:
             self.counters.stale += 1
             return []
@@ -140,8 +209,14 @@ class LockstepServer:
     def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[Out]:
         ep = self.ep
         if not 0 <= leg < self.legs:
-            self.counters.malformed += 1
-            return []
+            raise CodecError(f"action: leg {leg} does not exist (0..{self.legs - 1})", LEG_INDEX)
+        a = np.asarray(actions)
+        if a.ndim != 1:
+            raise CodecError(f"action: expected one action per robot, got shape {a.shape}",
+                             LENGTH)
+        if a.size and (a.min() < 0 or a.max() > 8):
+            raise CodecError(f"action: actions must be in 0..8, got {a.min()}..{a.max()}",
+                             OUT_OF_RANGE)
         if self.dead[leg]:
             self.heard_while_dead[leg] = True
         if ep is None or (episode, step) != (ep.episode, ep.t):
@@ -150,10 +225,8 @@ class LockstepServer:
         if not self._live()[leg]:
             self.counters.stale += 1
             return []
-        a = np.asarray(actions)
-        if a.shape != (ep.population,) or (a.size and int(a.max()) > 8):
-            self.counters.malformed += 1
-            return []
+        if a.shape != (ep.population,):
+            raise CodecError(f"action: {a.size} actions for {ep.population} robots", LENGTH)
         if ep.received[leg]:
             self.counters.duplicate += 1
             return []

@@ -19,8 +19,7 @@ from climber_msgs_py.ros_params import declare
 
 from . import viz
 from .geometry import LEG_COUNTS
-from .lockstep import LockstepServer, Out
-from .model import SimParams
+from .lockstep import LockstepServer, Out, SimRun, check_episode, parse_run
 from .plant import ModelPlant
 
 PLANTS = ("model", "bridge")
@@ -69,10 +68,12 @@ class SimNode(runtime.ContractNode):
         for i in range(n):
             self.create_subscription(codec.msg_class(layouts.ACTION.msg_type),
                                      topics.leg_action(i),
-                                     lambda msg, leg=i: self.on_action(msg, leg), qos.LOCKSTEP)
+                                     lambda msg, leg=i: self.on_action(msg, leg),
+                                     qos.LOCKSTEP)
         self.server: LockstepServer | None = None
         self.run_id: str | None = None
-        self.pending_episode: Any = None
+        #: a checked episode command that came before the run configuration
+        self.pending_episode: tuple[dict[str, int], np.ndarray] | None = None
         self.create_timer(0.02, self.on_poll)
         self.create_timer(1.0, self.on_diagnostics)
         if self.cfg.viz_rate > 0:
@@ -80,72 +81,73 @@ class SimNode(runtime.ContractNode):
         self.get_logger().info(f"simulator ready: {n} legs, plant {self.cfg.plant}, "
                                f"leg timeout {self.cfg.leg_timeout}s")
 
-    def make_plant(self, run: dict[str, Any]) -> Any:
-        params = SimParams(legs=int(run["legs"]), stability=run["stability"],
-                           seal_failure=float(run["seal_failure"]))
+    def make_plant(self, run: SimRun) -> Any:
+        params = run.sim_params()
         if self.cfg.plant == "model":
-            return ModelPlant(params, int(run["seed"]))
+            return ModelPlant(params, run.seed)
         from .bridge import BridgePlant
         mod, _, cls = self.cfg.driver.partition(":")
         driver_cls = getattr(importlib.import_module(mod), cls)
         # a driver takes the leg count; a simulated one may also take the run's seed and seal
         # failure probability
         accepted = inspect.signature(driver_cls).parameters
-        extra = {k: v for k, v in (("seed", int(run["seed"])),
-                                   ("seal_failure", params.seal_failure)) if k in accepted}
+        extra = {k: v for k, v in (("seed", run.seed), ("seal_failure", params.seal_failure))
+                 if k in accepted}
         driver = driver_cls(params.legs, **extra)
         return BridgePlant(params, driver)
 
     def on_run_config(self, msg: Any) -> None:
         try:
-            run = codec.decode_json(msg)
-            if int(run.get("legs", -1)) != self.cfg.legs:
-                raise codec.CodecError(f"run has {run.get('legs')} legs, simulator has "
-                                       f"{self.cfg.legs}")
-            if run.get("run_id") == self.run_id:
-                return
+            run = parse_run(codec.decode_json(msg), self.cfg.legs)
+            if run.run_id == self.run_id:
+                return  # the same run again
             plant = self.make_plant(run)
-        except (codec.CodecError, KeyError, ValueError, TypeError) as exc:
-            self.reject(topics.RUN_CONFIG, str(exc))
+        except codec.CodecError as exc:
+            self.reject(topics.RUN_CONFIG, exc)
             return
-        self.run_id = run.get("run_id")
+        self.run_id = run.run_id
         self.server = LockstepServer(self.cfg.legs, plant, run, time.monotonic,
                                      self.cfg.leg_timeout, self.cfg.startup_timeout)
-        self.get_logger().info(f"run {self.run_id}: {run.get('algo')} seed {run.get('seed')}")
+        self.get_logger().info(f"run {self.run_id}: {run.algo} seed {run.seed}")
         if self.pending_episode is not None:
-            msg, self.pending_episode = self.pending_episode, None
-            self.on_episode(msg)
+            (head, mask), self.pending_episode = self.pending_episode, None
+            self.start_episode(head, mask)
 
     def on_episode(self, msg: Any) -> None:
-        if self.server is None:
-            self.pending_episode = msg
-            return
         try:
             head, mask = codec.decode(layouts.EPISODE, msg)
-            if mask.shape != (self.cfg.legs,):
-                raise codec.CodecError(f"disabled mask has {mask.shape[0]} legs, "
-                                       f"expected {self.cfg.legs}")
-            if head["population"] < 1 or head["steps"] < 1:
-                raise codec.CodecError("population and steps must be >= 1")
+            check_episode(head["population"], head["steps"], mask, self.cfg.legs)
+        except codec.CodecError as exc:
+            self.reject(topics.EPISODE, exc)
+            return
+        if self.server is None:
+            self.pending_episode = (head, mask)
+            return
+        self.start_episode(head, mask)
+
+    def start_episode(self, head: dict[str, int], mask: np.ndarray) -> None:
+        try:
             outs = self.server.start_episode(head["episode"], head["generation"],
                                              head["population"], head["steps"], mask != 0)
-        except (codec.CodecError, ValueError) as exc:
-            self.reject(topics.EPISODE, str(exc))
+        except codec.CodecError as exc:
+            self.reject(topics.EPISODE, exc)
             return
         self.send(outs)
 
     def on_action(self, msg: Any, leg: int) -> None:
-        if self.server is None:
-            return
+        topic = topics.leg_action(leg)
         try:
             head, actions = codec.decode(layouts.ACTION, msg)
+            if head["leg"] != leg:
+                raise codec.CodecError(f"action: the header says leg {head['leg']} on the "
+                                       f"topic of leg {leg}", codec.LEG_INDEX)
+            if self.server is None:
+                return
+            outs = self.server.on_action(head["episode"], head["step"], leg, actions)
         except codec.CodecError as exc:
-            self.reject(topics.leg_action(leg), str(exc))
+            self.reject(topic, exc)
             return
-        if head["leg"] != leg:
-            self.reject(topics.leg_action(leg), f"header says leg {head['leg']}")
-            return
-        self.send(self.server.on_action(head["episode"], head["step"], leg, actions))
+        self.send(outs)
 
     def on_poll(self) -> None:
         if self.server is not None:
@@ -175,7 +177,7 @@ class SimNode(runtime.ContractNode):
     def on_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
         s = self.server
-        values: dict[str, Any] = {"run": self.run_id, "rejected": sum(self.rejected.values())}
+        values: dict[str, Any] = {"run": self.run_id, **self.rejection_values()}
         level, text = DiagnosticStatus.OK, "idle"
         if s is not None:
             values.update(vars(s.counters))

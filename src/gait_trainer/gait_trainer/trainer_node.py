@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
 from climber_msgs_py.config import option
@@ -31,6 +30,7 @@ from .config import TrainConfig
 from .episode import EpisodeResult
 from .experiment import ga_progress_line, summarize_ga, summarize_q
 from .ga_run import GARun
+from .inbox import TrainerInbox
 from .q_run import QTrace
 
 
@@ -53,7 +53,7 @@ class TrainerNodeConfig:
                              "population in one episode; 1 for a hardware bridge)", low=0)
 
 
-class TrainerNode(Node):
+class TrainerNode(runtime.ContractNode):
     def __init__(self) -> None:
         super().__init__("gait_trainer")
         self.cfg = declare(self, TrainConfig)
@@ -71,6 +71,9 @@ class TrainerNode(Node):
                                                qos.LATCHED)
         self.pub_events = self.create_publisher(S("std_msgs/msg/String"), topics.EVENTS,
                                                 qos.LOCKSTEP)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
+        self.inbox = TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0)
         self.create_subscription(S(layouts.FITNESS.msg_type), topics.FITNESS, self.on_fitness,
                                  qos.LOCKSTEP)
         if self.cfg.algo == "q":
@@ -78,7 +81,8 @@ class TrainerNode(Node):
                                      qos.LOCKSTEP)
             for i in range(n):
                 self.create_subscription(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
-                                         lambda msg, i=i: self.on_qtable(msg, i), qos.LATCHED)
+                                         lambda msg, i=i: self.on_qtable(msg, i),
+                                         qos.LATCHED)
         self.create_subscription(S("std_msgs/msg/String"), topics.EVENTS, self.on_event,
                                  qos.LOCKSTEP)
         self.recorder = None
@@ -103,12 +107,11 @@ class TrainerNode(Node):
         self.executor_.add_node(self)
         self.run_id = uuid.uuid4().hex[:12]
         self.episode = 0
-        self.fitness: dict[int, np.ndarray] = {}
+        self.generation = 0
         self.progress_at = time.monotonic()
-        self.events: list[dict[str, Any]] = []
         self.trace: QTrace | None = None
-        self.qtables: dict[int, np.ndarray] = {}
         self.exit_code = runtime.EXIT_OK
+        self.create_timer(1.0, self.on_diagnostics)
 
     def _bag_path(self) -> Path:
         if self.node_cfg.bag:
@@ -117,25 +120,25 @@ class TrainerNode(Node):
         c = self.cfg
         return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
 
-    # --- callbacks
+    # --- callbacks: decode, hand to the inbox; a CodecError rejects the message
     def on_fitness(self, msg: Any) -> None:
         try:
             head, data = codec.decode(layouts.FITNESS, msg)
+            if self.inbox.on_fitness(head, data):
+                self.progress_at = time.monotonic()
         except codec.CodecError as exc:
-            self.get_logger().warning(f"rejected a fitness message: {exc}")
-            return
-        self.fitness[head["episode"]] = data
-        self.progress_at = time.monotonic()
+            self.reject(topics.FITNESS, exc)
 
     def on_state(self, msg: Any) -> None:
         try:
             head, words = codec.decode(layouts.STATE, msg)
-        except codec.CodecError:
+            t = self.inbox.on_state(head, words, self.episode)
+        except codec.CodecError as exc:
+            self.reject(topics.STATE, exc)
             return
-        if head["episode"] != self.episode:
+        if t is None:
             return
         self.progress_at = time.monotonic()
-        t = head["step"]
         if self.trace is not None and t >= 1 and t - 1 < self.trace.steps:
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
@@ -144,19 +147,25 @@ class TrainerNode(Node):
     def on_qtable(self, msg: Any, leg: int) -> None:
         try:
             head, table = codec.decode(layouts.QTABLE, msg)
+            self.inbox.on_qtable(leg, head, table)
         except codec.CodecError as exc:
-            self.get_logger().warning(f"rejected a Q-table from leg {leg}: {exc}")
-            return
-        self.qtables[leg] = table
+            self.reject(topics.leg_qtable(leg), exc)
 
     def on_event(self, msg: Any) -> None:
         try:
-            ev = codec.decode_json(msg)
-        except codec.CodecError:
+            ev = self.inbox.on_event(codec.decode_json(msg))
+        except codec.CodecError as exc:
+            self.reject(topics.EVENTS, exc)
             return
-        if ev.get("source") == "simulator":
-            self.events.append(ev)
+        if ev is not None:
             self.get_logger().warning(f"simulator event: {ev}")
+
+    def on_diagnostics(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        values = {"run": self.run_id, "generation": self.generation, "episode": self.episode,
+                  **vars(self.inbox.counters), **self.rejection_values()}
+        level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
+        self.pub_diag.publish(runtime.diagnostic_array(self, level, "training", values))
 
     # --- the run
     def spin_until(self, done: Any, what: str, timeout: float | None = None) -> None:
@@ -205,6 +214,7 @@ class TrainerNode(Node):
             chunk = population[lo:lo + batch]
             self.episode += 1
             e = self.episode
+            self.inbox.expect(e, len(chunk), self.cfg.episode_steps)
             for i in range(n):
                 self.pub_genomes[i].publish(codec.encode(
                     layouts.GENOMES, {"episode": e, "generation": self.generation, "leg": i},
@@ -213,8 +223,8 @@ class TrainerNode(Node):
                 layouts.EPISODE, {"episode": e, "generation": self.generation,
                                   "population": len(chunk), "steps": self.cfg.episode_steps},
                 mask))
-            self.spin_until(lambda: e in self.fitness, f"the fitness of episode {e}")
-            parts.append(self.fitness.pop(e))
+            self.spin_until(lambda: e in self.inbox.fitness, f"the fitness of episode {e}")
+            parts.append(self.inbox.fitness.pop(e))
         f = np.concatenate(parts).astype(float)
         forward = f[:, -1].astype(np.int64)
         return EpisodeResult(fitness=f[:, :-1], forward=forward,
@@ -244,6 +254,7 @@ class TrainerNode(Node):
         self.trace = QTrace(cfg.steps, cfg.legs, cfg.episode_steps)
         t0 = time.perf_counter()
         self.episode = 1
+        self.inbox.expect(1, 1, cfg.steps)
         self.pub_episode.publish(codec.encode(
             layouts.EPISODE, {"episode": 1, "generation": 0, "population": 1,
                               "steps": cfg.steps}, np.zeros(cfg.legs, np.int32)))
@@ -255,14 +266,14 @@ class TrainerNode(Node):
                 shown[0] = self.trace.t - self.trace.t % every
                 self.get_logger().info(f"step {shown[0]:8d}/{cfg.steps}  forward/100 "
                                        f"{self.trace.forward_per_100(shown[0]):5.1f}")
-            return 1 in self.fitness
+            return 1 in self.inbox.fitness
         self.spin_until(done, "the end of the Q-learning run")
         live = [i for i in range(cfg.legs) if not any(
             ev.get("event") in ("leg_lost", "leg_disabled") and ev.get("leg") == i
-            for ev in self.events)]
-        self.spin_until(lambda: all(i in self.qtables for i in live), "the legs' Q-tables",
+            for ev in self.inbox.events)]
+        self.spin_until(lambda: all(i in self.inbox.qtables for i in live), "the legs' Q-tables",
                         timeout=5.0)
-        return summarize_q(self.trace, self.events, time.perf_counter() - t0)
+        return summarize_q(self.trace, self.inbox.events, time.perf_counter() - t0)
 
     def run(self) -> None:
         cfg = self.cfg
@@ -270,11 +281,11 @@ class TrainerNode(Node):
         self.pub_run.publish(codec.encode_json(payload))
         self.get_logger().info(f"run {self.run_id}: {cfg.algo}, {cfg.legs} legs, seed {cfg.seed}"
                                + (f", recording to {self.bag_path}" if self.recorder else ""))
-        self.generation = 0
         self.wait_for_graph()
         body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()
+        self.on_diagnostics()  # the final counts, not only those of the last 1 s tick
         summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed, **body,
-                   "events": body.get("events", self.events),
+                   "events": body.get("events", self.inbox.events),
                    "bag": str(self.bag_path) if self.recorder else None,
                    "config": dataclasses.asdict(cfg)}
         if self.recorder is not None:

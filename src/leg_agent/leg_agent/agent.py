@@ -7,21 +7,33 @@ bits the state carries (:func:`climber_sim.rewards.leg_rewards`, the same functi
 publishes ``reward`` with), so a leg needs no extra message per step. It acts on
 the newest complete step only: anything older is stale and dropped, so nothing from a stale step
 is ever applied. A leg that the state marks disabled stays silent.
+
+Malformed input raises :class:`~climber_msgs_py.codec.CodecError` and changes nothing: a run
+configuration with a value the trainer's flags would refuse (checked whole before anything is
+replaced), a state of the wrong shape or with ``final`` not 0/1, rule sets of the wrong length or
+not 0/1, an action from a leg that does not exist or with values outside 0..8, and anything
+whose robot count differs from the one the episode already has (from its rule sets or its first
+state; one robot in Q-learning). A second state, rule set or action for what is already held is a
+duplicate: dropped and counted, the first one counts.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
+from climber_msgs_py import topics
+from climber_msgs_py.codec import CONTENT, LENGTH, LEG_INDEX, OUT_OF_RANGE, CodecError
+from climber_msgs_py.config import ConfigError, from_mapping, option
 from climber_msgs_py.layouts import unpack_state_words
 from climber_sim import seeding
-from climber_sim.geometry import NO_LEG, neighbours
-from climber_sim.rewards import leg_rewards
+from climber_sim.geometry import LEG_COUNTS, NO_LEG, neighbours
+from climber_sim.lockstep import ALGOS
+from climber_sim.rewards import PROGRESS, leg_rewards
 
-from .classifier import ClassifierController, RuleSets
-from .observation import action_message, compose, detector, state_message
+from .classifier import MATCHING, ClassifierController, RuleSets, genome_bits
+from .observation import MESSAGE_KINDS, action_message, compose, detector, state_message
 from .qlearning import QLearner, QParams
 
 
@@ -29,7 +41,40 @@ from .qlearning import QLearner, QParams
 class LegCounters:
     acted: int = 0
     stale: int = 0
-    malformed: int = 0
+    duplicate: int = 0
+
+
+@dataclass
+class LegRun:
+    """What a leg reads from the trainer's run configuration: the same fields, defaults and
+    ranges as the trainer's flags (a test keeps them in step)."""
+
+    run_id: str = option("", "identifies the run; a repeated configuration is ignored")
+    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
+    seed: int = option(1, "run seed", low=0, high=2**32 - 1)
+    algo: str = option("ga", "learning algorithm", choices=ALGOS)
+    message: str = option("action", "what a leg posts", choices=MESSAGE_KINDS)
+    matching: str = option("exact", "rule choice when no rule matches", choices=MATCHING)
+    progress: str = option("forward", "what a move is worth", choices=PROGRESS)
+    alpha: float = option(0.2, "Q-learning rate", low=0.0, high=1.0)
+    gamma: float = option(0.9, "Q-learning discount", low=0.0, high=1.0)
+    temperature: float = option(0.1, "Boltzmann temperature", low=1e-6, high=100.0)
+    freeze: bool = option(False, "stop learning once a gait is detected")
+    gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
+    gait_threshold: float = option(0.9, "forward fraction that counts as a gait", low=0.0,
+                                   high=1.0)
+
+
+def parse_run(run: Mapping[str, Any], legs: int) -> LegRun:
+    """A leg's part of a run configuration, or CodecError naming the bad field."""
+    try:
+        spec = from_mapping(LegRun, run, required=("legs", "seed"))
+    except ConfigError as exc:
+        raise CodecError(f"run_config: {exc.option} {exc.detail}", CONTENT) from None
+    if spec.legs != legs:
+        raise CodecError(f"run_config: the run has {spec.legs} legs, this leg node was started "
+                         f"for {legs}", CONTENT)
+    return spec
 
 
 class GaitDetector:
@@ -68,7 +113,7 @@ class LegAgent:
             raise ValueError(f"leg index {leg} out of range 0..{legs - 1}")
         self.leg, self.legs = leg, legs
         self.slots = neighbours(legs)[leg]
-        self.run: dict[str, Any] | None = None
+        self.run: LegRun | None = None
         self.algo = "ga"
         self.message = "action"
         self.learner: QLearner | None = None
@@ -77,57 +122,106 @@ class LegAgent:
         self.rules: dict[int, ClassifierController] = {}
         self.states: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
         self.actions: dict[tuple[int, int], dict[int, np.ndarray]] = {}
+        #: robots of each episode, from its rule sets or its first state
+        self.population: dict[int, int] = {}
         self.last: tuple[int, int] = (-1, -1)
         self.counters = LegCounters()
         self.events: list[str] = []
+        #: (topic, error) of held messages found malformed only once the robot count was known
+        self.late_rejects: list[tuple[str, CodecError]] = []
 
     # --- inputs
-    def configure(self, run: dict[str, Any]) -> None:
-        if int(run.get("legs", self.legs)) != self.legs:
-            raise ValueError(f"run has {run.get('legs')} legs, this leg node was started for "
-                             f"{self.legs}")
+    def configure(self, run: Mapping[str, Any]) -> bool:
+        """Take a run configuration; False if it is the run already in place (same run_id)."""
+        spec = parse_run(run, self.legs)  # the whole configuration first: a bad one changes nothing
+        if self.run is not None and spec.run_id and spec.run_id == self.run.run_id:
+            return False
         if self.run is not None:  # a new run replaces the old one: forget its messages
             self.rules.clear(), self.genomes.clear()
-            self.states.clear(), self.actions.clear()
+            self.states.clear(), self.actions.clear(), self.population.clear()
             self.last = (-1, -1)
         # (messages that arrived before the first configuration are this run's: keep them)
-        self.run = run
-        self.algo, self.message = run.get("algo", "ga"), run.get("message", "action")
-        self.matching = run.get("matching", "exact")
+        self.run = spec
+        self.algo, self.message, self.matching = spec.algo, spec.message, spec.matching
         self.rules.clear()
         if self.algo == "q":
-            self.learner = QLearner(QParams(alpha=run["alpha"], gamma=run["gamma"],
-                                            temperature=run["temperature"]),
-                                    seeding.rng(int(run["seed"]), "leg", self.leg))
-            self.detector = GaitDetector(run["gait_window"], run["gait_threshold"]) \
-                if run.get("freeze") else None
+            self.learner = QLearner(QParams(alpha=spec.alpha, gamma=spec.gamma,
+                                            temperature=spec.temperature),
+                                    seeding.rng(spec.seed, "leg", self.leg))
+            self.detector = GaitDetector(spec.gait_window, spec.gait_threshold) \
+                if spec.freeze else None
         else:
             self.learner, self.detector = None, None
+        return True
+
+    def _robots(self, what: str, episode: int, robots: int) -> None:
+        """Check (and, if it is the first word on it, fix) the robot count of an episode."""
+        if self.run is not None and self.algo == "q" and robots != 1:
+            raise CodecError(f"{what}: {robots} robots, Q-learning runs one", LENGTH)
+        known = self.population.get(episode)
+        if known is not None and robots != known:
+            raise CodecError(f"{what}: {robots} robots, episode {episode} has {known}", LENGTH)
+        if robots < 1:
+            raise CodecError(f"{what}: no robots", LENGTH)
 
     def set_genomes(self, episode: int, genomes: np.ndarray) -> list[tuple]:
         """Rule sets for an episode (decoded when first used, with the run's matching rule)."""
-        RuleSets(genomes)  # validate now: a bad genome is refused on arrival
-        self.genomes[episode] = genomes
+        g = np.asarray(genomes)
+        if g.ndim != 2 or g.shape[1] != genome_bits():
+            raise CodecError(f"genomes: a genome must have {genome_bits()} bits, got shape "
+                             f"{g.shape}", LENGTH)
+        if g.size and (g.min() < 0 or g.max() > 1):
+            raise CodecError("genomes: genome bits must be 0 or 1", OUT_OF_RANGE)
+        self._robots("genomes", episode, g.shape[0])
+        if episode in self.genomes:
+            self.counters.duplicate += 1
+            return []
+        RuleSets(g)  # decodes: refused on arrival, not at the first step
+        self.genomes[episode] = g
+        self.population[episode] = g.shape[0]
         for e in [e for e in self.genomes if e < episode - 1]:
             del self.genomes[e]
             self.rules.pop(e, None)
         return self.try_act()
 
     def on_state(self, episode: int, step: int, final: int, words: np.ndarray) -> list[tuple]:
-        if words.ndim != 2 or words.shape[1] != self.legs:
-            self.counters.malformed += 1
-            return []
+        w = np.asarray(words)
+        if w.ndim != 2 or w.shape[1] != self.legs:
+            raise CodecError(f"state: shape {w.shape}, expected (robots, {self.legs})", LENGTH)
+        if final not in (0, 1):
+            raise CodecError(f"state: final must be 0 or 1, got {final}", OUT_OF_RANGE)
+        self._robots("state", episode, w.shape[0])
         if (episode, step) <= self.last:
             self.counters.stale += 1
             return []
-        self.states[(episode, step)] = (final, words)
+        if (episode, step) in self.states:
+            self.counters.duplicate += 1
+            return []
+        self.states[(episode, step)] = (final, w)
+        self.population.setdefault(episode, w.shape[0])
         return self.try_act()
 
     def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[tuple]:
+        if not 0 <= leg < self.legs:
+            raise CodecError(f"action: leg {leg} does not exist (0..{self.legs - 1})", LEG_INDEX)
+        if leg == self.leg or leg not in self.slots:
+            return []  # not on this leg's message list (a caller may hand every leg everything)
+        a = np.asarray(actions)
+        if a.ndim != 1:
+            raise CodecError(f"action: expected one action per robot, got shape {a.shape}",
+                             LENGTH)
+        if a.size and (a.min() < 0 or a.max() > 8):
+            raise CodecError(f"action: actions must be in 0..8, got {a.min()}..{a.max()}",
+                             OUT_OF_RANGE)
+        self._robots("action", episode, a.size)
         if (episode, step) < (self.last[0], self.last[1] - 1):
             self.counters.stale += 1
             return []
-        self.actions.setdefault((episode, step), {}).setdefault(leg, actions)
+        held = self.actions.setdefault((episode, step), {})
+        if leg in held:
+            self.counters.duplicate += 1
+            return []
+        held[leg] = a
         return self.try_act()
 
     # --- acting
@@ -136,6 +230,18 @@ class LegAgent:
         for d in (self.states, self.actions):
             for k in [k for k in d if k < keep]:
                 del d[k]
+        for e in [e for e in self.population if e < self.last[0] - 1]:
+            del self.population[e]
+
+    def _held_actions(self, e: int, t: int, robots: int) -> dict[int, np.ndarray]:
+        """The neighbours' actions for (e, t) that fit ``robots``; any held before the robot
+        count was known and found not to fit are dropped and reported in ``late_rejects``."""
+        got = self.actions.get((e, t), {})
+        for k in [k for k, a in got.items() if a.size != robots]:
+            self.late_rejects.append((topics.leg_action(k), CodecError(
+                f"action: {got[k].size} actions, episode {e} has {robots} robots", LENGTH)))
+            del got[k]
+        return got
 
     def try_act(self) -> list[tuple]:
         if self.run is None or not self.states:
@@ -145,6 +251,11 @@ class LegAgent:
             return []
         e, t = key
         final, words = self.states[key]
+        if self.algo == "q" and words.shape[0] != 1:  # held from before the run configuration
+            del self.states[key]
+            self.late_rejects.append((topics.STATE, CodecError(
+                f"state: {words.shape[0]} robots, Q-learning runs one", LENGTH)))
+            return self.try_act()
         f = unpack_state_words(words)
         me = self.leg
         consecutive = self.last == (e, t - 1)
@@ -153,7 +264,7 @@ class LegAgent:
             if self.algo == "ga" and e not in self.genomes:
                 return []
             if self.message == "action" and t > 0:
-                got = self.actions.get((e, t - 1), {})
+                got = self._held_actions(e, t - 1, words.shape[0])
                 for k in self.slots:
                     if k != NO_LEG and not f["disabled"][0, k] and k not in got:
                         return []
@@ -161,7 +272,7 @@ class LegAgent:
         if self.algo == "q":
             if consecutive:  # state (e, t) carries the outcome, hence the reward, of step t - 1
                 self.learner.update(leg_rewards(f["moved"], f["culprit"],
-                                                self.run.get("progress", "forward"))[:, me])
+                                                self.run.progress)[:, me])
                 if self.detector is not None:
                     decision = self.detector.push(bool(f["moved"][0] > 0))
                     if decision:

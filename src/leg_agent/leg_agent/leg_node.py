@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
-from typing import Any
-
+from typing import Any, Callable
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
 from climber_msgs_py.config import option
@@ -18,7 +17,6 @@ from climber_msgs_py.ros_params import declare
 from climber_sim.geometry import LEG_COUNTS, NO_LEG, leg_name
 
 from .agent import LegAgent
-from .classifier import genome_bits
 
 
 @dataclass
@@ -55,7 +53,8 @@ class LegNode(runtime.ContractNode):
                                  qos.LOCKSTEP)
         for k in set(self.agent.slots.tolist()) - {NO_LEG}:
             self.create_subscription(S(layouts.ACTION.msg_type), topics.leg_action(k),
-                                     lambda msg, k=k: self.on_neighbour(msg, k), qos.LOCKSTEP)
+                                     lambda msg, k=k: self.on_neighbour(msg, k),
+                                     qos.LOCKSTEP)
         self.create_timer(1.0, self.on_diagnostics)
         self.get_logger().info(f"leg {leg} ({leg_name(leg)}) of {n} ready; neighbours "
                                f"{[int(k) for k in self.agent.slots if k != NO_LEG]}")
@@ -69,55 +68,54 @@ class LegNode(runtime.ContractNode):
         for ev in self.agent.events:
             self.get_logger().info(f"gait detector: {ev}")
         self.agent.events.clear()
+        for topic, exc in self.agent.late_rejects:
+            self.reject(topic, exc)
+        self.agent.late_rejects.clear()
+
+    def receive(self, topic: str, work: Callable[[], list[tuple]]) -> None:
+        """Run ``work`` (decode, hand to the agent); a CodecError rejects the message."""
+        try:
+            outs = work()
+        except codec.CodecError as exc:
+            self.reject(topic, exc)
+            outs = []
+        self.send(outs)
 
     def on_run_config(self, msg: Any) -> None:
-        try:
-            run = codec.decode_json(msg)
-            if run.get("run_id") == (self.agent.run or {}).get("run_id"):
-                return
-            self.agent.configure(run)
-        except (codec.CodecError, KeyError, ValueError, TypeError) as exc:
-            self.reject(topics.RUN_CONFIG, str(exc))
-            return
-        self.get_logger().info(f"run {run.get('run_id')}: {run.get('algo')}")
-        self.send(self.agent.try_act())
+        def work() -> list[tuple]:
+            if not self.agent.configure(codec.decode_json(msg)):
+                return []  # the same run again
+            self.get_logger().info(f"run {self.agent.run.run_id}: {self.agent.algo}")
+            return self.agent.try_act()
+        self.receive(topics.RUN_CONFIG, work)
 
     def on_genomes(self, msg: Any) -> None:
-        topic = topics.leg_genomes(self.cfg.leg)
-        try:
+        def work() -> list[tuple]:
             head, genomes = codec.decode(layouts.GENOMES, msg)
             if head["leg"] != self.cfg.leg:
-                raise codec.CodecError(f"genomes are for leg {head['leg']}")
-            if genomes.shape[1] != genome_bits() or genomes.max(initial=0) > 1:
-                raise codec.CodecError(f"a genome must be {genome_bits()} bits of 0/1, "
-                                       f"got {genomes.shape[1]}")
-            self.send(self.agent.set_genomes(head["episode"], genomes))
-        except (codec.CodecError, ValueError) as exc:
-            self.reject(topic, str(exc))
+                raise codec.CodecError(f"genomes: the header says leg {head['leg']} on the "
+                                       f"topic of leg {self.cfg.leg}", codec.LEG_INDEX)
+            return self.agent.set_genomes(head["episode"], genomes)
+        self.receive(topics.leg_genomes(self.cfg.leg), work)
 
     def on_state(self, msg: Any) -> None:
-        try:
+        def work() -> list[tuple]:
             head, words = codec.decode(layouts.STATE, msg)
-        except codec.CodecError as exc:
-            self.reject(topics.STATE, str(exc))
-            return
-        self.send(self.agent.on_state(head["episode"], head["step"], head["final"], words))
+            return self.agent.on_state(head["episode"], head["step"], head["final"], words)
+        self.receive(topics.STATE, work)
 
     def on_neighbour(self, msg: Any, k: int) -> None:
-        try:
+        def work() -> list[tuple]:
             head, actions = codec.decode(layouts.ACTION, msg)
             if head["leg"] != k:
-                raise codec.CodecError(f"header says leg {head['leg']}")
-            if actions.size and int(actions.max()) > 8:
-                raise codec.CodecError("actions must be in 0..8")
-        except codec.CodecError as exc:
-            self.reject(topics.leg_action(k), str(exc))
-            return
-        self.send(self.agent.on_action(head["episode"], head["step"], k, actions))
+                raise codec.CodecError(f"action: the header says leg {head['leg']} on the "
+                                       f"topic of leg {k}", codec.LEG_INDEX)
+            return self.agent.on_action(head["episode"], head["step"], k, actions)
+        self.receive(topics.leg_action(k), work)
 
     def on_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
-        values = {**vars(self.agent.counters), "rejected": sum(self.rejected.values()),
+        values = {**vars(self.agent.counters), **self.rejection_values(),
                   "last_step": list(self.agent.last)}
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(runtime.diagnostic_array(self, level, "running", values))

@@ -1,0 +1,318 @@
+"""Malformed input to the pure protocol classes (simulator side and leg side): refused with a
+CodecError naming the problem, nothing changed, and a run fed junk between its real messages ends
+exactly as the in-process run."""
+import dataclasses
+import random
+
+import numpy as np
+import pytest
+
+from climber_msgs_py import codec
+from climber_msgs_py.codec import CodecError
+from climber_msgs_py.config import field_specs
+from climber_sim.lockstep import MAX_POPULATION, MAX_STEPS, LockstepServer, SimRun
+from climber_sim.plant import ModelPlant
+from gait_trainer.config import TrainConfig
+from gait_trainer.episode import EpisodeResult
+from gait_trainer.ga_run import GARun
+from gait_trainer.q_run import QRun
+from leg_agent.agent import LegAgent, LegRun
+from leg_agent.classifier import genome_bits
+
+RUN = dataclasses.asdict(TrainConfig(legs=4, seed=1, population=3, generations=1))
+
+
+class Clock:
+    now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def server(run=RUN):
+    return LockstepServer(4, ModelPlant(TrainConfig().sim_params(), 1), run, Clock())
+
+
+@pytest.mark.parametrize("cls", [SimRun, LegRun])
+def test_run_config_readers_use_the_trainers_defaults_and_ranges(cls):
+    """The simulator and the legs check the run configuration with the trainer's own rules."""
+    train = {f.name: f for f, _tp, _opt in field_specs(TrainConfig)}
+    for f, _tp, _opt in field_specs(cls):
+        if f.name == "run_id":
+            continue
+        assert f.default == train[f.name].default, f.name
+        for key in ("choices", "low", "high"):
+            assert f.metadata[key] == train[f.name].metadata[key], (f.name, key)
+    assert MAX_POPULATION == train["population"].metadata["high"]
+    assert MAX_STEPS == max(train["steps"].metadata["high"],
+                            train["episode_steps"].metadata["high"])
+
+
+BAD_RUNS = [
+    ({"legs": 6}, "6 legs"),
+    ({"legs": None}, "legs"),
+    ({"seed": -1}, "seed -1 is out of range; allowed in [0, 4294967295]"),
+    ({"seed": "1"}, "seed expected a number"),
+    ({"seed": 1.5}, "seed expected an integer"),
+    ({"algo": "sarsa"}, "algo 'sarsa' is not allowed; allowed one of ga, q"),
+    ({"seal_failure": 1.5}, "seal_failure 1.5 is out of range; allowed in [0.0, 1.0]"),
+    ({"seal_failure": float("nan")}, "seal_failure nan is not finite"),
+    ({"stability": "wobbly"}, "stability 'wobbly' is not allowed"),
+    ({"stroke_credit": "all"}, "stroke_credit 'all' is not allowed"),
+    ({"progress": "up"}, "progress 'up' is not allowed"),
+    ({"disable_leg": 4}, "disable_leg 4 is out of range; allowed in [0, 3]"),
+    ({"at": -1}, "at -1 is out of range"),
+    ({"message": "shout"}, "message 'shout' is not allowed"),
+    ({"matching": "fuzzy"}, "matching 'fuzzy' is not allowed"),
+    ({"alpha": 2.0}, "alpha 2.0 is out of range"),
+    ({"temperature": 0.0}, "temperature 0.0 is out of range"),
+    ({"freeze": "yes"}, "freeze expected true or false"),
+    ({"gait_window": 0}, "gait_window 0 is out of range; allowed in [1, 10000]"),
+]
+
+
+@pytest.mark.parametrize("change, text", BAD_RUNS)
+def test_a_bad_run_configuration_is_refused_by_whoever_reads_the_field(change, text):
+    run = {**RUN, **change}
+    readers = {"sim": lambda: server(run), "leg": lambda: LegAgent(0, 4).configure(run)}
+    used = {f.name for cls in (SimRun, LegRun) for f, _, _ in field_specs(cls)}
+    assert set(change) <= used
+    refused = 0
+    for name, read in readers.items():
+        cls = SimRun if name == "sim" else LegRun
+        if not set(change) & {f.name for f, _, _ in field_specs(cls)}:
+            continue
+        with pytest.raises(CodecError, match="run_config") as err:
+            read()
+        assert text in str(err.value), str(err.value)
+        refused += 1
+    assert refused
+
+
+def test_missing_legs_or_seed_is_refused_but_other_fields_default():
+    for key in ("legs", "seed"):
+        run = {k: v for k, v in RUN.items() if k != key}
+        with pytest.raises(CodecError, match=f"{key} is missing"):
+            server(run)
+        with pytest.raises(CodecError, match=f"{key} is missing"):
+            LegAgent(0, 4).configure(run)
+    leg = LegAgent(0, 4)
+    leg.configure({"legs": 4, "seed": 3, "algo": "q"})  # a Q run with the default settings
+    assert leg.run.alpha == 0.2 and leg.learner is not None
+
+
+def test_a_bad_run_configuration_leaves_the_current_run_in_place():
+    leg = LegAgent(0, 4)
+    leg.configure({**RUN, "run_id": "a"})
+    leg.set_genomes(1, np.zeros((3, genome_bits()), np.uint8))
+    with pytest.raises(CodecError):
+        leg.configure({**RUN, "run_id": "b", "algo": "q", "alpha": float("inf")})
+    assert leg.run.run_id == "a" and leg.algo == "ga" and 1 in leg.genomes
+    assert [kind for kind, *_ in leg.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))] == ["action"]
+
+
+@pytest.mark.parametrize("population, steps, mask, text", [
+    (0, 20, np.zeros(4), "population 0 is out of range; allowed in [1, 1000000]"),
+    (2 ** 31 - 1, 20, np.zeros(4), "population 2147483647 is out of range"),
+    (3, 0, np.zeros(4), "steps 0 is out of range"),
+    (3, 20, np.zeros(3), "disabled mask of shape (3,), expected (4,)"),
+    (3, 20, np.zeros((1, 4)), "disabled mask of shape (1, 4)"),
+])
+def test_a_bad_episode_command_is_refused_and_changes_nothing(population, steps, mask, text):
+    s = server()
+    with pytest.raises(CodecError) as err:
+        s.start_episode(1, 0, population, steps, mask)
+    assert text in str(err.value)
+    assert s.ep is None and s.last_episode == -1 and s.counters.episodes == 0
+    assert s.start_episode(1, 0, 3, 20, np.zeros(4))[-1].kind == "state"  # still episode 1
+
+
+def configured_leg(leg=1, run=RUN):
+    a = LegAgent(leg, 4)
+    a.configure(run)
+    return a
+
+
+def test_a_leg_refuses_states_that_do_not_fit_and_keeps_the_first_of_duplicates():
+    a = configured_leg()
+    a.set_genomes(1, np.zeros((3, genome_bits()), np.uint8))
+    for words, final, kind, text in [
+            (np.zeros((3, 6), np.int32), 0, codec.LENGTH, "shape (3, 6), expected (robots, 4)"),
+            (np.zeros(4, np.int32), 0, codec.LENGTH, "shape (4,)"),
+            (np.zeros((5, 4), np.int32), 0, codec.LENGTH, "5 robots, episode 1 has 3"),
+            (np.zeros((0, 4), np.int32), 0, codec.LENGTH, "0 robots"),
+            (np.zeros((3, 4), np.int32), 2, codec.OUT_OF_RANGE, "final must be 0 or 1")]:
+        with pytest.raises(CodecError) as err:
+            a.on_state(1, 0, final, words)
+        assert err.value.kind == kind and text in str(err.value), str(err.value)
+    assert a.states == {}
+    # step 0 needs no message list: the leg acts; a second state for it is stale now
+    assert [k for k, *_ in a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))] == ["action"]
+    assert a.last == (1, 0) and a.counters.acted == 1
+    assert a.on_state(1, 0, 0, np.zeros((3, 4), np.int32)) == [] and a.counters.stale == 1
+
+
+def test_a_leg_refuses_rule_sets_that_do_not_fit():
+    a = configured_leg()
+    bits = genome_bits()
+    a.on_state(2, 0, 0, np.full((3, 4), 4, np.int32))  # episode 2 has 3 robots
+    for g, kind, text in [(np.zeros((3, bits - 1), np.uint8), codec.LENGTH, f"{bits} bits"),
+                          (np.zeros(bits, np.uint8), codec.LENGTH, f"{bits} bits"),
+                          (np.full((3, bits), 2, np.uint8), codec.OUT_OF_RANGE, "0 or 1"),
+                          (np.zeros((4, bits), np.uint8), codec.LENGTH, "4 robots")]:
+        with pytest.raises(CodecError) as err:
+            a.set_genomes(2, g)
+        assert err.value.kind == kind and text in str(err.value), str(err.value)
+    assert a.genomes == {}
+    first, second = np.zeros((3, bits), np.uint8), np.ones((3, bits), np.uint8)
+    assert [k for k, *_ in a.set_genomes(2, first)] == ["action"]
+    assert a.set_genomes(2, second) == [] and a.counters.duplicate == 1
+    assert a.genomes[2] is not None and not a.genomes[2].any()
+
+
+def test_a_leg_refuses_neighbour_actions_that_do_not_fit():
+    a = configured_leg(leg=1)  # R1: neighbours L1 (0) and R2 (3)
+    bits = genome_bits()
+    a.set_genomes(1, np.zeros((3, bits), np.uint8))
+    a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))
+    for leg, acts, kind in [(9, np.zeros(3), codec.LEG_INDEX), (-1, np.zeros(3), codec.LEG_INDEX),
+                            (0, np.zeros(2), codec.LENGTH), (0, np.zeros((3, 1)), codec.LENGTH),
+                            (0, np.full(3, 9), codec.OUT_OF_RANGE)]:
+        with pytest.raises(CodecError) as err:
+            a.on_action(1, 0, leg, acts)
+        assert err.value.kind == kind
+    assert a.actions.get((1, 0), {}) == {}
+    assert a.on_action(1, 0, 2, np.zeros(3)) == []  # a leg not on its list: not needed
+    assert a.on_action(1, 0, 0, np.zeros(3)) == []
+    assert a.on_action(1, 0, 0, np.ones(3)) == [] and a.counters.duplicate == 1
+    a.on_action(1, 0, 3, np.zeros(3))
+    a.on_state(1, 1, 0, np.full((3, 4), 4, np.int32))
+    assert not a.actions[(1, 0)][0].any()  # the first action from leg 0 was used
+
+
+def test_an_action_held_before_the_robot_count_was_known_is_checked_when_used():
+    a = configured_leg(leg=1)
+    assert a.on_action(1, 0, 0, np.zeros(5)) == []  # nothing says yet how many robots
+    a.on_action(1, 0, 3, np.zeros(3))
+    a.set_genomes(1, np.zeros((3, genome_bits()), np.uint8))
+    a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))
+    assert a.on_state(1, 1, 0, np.full((3, 4), 4, np.int32)) == []  # leg 0's action is bad
+    assert [(t, e.kind) for t, e in a.late_rejects] == [("leg_0/action", codec.LENGTH)]
+    assert [k for k, *_ in a.on_action(1, 0, 0, np.zeros(3))] == ["action"]
+
+
+def test_a_q_leg_refuses_more_than_one_robot():
+    a = configured_leg(run={**RUN, "algo": "q"})
+    with pytest.raises(CodecError, match="Q-learning runs one"):
+        a.on_state(1, 0, 0, np.zeros((3, 4), np.int32))
+    b = LegAgent(0, 4)  # the same state held before the configuration said "q"
+    b.on_state(1, 0, 0, np.zeros((3, 4), np.int32))
+    b.configure({**RUN, "algo": "q"})
+    assert b.try_act() == [] and b.late_rejects[0][0] == "state"
+
+
+# --- a whole run with junk between the real messages
+
+
+def junk_for(kind, head, data, legs, rng):
+    """A few malformed variants of a real message (the way a broken publisher might send it)."""
+    p = data.shape[0]
+    if kind == "state":
+        e, t = head["episode"], head["step"]
+        return [("state", (e, t, 0, np.zeros((p, legs + 1), np.int32))),
+                ("state", (e, t, 2, data)),
+                ("state", (e, t + 1, 0, np.zeros((p + 1, legs), np.int32)))]
+    e, t, leg = head["episode"], head["step"], head["leg"]
+    return [("action", (e, t, leg, np.zeros(p + 1, np.uint8))),
+            ("action", (e, t, leg, np.full(p, 9))),
+            ("action", (e, t, legs + rng.randrange(3), data)),
+            ("action", (e, t, leg, data[:, None]))]
+
+
+def deliver_with_junk(srv, agents, outs, rng, stats):
+    queue = [("server", o) for o in outs]
+    fitness = None
+    while queue:
+        who, item = queue.pop(rng.randrange(len(queue)))
+        if who == "junk":
+            kind, args = item
+            targets = agents + ([srv] if kind == "action" else [])
+            for t in targets:  # refused, or dropped as stale / not needed: never acted on
+                try:
+                    out = (t.on_state if kind == "state" else t.on_action)(*args)
+                except CodecError:
+                    stats["rejected"] += 1
+                else:
+                    assert out == [], f"junk acted on: {kind} {args[:3]}"
+            continue
+        if who == "server":
+            if item.kind == "state":
+                h = item.header
+                queue += [("junk", j) for j in junk_for("state", h, item.data, srv.legs, rng)]
+                for a in agents:
+                    queue += [("leg", r) for r in a.on_state(h["episode"], h["step"], h["final"],
+                                                             item.data)]
+                    queue += [("server", item)] if rng.random() < 0.05 else []  # re-delivery
+            elif item.kind == "fitness":
+                fitness = item
+        else:
+            kind, head, data = item
+            if kind != "action":
+                continue
+            queue += [("junk", j) for j in junk_for("action", head, data, srv.legs, rng)]
+            args = (head["episode"], head["step"], head["leg"], data)
+            queue += [("server", o) for o in srv.on_action(*args)]
+            for a in agents:
+                queue += [("leg", r) for r in a.on_action(*args)]
+    return fitness
+
+
+def test_a_ga_run_fed_junk_between_its_messages_equals_the_in_process_run():
+    rng, stats = random.Random(4), {"rejected": 0}
+    cfg = TrainConfig(legs=4, seed=6, population=12, generations=2, seal_failure=0.1)
+    ref = GARun(cfg)
+    run = dataclasses.asdict(cfg)
+    srv = LockstepServer(4, ModelPlant(cfg.sim_params(), cfg.seed), run, Clock())
+    agents = [LegAgent(i, 4) for i in range(4)]
+    for a in agents:
+        a.configure(run)
+    episode = 0
+
+    def graph_eval(pop, disabled):
+        nonlocal episode
+        episode += 1
+        for a in agents:
+            with pytest.raises(CodecError):
+                a.set_genomes(episode, pop[:-1, a.leg, :-1])
+            a.set_genomes(episode, pop[:, a.leg])
+        with pytest.raises(CodecError):
+            srv.start_episode(episode, 0, len(pop), cfg.episode_steps, np.zeros(5))
+        outs = srv.start_episode(episode, 0, len(pop), cfg.episode_steps, np.zeros(4, bool))
+        f = deliver_with_junk(srv, agents, outs, rng, stats).data.astype(float)
+        forward = f[:, -1].astype(np.int64)
+        return EpisodeResult(fitness=f[:, :-1], forward=forward,
+                             strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+
+    graph = GARun(cfg, evaluate=graph_eval)
+    for _ in range(cfg.generations):
+        assert ref.step() == graph.step()
+    np.testing.assert_array_equal(ref.population, graph.population)
+    assert stats["rejected"] > 500 and not any(a.late_rejects for a in agents)
+
+
+def test_a_q_run_fed_junk_between_its_messages_equals_the_in_process_run():
+    rng, stats = random.Random(5), {"rejected": 0}
+    cfg = TrainConfig(algo="q", legs=4, seed=3, steps=150, seal_failure=0.05)
+    ref = QRun(cfg)
+    while not ref.done():
+        ref.step()
+    run = dataclasses.asdict(cfg)
+    srv = LockstepServer(4, ModelPlant(cfg.sim_params(), cfg.seed), run, Clock())
+    agents = [LegAgent(i, 4) for i in range(4)]
+    for a in agents:
+        a.configure(run)
+    deliver_with_junk(srv, agents, srv.start_episode(1, 0, 1, cfg.steps, np.zeros(4, bool)),
+                      rng, stats)
+    for a, learner in zip(agents, ref.learners):
+        np.testing.assert_array_equal(a.learner.table, learner.table)
+    assert srv.counters.steps == cfg.steps and stats["rejected"] > 500
