@@ -18,3 +18,14 @@ SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                     durability=DurabilityPolicy.VOLATILE)
 
 PROFILES = {"latched": LATCHED, "lockstep": LOCKSTEP, "sensor": SENSOR}
+
+#: the queue depth of every subscription to a latched or lock-step topic: deep enough that a burst
+#: of messages from another publisher (a broken node, a replayed bag) cannot push the real
+#: command or step out of the queue before the node has taken it; the publishers keep their depth
+INBOX_DEPTH = 256
+
+
+def inbox(profile: QoSProfile) -> QoSProfile:
+    """``profile`` (reliability, durability: what matching depends on) with a deep queue."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(profile.depth, INBOX_DEPTH),
+                      reliability=profile.reliability, durability=profile.durability)

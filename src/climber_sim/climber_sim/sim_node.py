@@ -62,14 +62,14 @@ class SimNode(runtime.ContractNode):
         self.pub_range = self.create_publisher(Range, topics.RANGE, qos.SENSOR)
         self.pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, qos.SENSOR)
         self.create_subscription(codec.msg_class("std_msgs/msg/String"), topics.RUN_CONFIG,
-                                 self.on_run_config, qos.LATCHED)
+                                 self.on_run_config, qos.inbox(qos.LATCHED))
         self.create_subscription(codec.msg_class(layouts.EPISODE.msg_type), topics.EPISODE,
-                                 self.on_episode, qos.LATCHED)
+                                 self.on_episode, qos.inbox(qos.LATCHED))
         for i in range(n):
             self.create_subscription(codec.msg_class(layouts.ACTION.msg_type),
                                      topics.leg_action(i),
                                      lambda msg, leg=i: self.on_action(msg, leg),
-                                     qos.LOCKSTEP)
+                                     qos.inbox(qos.LOCKSTEP))
         self.server: LockstepServer | None = None
         self.run_id: str | None = None
         #: a checked episode command that came before the run configuration

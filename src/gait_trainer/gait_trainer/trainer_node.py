@@ -75,16 +75,16 @@ class TrainerNode(runtime.ContractNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
         self.inbox = TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0)
         self.create_subscription(S(layouts.FITNESS.msg_type), topics.FITNESS, self.on_fitness,
-                                 qos.LOCKSTEP)
+                                 qos.inbox(qos.LOCKSTEP))
         if self.cfg.algo == "q":
             self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
-                                     qos.LOCKSTEP)
+                                     qos.inbox(qos.LOCKSTEP))
             for i in range(n):
                 self.create_subscription(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
                                          lambda msg, i=i: self.on_qtable(msg, i),
-                                         qos.LATCHED)
+                                         qos.inbox(qos.LATCHED))
         self.create_subscription(S("std_msgs/msg/String"), topics.EVENTS, self.on_event,
-                                 qos.LOCKSTEP)
+                                 qos.inbox(qos.LOCKSTEP))
         self.recorder = None
         self.bag_path: Path | None = None
         if self.node_cfg.record:

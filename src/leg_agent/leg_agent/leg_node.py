@@ -46,15 +46,15 @@ class LegNode(runtime.ContractNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
         S = codec.msg_class
         self.create_subscription(S("std_msgs/msg/String"), topics.RUN_CONFIG, self.on_run_config,
-                                 qos.LATCHED)
+                                 qos.inbox(qos.LATCHED))
         self.create_subscription(S(layouts.GENOMES.msg_type), topics.leg_genomes(leg),
-                                 self.on_genomes, qos.LATCHED)
+                                 self.on_genomes, qos.inbox(qos.LATCHED))
         self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
-                                 qos.LOCKSTEP)
+                                 qos.inbox(qos.LOCKSTEP))
         for k in set(self.agent.slots.tolist()) - {NO_LEG}:
             self.create_subscription(S(layouts.ACTION.msg_type), topics.leg_action(k),
                                      lambda msg, k=k: self.on_neighbour(msg, k),
-                                     qos.LOCKSTEP)
+                                     qos.inbox(qos.LOCKSTEP))
         self.create_timer(1.0, self.on_diagnostics)
         self.get_logger().info(f"leg {leg} ({leg_name(leg)}) of {n} ready; neighbours "
                                f"{[int(k) for k in self.agent.slots if k != NO_LEG]}")
