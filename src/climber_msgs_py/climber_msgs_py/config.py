@@ -9,17 +9,22 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
+import tempfile
 import typing
+from pathlib import Path
 from typing import Any, Mapping, Sequence, TypeVar
 
 T = TypeVar("T")
 
 
 class ConfigError(ValueError):
-    """A configuration value is outside its allowed range; the message names the option."""
+    """A configuration value is outside its allowed range; the message names the option (as a
+    ``--flag``, or as a ROS parameter with ``parameter=True``)."""
 
-    def __init__(self, name: str, message: str) -> None:
-        super().__init__(f"--{name.replace('_', '-')}: {message}")
+    def __init__(self, name: str, message: str, *, parameter: bool = False) -> None:
+        where = f"parameter {name}" if parameter else f"--{name.replace('_', '-')}"
+        super().__init__(f"{where}: {message}")
         self.option, self.detail = name, message
 
 
@@ -156,3 +161,54 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain JSON-ready dict of a config."""
     return dataclasses.asdict(cfg)
 
+
+# --- paths given as options: checked at start, so a run never fails at its end for want of one
+
+
+def check_readable_file(name: str, path: str | os.PathLike[str], what: str = "file", *,
+                        parameter: bool = False) -> Path:
+    """``path`` if it is a regular file this process can read, else ConfigError saying why."""
+    p = Path(path)
+    reason = None
+    if not p.exists():
+        reason = "it does not exist"
+    elif not p.is_file():
+        reason = "not a regular file"
+    else:
+        try:
+            with open(p, "rb") as fh:
+                fh.read(1)
+        except OSError as exc:
+            reason = exc.strerror
+    if reason:
+        raise ConfigError(name, f"{p} is not a readable {what}: {reason}", parameter=parameter)
+    return p
+
+
+def check_writable_dir(name: str, directory: str | os.PathLike[str], what: str, *,
+                       parameter: bool = False) -> Path:
+    """``directory`` if it exists and a file can be created in it (tried for real: permission
+    bits say nothing for root or a read-only mount), else ConfigError naming ``what``."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise ConfigError(name, f"directory {d} of {what} does not exist" if not d.exists()
+                          else f"{d} (the directory of {what}) is not a directory",
+                          parameter=parameter)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".climber-write-test-", dir=d)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(name, f"cannot write {what} into {d}: {exc.strerror}",
+                          parameter=parameter) from None
+    return d
+
+
+def check_output_file(name: str, path: str | os.PathLike[str], *,
+                      parameter: bool = False) -> Path:
+    """``path`` if it can be written: not a directory, in a writable directory."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(name, f"{p} is a directory", parameter=parameter)
+    check_writable_dir(name, p.resolve().parent, str(p), parameter=parameter)
+    return p

@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
-from .config import allowed, field_specs, validate
+from .config import ConfigError, allowed, check_value, field_specs, validate
 
 T = TypeVar("T")
 UNSET_INT = -1
@@ -37,19 +37,47 @@ def descriptor(f: dataclasses.Field, tp: type, optional: bool) -> ParameterDescr
     return d
 
 
+_TYPE_WORDS = {bool: "true or false", int: "an integer", float: "a floating-point number "
+               "(e.g. 5.0)", str: "a string"}
+
+
+def _refused(node: Any, f: dataclasses.Field, tp: type, optional: bool) -> ConfigError:
+    """The ConfigError for a parameter value rclpy refused (wrong type, outside the range)."""
+    given = getattr(node, "_parameter_overrides", {}).get(f.name)  # what --ros-args -p gave
+    value = getattr(given, "value", None)
+    if optional and value == UNSET_INT:
+        value = None
+    try:
+        check_value(f, tp, optional, value)
+    except ConfigError as exc:
+        return ConfigError(f.name, exc.detail, parameter=True)
+    return ConfigError(f.name, f"{value!r} is not {_TYPE_WORDS[tp]}; allowed {allowed(f)}",
+                       parameter=True)
+
+
 def declare(node: Any, cls: type[T]) -> T:
-    """Declare and read every field of ``cls`` as a parameter of ``node``; validated."""
+    """Declare and read every field of ``cls`` as a parameter of ``node``; validated.
+
+    A value of the wrong type or out of range raises :class:`ConfigError` naming the parameter,
+    the value and what is allowed (rclpy's own refusal is a traceback and exit code 1)."""
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     kwargs = {}
     for f, tp, optional in field_specs(cls):
         default = f.default
         if optional and default is None:
             default = UNSET_INT
-        node.declare_parameter(f.name, default, descriptor(f, tp, optional))
+        try:
+            node.declare_parameter(f.name, default, descriptor(f, tp, optional))
+        except (InvalidParameterTypeException, InvalidParameterValueException):
+            raise _refused(node, f, tp, optional) from None
         value = node.get_parameter(f.name).value
         if optional and value == UNSET_INT:
             value = None
         kwargs[f.name] = value
-    return validate(cls(**kwargs))
+    try:
+        return validate(cls(**kwargs))
+    except ConfigError as exc:
+        raise ConfigError(exc.option, exc.detail, parameter=True) from None
 
 
 def as_ros_args(cfg: Any, *, only_changed: bool = True) -> list[str]:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import option
+from climber_msgs_py.config import ConfigError, option
 from climber_msgs_py.ros_params import declare
 
 from . import viz
@@ -41,10 +41,28 @@ class SimNodeConfig:
     executor: str = option("single", "rclpy executor", choices=("single", "events"))
 
 
+def load_driver(spec: str) -> type:
+    """The RobotDriver class named ``module:Class``; ConfigError naming the problem if none."""
+    mod, sep, cls = spec.partition(":")
+    if not sep or not mod or not cls:
+        raise ConfigError("driver", f"{spec!r} is not module:Class", parameter=True)
+    try:
+        driver = getattr(importlib.import_module(mod), cls)
+    except ImportError as exc:
+        raise ConfigError("driver", f"cannot import {mod!r}: {exc}", parameter=True) from None
+    except AttributeError:
+        raise ConfigError("driver", f"module {mod!r} has no {cls!r}", parameter=True) from None
+    if not callable(driver):
+        raise ConfigError("driver", f"{spec!r} is not a class", parameter=True)
+    return driver
+
+
 class SimNode(runtime.ContractNode):
     def __init__(self) -> None:
         super().__init__("climber_sim")
         self.cfg = declare(self, SimNodeConfig)
+        if self.cfg.plant == "bridge":
+            load_driver(self.cfg.driver)  # refuse a driver that is not there at start, not later
         n = self.cfg.legs
         self.pub_state = self.create_publisher(codec.msg_class(layouts.STATE.msg_type),
                                                topics.STATE, qos.LOCKSTEP)
@@ -86,8 +104,7 @@ class SimNode(runtime.ContractNode):
         if self.cfg.plant == "model":
             return ModelPlant(params, run.seed)
         from .bridge import BridgePlant
-        mod, _, cls = self.cfg.driver.partition(":")
-        driver_cls = getattr(importlib.import_module(mod), cls)
+        driver_cls = load_driver(self.cfg.driver)
         # a driver takes the leg count; a simulated one may also take the run's seed and seal
         # failure probability
         accepted = inspect.signature(driver_cls).parameters

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 from typing import Sequence
 
 from .bagread import BagError, read_info, reindex
@@ -58,6 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub.add_parser("reindex", help="rebuild metadata.yaml and incomplete MCAP summaries"
                    ).add_argument("bag")
     ns = p.parse_args(argv)
+    if not Path(ns.bag).exists():
+        p.error(f"bag {ns.bag} does not exist (a bag directory or one of its .mcap files)")
     try:
         if ns.cmd == "info":
             print(format_info(ns.bag))

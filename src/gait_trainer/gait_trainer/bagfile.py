@@ -146,6 +146,18 @@ class _File:
     count: int = 0
 
 
+def check_replaceable(path: Path) -> None:
+    """--overwrite replaces a bag, never anything else: a real directory holding only what a bag
+    holds (metadata.yaml, MCAP files, reindex's *.orig copies)."""
+    if path.is_symlink() or not path.is_dir():
+        raise FileExistsError(f"{path} exists and is not a bag directory; not replacing it")
+    others = [e.name for e in path.iterdir() if not (
+        e.is_file() and (e.name == "metadata.yaml" or e.name.endswith((".mcap", ".mcap.orig"))))]
+    if others:
+        raise FileExistsError(f"{path} is not a bag directory (it holds {sorted(others)[:3]}); "
+                              f"not replacing it, even with --overwrite")
+
+
 class BagWriter:
     """Write one rosbag2 bag directory. Not thread-safe; call from one thread."""
 
@@ -153,9 +165,10 @@ class BagWriter:
                  chunk_size: int = 768 * 1024, split_bytes: int = 0, split_seconds: float = 0.0,
                  custom_data: dict[str, str] | None = None, library: str = "climber") -> None:
         self.path = Path(path)
-        if self.path.exists():
+        if self.path.exists() or self.path.is_symlink():
             if not overwrite:
                 raise FileExistsError(f"bag {self.path} already exists (use --overwrite)")
+            check_replaceable(self.path)
             import shutil
             shutil.rmtree(self.path)
         self.path.mkdir(parents=True)

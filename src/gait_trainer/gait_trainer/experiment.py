@@ -15,7 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from climber_msgs_py.config import ConfigError, add_arguments, from_args
+from climber_msgs_py.config import (ConfigError, add_arguments, check_output_file,
+                                    check_readable_file, from_args)
 from climber_sim import seeding
 from leg_agent.classifier import decode_rules
 
@@ -133,8 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--checkpoint-every: {ns.checkpoint_every} is out of range; allowed >= 1")
     try:
         if ns.resume:
-            if not Path(ns.resume).is_file():
-                parser.error(f"--resume: {ns.resume} is not a readable checkpoint file")
+            check_readable_file("resume", ns.resume, "checkpoint file")
             try:
                 run = GARun.resume(ns.resume, generations=ns.generations)
             except ValueError as exc:
@@ -150,10 +150,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             import matplotlib  # noqa: F401  (fail before a long run, not after it)
         except ImportError:
             parser.error("--plot: matplotlib is not installed (pip install matplotlib)")
-    for flag in ("json", "plot", "checkpoint"):
-        path = getattr(ns, flag)
-        if path and not Path(path).resolve().parent.is_dir():
-            parser.error(f"--{flag}: directory of {path} does not exist")
+    try:
+        for flag in ("json", "plot", "checkpoint"):
+            if getattr(ns, flag):
+                check_output_file(flag, getattr(ns, flag))
+    except ConfigError as exc:
+        parser.error(str(exc))
     if cfg.algo == "ga":
         body, _ = run_ga(run, ns.quiet, ns.checkpoint, ns.checkpoint_every)
     else:

@@ -20,8 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-from climber_msgs_py.config import ConfigError, add_arguments, from_args, option
+from climber_msgs_py.config import (ConfigError, add_arguments, check_output_file,
+                                    check_writable_dir, from_args, option)
 from climber_msgs_py.ros_params import as_ros_args
+
+from .bagfile import check_replaceable
 
 from .config import TrainConfig
 
@@ -82,6 +85,29 @@ def stop_all(children: list[Child], sigint_grace: float, sigterm_grace: float) -
         c.thread.join(timeout=2.0)
 
 
+def check_outputs(bag: Path | None, overwrite: bool, json_path: Path | None, plot: str | None,
+                  default_bag: bool) -> None:
+    """Refuse, before any node starts, an output the run could not write at its end."""
+    if bag is not None:
+        if default_bag:
+            try:
+                bag.parent.mkdir(parents=True, exist_ok=True)  # the default bags/ folder
+            except OSError as exc:
+                raise ConfigError("bag", f"cannot create {bag.parent}: {exc.strerror}") from None
+        if bag.exists() or bag.is_symlink():
+            if not overwrite:
+                raise ConfigError("bag", f"{bag} already exists (use --overwrite to replace it)")
+            try:
+                check_replaceable(bag)
+            except FileExistsError as exc:
+                raise ConfigError("bag", str(exc)) from None
+        check_writable_dir("bag", bag.resolve().parent, f"bag {bag}")
+    if json_path is not None:
+        check_output_file("json", json_path)
+    if plot:
+        check_output_file("plot", plot)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m gait_trainer.launch",
                                 description="Train a gait through the ROS 2 graph: simulator, "
@@ -119,16 +145,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     stamp = time.strftime("%Y%m%d_%H%M%S")
     bag = None if ns.no_record else Path(ns.bag or f"bags/{cfg.algo}_{cfg.legs}legs_s{cfg.seed}_"
                                                       f"{stamp}")
-    if bag is not None:
-        if not ns.bag:
-            bag.parent.mkdir(parents=True, exist_ok=True)  # the default bags/ folder
-        if bag.exists() and not ns.overwrite:
-            parser.error(f"--bag: {bag} already exists (use --overwrite to replace it)")
-        if not bag.resolve().parent.is_dir():
-            parser.error(f"--bag: directory {bag.resolve().parent} does not exist")
     json_path = Path(ns.json) if ns.json else (Path(f"{bag}.json") if bag else None)
-    if json_path is not None and not json_path.resolve().parent.is_dir():
-        parser.error(f"--json: directory of {json_path} does not exist")
+    try:
+        check_outputs(bag, ns.overwrite, json_path, ns.plot, default_bag=not ns.bag)
+    except ConfigError as exc:
+        parser.error(str(exc))
     if ns.plot:
         try:
             import matplotlib  # noqa: F401

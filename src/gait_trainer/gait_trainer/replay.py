@@ -17,6 +17,7 @@ import json
 import re
 import sys
 import time
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -234,6 +235,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for r in ns.remap:
         if ":=" not in r:
             parser.error(f"--remap: {r!r} is not FROM:=TO")
+    if not Path(ns.bag).exists():
+        parser.error(f"bag {ns.bag} does not exist (a bag directory or one of its .mcap files)")
     try:
         info = read_info(ns.bag)
         if ns.evaluate:

@@ -21,7 +21,7 @@ import numpy as np
 from rclpy.executors import ExternalShutdownException
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import option
+from climber_msgs_py.config import ConfigError, check_output_file, option
 from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
@@ -87,6 +87,8 @@ class TrainerNode(runtime.ContractNode):
                                  qos.inbox(qos.LOCKSTEP))
         self.recorder = None
         self.bag_path: Path | None = None
+        if self.node_cfg.json:  # refused now, not after the run
+            check_output_file("json", self.node_cfg.json, parameter=True)
         if self.node_cfg.record:
             from .recorder import Recorder
             self.bag_path = self._bag_path()
@@ -97,8 +99,10 @@ class TrainerNode(runtime.ContractNode):
                                          split_bytes=self.node_cfg.max_bag_size,
                                          split_seconds=self.node_cfg.max_bag_duration)
             except FileExistsError as exc:
-                from climber_msgs_py.config import ConfigError
-                raise ConfigError("bag", str(exc)) from None
+                raise ConfigError("bag", str(exc), parameter=True) from None
+            except OSError as exc:  # an unwritable or impossible place
+                raise ConfigError("bag", f"cannot create bag {self.bag_path}: {exc.strerror}",
+                                  parameter=True) from None
             meta = {"config": json.dumps(dataclasses.asdict(self.cfg), sort_keys=True),
                     "seed": str(self.cfg.seed), "algo": self.cfg.algo,
                     "versions": json.dumps(_versions(), sort_keys=True)}
