@@ -1,0 +1,194 @@
+"""A misbehaving publisher for the graph test: ``python bad_probe.py LEGS ALGO REPEAT TIMEOUT
+--ros-args -r __ns:=/ns``.
+
+Once the run is under way (it has heard a ``state``) and every subscriber of each topic is
+matched, it publishes ``REPEAT`` copies of each malformed message below on every topic the
+simulator, the legs and the trainer (of an ``ALGO`` run) subscribe to, then prints one JSON line
+``{"sent": [[topic, kind, count], ...]}``. It keeps the newest ``/diagnostics`` status of every
+node and prints ``{"diagnostics": {node: {key: value}}}`` when SIGINT arrives or TIMEOUT s pass.
+"""
+import array
+import json
+import signal
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+
+from climber_msgs_py import codec, layouts, qos, topics
+from climber_msgs_py.codec import HEADER, JSON, LAYOUT, LENGTH, LEG_INDEX, NOT_FINITE, \
+    OUT_OF_RANGE, CONTENT
+from climber_sim.geometry import neighbours
+from leg_agent.classifier import genome_bits
+
+
+def edited(layout, header, data, *, labels=None, offset=None, body=None, stride=None):
+    """A message encoded from valid values, then broken in one place."""
+    msg = codec.encode(layout, header, data)
+    dims = msg.layout.dim
+    if labels is not None:
+        for d, label in zip(dims, labels):
+            d.label = label
+    if stride is not None:
+        dims[0].stride = stride
+    msg.layout.dim = dims
+    if offset is not None:
+        msg.layout.data_offset = offset
+    if body is not None:  # replace the data values (header kept), past what encode accepts
+        raw = (bytes(msg.data) if layout.dtype is np.uint8 else list(msg.data))
+        off = layout.header_elems
+        vals = list(body.ravel())
+        if layout.dtype is np.uint8:
+            msg.data = raw[:off] + bytes(int(v) for v in vals)
+        else:
+            msg.data = array.array(msg.data.typecode, raw[:off] + vals)
+    return msg
+
+
+def text(s):
+    return codec.msg_class("std_msgs/msg/String")(data=s)
+
+
+def catalogue(legs, algo="ga"):
+    """[(topic, kind, message)]: what the probe sends, and the kind of error each must give."""
+    bits = genome_bits()
+    out = [
+        (topics.RUN_CONFIG, JSON, text("{not json")),
+        (topics.RUN_CONFIG, JSON, text("[1, 2]")),
+        (topics.RUN_CONFIG, NOT_FINITE, text('{"legs": %d, "seed": 1, "seal_failure": NaN}'
+                                             % legs)),
+        (topics.RUN_CONFIG, CONTENT, text(json.dumps({"legs": legs, "seed": 1, "run_id": "probe",
+                                                      "algo": "sarsa"}))),
+    ]
+    ep = {"episode": 1, "generation": 0, "population": 3, "steps": 20}
+    mask = np.zeros(legs, np.int32)
+    out += [
+        (topics.EPISODE, LAYOUT, edited(layouts.EPISODE, ep, mask, labels=["legs"])),
+        (topics.EPISODE, OUT_OF_RANGE, edited(layouts.EPISODE, ep, mask, body=mask + 2)),
+        (topics.EPISODE, OUT_OF_RANGE, codec.encode(layouts.EPISODE, {**ep, "population": 0},
+                                                    mask)),
+        (topics.EPISODE, LENGTH, codec.encode(layouts.EPISODE, ep, mask[:-1])),
+        (topics.EPISODE, HEADER, set_first(layouts.EPISODE, ep, mask, -5)),
+    ]
+    acts = np.zeros(3, np.uint8)
+    for k in range(legs):
+        head = {"episode": 1, "step": 0, "leg": k}
+        out += [
+            (topics.leg_action(k), LEG_INDEX, codec.encode(layouts.ACTION,
+                                                           {**head, "leg": (k + 1) % legs},
+                                                           acts)),
+            (topics.leg_action(k), OUT_OF_RANGE, edited(layouts.ACTION, head, acts,
+                                                        body=acts + 9)),
+            (topics.leg_action(k), LAYOUT, edited(layouts.ACTION, head, acts, offset=0)),
+        ]
+        g = np.zeros((3, bits), np.uint8)
+        gh = {"episode": 1, "generation": 0, "leg": k}
+        out += [
+            (topics.leg_genomes(k), LENGTH, codec.encode(layouts.GENOMES, gh, g[:, :-1])),
+            (topics.leg_genomes(k), OUT_OF_RANGE, edited(layouts.GENOMES, gh, g, body=g + 2)),
+            (topics.leg_genomes(k), LEG_INDEX, codec.encode(layouts.GENOMES,
+                                                            {**gh, "leg": (k + 1) % legs}, g)),
+        ]
+    words = np.full((3, legs), 4, np.int32)
+    sh = {"episode": 1, "step": 0, "final": 0}
+    out += [
+        (topics.STATE, LENGTH, codec.encode(layouts.STATE, sh, words[:, :-1])),
+        (topics.STATE, OUT_OF_RANGE, edited(layouts.STATE, sh, words, body=words + 4096)),
+        (topics.STATE, OUT_OF_RANGE, codec.encode(layouts.STATE, {**sh, "final": 2},
+                                                  words[:1])),
+        (topics.STATE, LAYOUT, edited(layouts.STATE, sh, words, stride=5)),
+    ]
+    fit = np.zeros((3, legs + 1), np.float32)
+    fh = {"episode": 1, "generation": 0}
+    out += [
+        (topics.FITNESS, NOT_FINITE, edited(layouts.FITNESS, fh, fit, body=fit + np.nan)),
+        (topics.FITNESS, HEADER, set_first(layouts.FITNESS, fh, fit, 0.5)),
+        (topics.FITNESS, LAYOUT, edited(layouts.FITNESS, fh, fit, labels=["robot", "leg"])),
+        (topics.EVENTS, LEG_INDEX, text(json.dumps({"source": "simulator", "event": "leg_lost",
+                                                    "leg": legs + 5}))),
+        (topics.EVENTS, CONTENT, text('{"event": "leg_lost", "leg": 1}')),
+        (topics.EVENTS, JSON, text("garbage")),
+    ]
+    if algo == "q":
+        table = np.zeros((4, 9), np.float32)
+        for k in range(legs):
+            qh = {"leg": k, "steps": 1}
+            out += [
+                (topics.leg_qtable(k), LEG_INDEX, codec.encode(layouts.QTABLE,
+                                                               {**qh, "leg": (k + 1) % legs},
+                                                               table)),
+                (topics.leg_qtable(k), LENGTH, codec.encode(layouts.QTABLE, qh, table)),
+                (topics.leg_qtable(k), NOT_FINITE, edited(layouts.QTABLE, qh, table,
+                                                          body=table + np.inf)),
+            ]
+    return out
+
+
+def set_first(layout, header, data, value):
+    """A message whose first header element is ``value`` (negative, or not an integer)."""
+    msg = codec.encode(layout, header, data)
+    vals = list(msg.data)
+    vals[0] = value
+    msg.data = array.array(msg.data.typecode, vals)
+    return msg
+
+
+QOS = {topics.RUN_CONFIG: qos.LATCHED, topics.EPISODE: qos.LATCHED}
+
+
+def main() -> None:
+    legs, algo = int(sys.argv[1]), sys.argv[2]
+    repeat, timeout = int(sys.argv[3]), float(sys.argv[4])
+    rclpy.init(args=sys.argv)
+    node = Node("bad_probe")
+    plan = catalogue(legs, algo)
+    pubs = {}
+    for topic, _kind, msg in plan:
+        if topic not in pubs:
+            latched = "genomes" in topic or "qtable" in topic
+            profile = QOS.get(topic, qos.LATCHED if latched else qos.LOCKSTEP)
+            pubs[topic] = node.create_publisher(type(msg), topic, profile)
+    # who must hear each topic: the simulator, every leg, the trainer (and its recorder)
+    nb = neighbours(legs)
+    need = {topics.RUN_CONFIG: 1 + legs, topics.EPISODE: 1,
+            topics.STATE: legs + (algo == "q"), topics.FITNESS: 1, topics.EVENTS: 1}
+    for k in range(legs):
+        need[topics.leg_action(k)] = 1 + int(sum((nb[j] == k).any() for j in range(legs)))
+        need[topics.leg_genomes(k)] = 1
+        if algo == "q":
+            need[topics.leg_qtable(k)] = 1
+    started, diags = [False], {}
+    node.create_subscription(codec.msg_class(layouts.STATE.msg_type), topics.STATE,
+                             lambda _m: started.__setitem__(0, True), qos.LOCKSTEP)
+
+    def on_diag(msg):
+        for s in msg.status:
+            diags[s.name] = {kv.key: kv.value for kv in s.values}
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, qos.SENSOR)
+    stop = [False]
+    signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
+    print(json.dumps({"ready": True}), flush=True)
+    end = time.monotonic() + timeout
+    while not stop[0] and time.monotonic() < end and not (
+            started[0] and all(pubs[t].get_subscription_count() >= n for t, n in need.items())):
+        rclpy.spin_once(node, timeout_sec=0.05)
+    sent = {}
+    if started[0]:
+        for _ in range(repeat):
+            for topic, kind, msg in plan:
+                pubs[topic].publish(msg)
+                sent[(topic, kind)] = sent.get((topic, kind), 0) + 1
+            rclpy.spin_once(node, timeout_sec=0.01)
+    print(json.dumps({"sent": [[t, k, n] for (t, k), n in sorted(sent.items())]}), flush=True)
+    while not stop[0] and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    print(json.dumps({"diagnostics": diags}), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

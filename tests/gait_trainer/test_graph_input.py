@@ -1,0 +1,92 @@
+"""Malformed messages on the real graph: a probe floods every topic the simulator, the legs and the
+trainer subscribe to, during a run. Every node stays up, the run ends exactly as a clean one,
+each node counts what it rejected on /diagnostics and logs each kind of problem once."""
+import json
+import time
+
+import pytest
+
+from climber_sim.geometry import NO_LEG, neighbours
+from gait_trainer.config import TrainConfig
+from gait_trainer.ga_run import GARun
+from gait_trainer.q_run import QRun
+from helpers import ROOT, Proc, ros_domain, ros_env
+
+pytestmark = pytest.mark.graph
+LEGS, REPEAT = 4, 3
+
+
+def subscribed(legs, algo):
+    """Node name -> the topics it subscribes to."""
+    out = {"climber_sim": ["run_config", "episode"] + [f"leg_{k}/action" for k in range(legs)],
+           "gait_trainer": ["fitness", "events"]}
+    if algo == "q":
+        out["gait_trainer"] += ["state"] + [f"leg_{k}/qtable" for k in range(legs)]
+    for j in range(legs):
+        out[f"leg_{j}"] = ["run_config", f"leg_{j}/genomes", "state"] + [
+            f"leg_{k}/action" for k in neighbours(legs)[j] if k != NO_LEG]
+    return out
+
+
+def json_lines(text):
+    return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
+
+
+@pytest.mark.parametrize("algo", ["ga", "q"])
+def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo):
+    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=20, steps=300)
+    ref = GARun(cfg) if algo == "ga" else QRun(cfg)
+    while not ref.done():
+        ref.step()
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        ros = ["--ros-args", "-r", "__ns:=/t"]
+        sim = Proc("climber_sim", ["-m", "climber_sim.sim_node", *ros, "-p", f"legs:={LEGS}"],
+                   env, tmp_path)
+        legs = [Proc(f"leg_{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
+                                  "-p", f"legs:={LEGS}", "-p", f"leg:={i}"], env, tmp_path)
+                for i in range(LEGS)]
+        probe = Proc("probe", [ROOT / "tests" / "bad_probe.py", LEGS, algo, REPEAT, 90, *ros],
+                     env, tmp_path)
+        for p in [sim, *legs, probe]:
+            p.wait_for("ready")
+        trainer = Proc("gait_trainer", ["-m", "gait_trainer.trainer_node", *ros,
+                                        "-p", f"algo:={algo}", "-p", f"legs:={LEGS}",
+                                        "-p", f"seed:={cfg.seed}", "-p", f"steps:={cfg.steps}",
+                                        "-p", f"population:={cfg.population}",
+                                        "-p", f"generations:={cfg.generations}",
+                                        "-p", "record:=false",
+                                        "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
+        probe.wait_for('"sent"', timeout=60)
+        assert trainer.p.wait(120) == 0, trainer.output()[-3000:]
+        alive = {p.name: p.p.poll() is None for p in [sim, *legs]}
+        time.sleep(2.5)  # two more rounds of /diagnostics from the nodes still running
+        codes = {p.name: p.stop() for p in [sim, *legs, probe]}
+    assert all(alive.values()), alive
+    assert codes == {**{p.name: 0 for p in [sim, *legs]}, "probe": 0}, codes
+
+    summary = json.loads((tmp_path / "s.json").read_text())  # nothing was misapplied
+    if algo == "ga":
+        assert summary["history"] == ref.history
+        assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
+    else:
+        assert summary["curve_per_100"] == ref.trace.curve()
+        assert summary["best_fitness_per_leg"] == ref.trace.last_episode_fitness()
+    assert summary["events"] == []
+
+    lines = json_lines(probe.output())
+    sent = {(t, k): n for t, k, n in next(x["sent"] for x in lines if "sent" in x)}
+    diags = next(x["diagnostics"] for x in lines if "diagnostics" in x)
+    assert sent and all(n == REPEAT or n == 2 * REPEAT for n in sent.values())
+    for name, node_topics in subscribed(LEGS, algo).items():
+        proc = {p.name: p for p in [sim, *legs, trainer]}[name]
+        log = proc.output()
+        values = diags[f"/t/{name}"]
+        expected = {(t, k): n for (t, k), n in sent.items() if t in node_topics}
+        assert expected, name
+        for (topic, kind), n in expected.items():
+            assert values.get(f"rejected {topic} [{kind}]") == str(n), (name, topic, kind, values)
+            line = f"rejected a message on {topic} [{kind}]"
+            assert log.count(line) == 1, (name, line, log.count(line))
+        assert int(values["rejected"]) == sum(expected.values()), (name, values)
+        assert "Traceback" not in log
