@@ -9,18 +9,23 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
+import tempfile
 import typing
-from typing import Any, Sequence, TypeVar
+from pathlib import Path
+from typing import Any, Mapping, Sequence, TypeVar
 
 T = TypeVar("T")
 
 
 class ConfigError(ValueError):
-    """A configuration value is outside its allowed range; the message names the option."""
+    """A configuration value is outside its allowed range; the message names the option (as a
+    ``--flag``, or as a ROS parameter with ``parameter=True``)."""
 
-    def __init__(self, name: str, message: str) -> None:
-        super().__init__(f"--{name.replace('_', '-')}: {message}")
-        self.option = name
+    def __init__(self, name: str, message: str, *, parameter: bool = False) -> None:
+        where = f"parameter {name}" if parameter else f"--{name.replace('_', '-')}"
+        super().__init__(f"{where}: {message}")
+        self.option, self.detail = name, message
 
 
 def option(default: Any, help: str, *, choices: Sequence[Any] | None = None,
@@ -73,11 +78,14 @@ def check_value(f: dataclasses.Field, tp: type, optional: bool, value: Any) -> N
         if not isinstance(value, (bool, int)) or value not in (0, 1):
             raise ConfigError(f.name, f"expected true or false, got {value!r}")
         return
+    if tp is str and not isinstance(value, str):
+        raise ConfigError(f.name, f"expected a string, got {value!r}; allowed {allowed(f)}")
     if tp in (int, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f.name, f"expected a number, got {value!r}")
+            raise ConfigError(f.name, f"expected a number, got {value!r}; allowed {allowed(f)}")
         if tp is int and int(value) != value:
-            raise ConfigError(f.name, f"expected an integer, got {value!r}")
+            raise ConfigError(f.name, f"expected an integer, got {value!r}; "
+                              f"allowed {allowed(f)}")
         if not math.isfinite(value):
             raise ConfigError(f.name, f"{value!r} is not finite; allowed {allowed(f)}")
     m = f.metadata
@@ -130,6 +138,77 @@ def from_args(cls: type[T], ns: argparse.Namespace, **overrides: Any) -> T:
     return validate(cls(**kwargs))
 
 
+def from_mapping(cls: type[T], data: Mapping[str, Any], *, required: Sequence[str] = ()) -> T:
+    """Build and validate a ``cls`` from a JSON-like mapping, e.g. a received run configuration.
+
+    Keys that are not fields are ignored; a missing field keeps its default unless it is
+    ``required``; every value is checked like a flag (type, choices, range, finite), so a message
+    can never hand a node a value its own flags would refuse.
+    """
+    kwargs = {}
+    for f, tp, optional in field_specs(cls):
+        if f.name not in data:
+            if f.name in required:
+                raise ConfigError(f.name, "is missing")
+            continue
+        value = data[f.name]
+        check_value(f, tp, optional, value)
+        kwargs[f.name] = value if value is None else tp(value)  # 4.0 -> 4, 1 -> True
+    return validate(cls(**kwargs))
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain JSON-ready dict of a config."""
     return dataclasses.asdict(cfg)
+
+
+# --- paths given as options: checked at start, so a run never fails at its end for want of one
+
+
+def check_readable_file(name: str, path: str | os.PathLike[str], what: str = "file", *,
+                        parameter: bool = False) -> Path:
+    """``path`` if it is a regular file this process can read, else ConfigError saying why."""
+    p = Path(path)
+    reason = None
+    if not p.exists():
+        reason = "it does not exist"
+    elif not p.is_file():
+        reason = "not a regular file"
+    else:
+        try:
+            with open(p, "rb") as fh:
+                fh.read(1)
+        except OSError as exc:
+            reason = exc.strerror
+    if reason:
+        raise ConfigError(name, f"{p} is not a readable {what}: {reason}", parameter=parameter)
+    return p
+
+
+def check_writable_dir(name: str, directory: str | os.PathLike[str], what: str, *,
+                       parameter: bool = False) -> Path:
+    """``directory`` if it exists and a file can be created in it (tried for real: permission
+    bits say nothing for root or a read-only mount), else ConfigError naming ``what``."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise ConfigError(name, f"directory {d} of {what} does not exist" if not d.exists()
+                          else f"{d} (the directory of {what}) is not a directory",
+                          parameter=parameter)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".climber-write-test-", dir=d)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ConfigError(name, f"cannot write {what} into {d}: {exc.strerror}",
+                          parameter=parameter) from None
+    return d
+
+
+def check_output_file(name: str, path: str | os.PathLike[str], *,
+                      parameter: bool = False) -> Path:
+    """``path`` if it can be written: not a directory, in a writable directory."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(name, f"{p} is a directory", parameter=parameter)
+    check_writable_dir(name, p.resolve().parent, str(p), parameter=parameter)
+    return p

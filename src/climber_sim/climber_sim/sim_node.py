@@ -14,13 +14,12 @@ from typing import Any
 import numpy as np
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import option
+from climber_msgs_py.config import ConfigError, option
 from climber_msgs_py.ros_params import declare
 
 from . import viz
 from .geometry import LEG_COUNTS
-from .lockstep import LockstepServer, Out
-from .model import SimParams
+from .lockstep import LockstepServer, Out, SimRun, check_episode, parse_run
 from .plant import ModelPlant
 
 PLANTS = ("model", "bridge")
@@ -42,10 +41,28 @@ class SimNodeConfig:
     executor: str = option("single", "rclpy executor", choices=("single", "events"))
 
 
+def load_driver(spec: str) -> type:
+    """The RobotDriver class named ``module:Class``; ConfigError naming the problem if none."""
+    mod, sep, cls = spec.partition(":")
+    if not sep or not mod or not cls:
+        raise ConfigError("driver", f"{spec!r} is not module:Class", parameter=True)
+    try:
+        driver = getattr(importlib.import_module(mod), cls)
+    except ImportError as exc:
+        raise ConfigError("driver", f"cannot import {mod!r}: {exc}", parameter=True) from None
+    except AttributeError:
+        raise ConfigError("driver", f"module {mod!r} has no {cls!r}", parameter=True) from None
+    if not callable(driver):
+        raise ConfigError("driver", f"{spec!r} is not a class", parameter=True)
+    return driver
+
+
 class SimNode(runtime.ContractNode):
     def __init__(self) -> None:
         super().__init__("climber_sim")
         self.cfg = declare(self, SimNodeConfig)
+        if self.cfg.plant == "bridge":
+            load_driver(self.cfg.driver)  # refuse a driver that is not there at start, not later
         n = self.cfg.legs
         self.pub_state = self.create_publisher(codec.msg_class(layouts.STATE.msg_type),
                                                topics.STATE, qos.LOCKSTEP)
@@ -63,16 +80,18 @@ class SimNode(runtime.ContractNode):
         self.pub_range = self.create_publisher(Range, topics.RANGE, qos.SENSOR)
         self.pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, qos.SENSOR)
         self.create_subscription(codec.msg_class("std_msgs/msg/String"), topics.RUN_CONFIG,
-                                 self.on_run_config, qos.LATCHED)
+                                 self.on_run_config, qos.inbox(qos.LATCHED))
         self.create_subscription(codec.msg_class(layouts.EPISODE.msg_type), topics.EPISODE,
-                                 self.on_episode, qos.LATCHED)
+                                 self.on_episode, qos.inbox(qos.LATCHED))
         for i in range(n):
             self.create_subscription(codec.msg_class(layouts.ACTION.msg_type),
                                      topics.leg_action(i),
-                                     lambda msg, leg=i: self.on_action(msg, leg), qos.LOCKSTEP)
+                                     lambda msg, leg=i: self.on_action(msg, leg),
+                                     qos.inbox(qos.LOCKSTEP))
         self.server: LockstepServer | None = None
         self.run_id: str | None = None
-        self.pending_episode: Any = None
+        #: a checked episode command that came before the run configuration
+        self.pending_episode: tuple[dict[str, int], np.ndarray] | None = None
         self.create_timer(0.02, self.on_poll)
         self.create_timer(1.0, self.on_diagnostics)
         if self.cfg.viz_rate > 0:
@@ -80,76 +99,74 @@ class SimNode(runtime.ContractNode):
         self.get_logger().info(f"simulator ready: {n} legs, plant {self.cfg.plant}, "
                                f"leg timeout {self.cfg.leg_timeout}s")
 
-    def make_plant(self, run: dict[str, Any]) -> Any:
-        params = SimParams(legs=int(run["legs"]), stability=run["stability"],
-                           seal_failure=float(run["seal_failure"]))
+    def make_plant(self, run: SimRun) -> Any:
+        params = run.sim_params()
         if self.cfg.plant == "model":
-            return ModelPlant(params, int(run["seed"]))
+            return ModelPlant(params, run.seed)
         from .bridge import BridgePlant
-        mod, _, cls = self.cfg.driver.partition(":")
-        driver_cls = getattr(importlib.import_module(mod), cls)
+        driver_cls = load_driver(self.cfg.driver)
         # a driver takes the leg count; a simulated one may also take the run's seed and seal
         # failure probability
         accepted = inspect.signature(driver_cls).parameters
-        extra = {k: v for k, v in (("seed", int(run["seed"])),
-                                   ("seal_failure", params.seal_failure)) if k in accepted}
+        extra = {k: v for k, v in (("seed", run.seed), ("seal_failure", params.seal_failure))
+                 if k in accepted}
         driver = driver_cls(params.legs, **extra)
         return BridgePlant(params, driver)
 
     def on_run_config(self, msg: Any) -> None:
         try:
-            run = codec.decode_json(msg)
-            if int(run.get("legs", -1)) != self.cfg.legs:
-                raise codec.CodecError(f"run has {run.get('legs')} legs, simulator has "
-                                       f"{self.cfg.legs}")
-            if run.get("run_id") == self.run_id:
-                return
+            run = parse_run(codec.decode_json(msg), self.cfg.legs)
+            if run.run_id == self.run_id:
+                return  # the same run again
             plant = self.make_plant(run)
-        except (codec.CodecError, KeyError, ValueError, TypeError) as exc:
-            self.reject(topics.RUN_CONFIG, str(exc))
+        except codec.CodecError as exc:
+            self.reject(topics.RUN_CONFIG, exc)
             return
-        self.run_id = run.get("run_id")
+        self.run_id = run.run_id
         self.server = LockstepServer(self.cfg.legs, plant, run, time.monotonic,
                                      self.cfg.leg_timeout, self.cfg.startup_timeout)
-        self.get_logger().info(f"run {self.run_id}: {run.get('algo')} seed {run.get('seed')}")
-        if self.pending_episode is not None:
-            msg, self.pending_episode = self.pending_episode, None
-            self.on_episode(msg)
+        self.get_logger().info(f"run {self.run_id}: {run.algo} seed {run.seed}")
+        if self.pending_episode is not None and \
+                self.pending_episode[0]["run"] == layouts.run_token(self.run_id):
+            (head, mask), self.pending_episode = self.pending_episode, None
+            self.start_episode(head, mask)
 
     def on_episode(self, msg: Any) -> None:
-        if self.server is None:
-            self.pending_episode = msg
-            return
         try:
             head, mask = codec.decode(layouts.EPISODE, msg)
-            if head["run"] != layouts.run_token(self.run_id):
-                self.pending_episode = msg  # of a run whose configuration is still on its way
-                return
-            if mask.shape != (self.cfg.legs,):
-                raise codec.CodecError(f"disabled mask has {mask.shape[0]} legs, "
-                                       f"expected {self.cfg.legs}")
-            if head["population"] < 1 or head["steps"] < 1:
-                raise codec.CodecError("population and steps must be >= 1")
+            check_episode(head["population"], head["steps"], mask, self.cfg.legs)
+        except codec.CodecError as exc:
+            self.reject(topics.EPISODE, exc)
+            return
+        if self.server is None or head["run"] != layouts.run_token(self.run_id):
+            self.pending_episode = (head, mask)  # its run's configuration is still on its way
+            return
+        self.start_episode(head, mask)
+
+    def start_episode(self, head: dict[str, int], mask: np.ndarray) -> None:
+        try:
             outs = self.server.start_episode(head["episode"], head["generation"],
                                              head["population"], head["steps"], mask != 0,
                                              head["first"])
-        except (codec.CodecError, ValueError) as exc:
-            self.reject(topics.EPISODE, str(exc))
+        except codec.CodecError as exc:
+            self.reject(topics.EPISODE, exc)
             return
         self.send(outs)
 
     def on_action(self, msg: Any, leg: int) -> None:
-        if self.server is None:
-            return
+        topic = topics.leg_action(leg)
         try:
             head, actions = codec.decode(layouts.ACTION, msg)
+            if head["leg"] != leg:
+                raise codec.CodecError(f"action: the header says leg {head['leg']} on the "
+                                       f"topic of leg {leg}", codec.LEG_INDEX)
+            if self.server is None:
+                return
+            outs = self.server.on_action(head["episode"], head["step"], leg, actions)
         except codec.CodecError as exc:
-            self.reject(topics.leg_action(leg), str(exc))
+            self.reject(topic, exc)
             return
-        if head["leg"] != leg:
-            self.reject(topics.leg_action(leg), f"header says leg {head['leg']}")
-            return
-        self.send(self.server.on_action(head["episode"], head["step"], leg, actions))
+        self.send(outs)
 
     def on_poll(self) -> None:
         if self.server is not None:
@@ -180,7 +197,7 @@ class SimNode(runtime.ContractNode):
     def on_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
         s = self.server
-        values: dict[str, Any] = {"run": self.run_id, "rejected": sum(self.rejected.values())}
+        values: dict[str, Any] = {"run": self.run_id, **self.rejection_values()}
         level, text = DiagnosticStatus.OK, "idle"
         if s is not None:
             values.update(vars(s.counters))
