@@ -236,3 +236,16 @@ def decode_json(msg: Any) -> dict[str, Any]:
     if not isinstance(out, dict):
         raise CodecError(f"not a JSON object but a {type(out).__name__}", JSON)
     return out
+
+
+def check_actions(leg: int, legs: int, actions: Any) -> np.ndarray:
+    """One leg's per-robot actions (0..8) as an array, or CodecError naming what is wrong."""
+    if not 0 <= leg < legs:
+        raise CodecError(f"action: leg {leg} does not exist (0..{legs - 1})", LEG_INDEX)
+    a = np.asarray(actions)
+    if a.ndim != 1:
+        raise CodecError(f"action: expected one action per robot, got shape {a.shape}", LENGTH)
+    if a.size and (a.min() < 0 or a.max() > 8):
+        raise CodecError(f"action: actions must be in 0..8, got {a.min()}..{a.max()}",
+                         OUT_OF_RANGE)
+    return a

@@ -28,7 +28,7 @@ from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 
-from climber_msgs_py.codec import CONTENT, LENGTH, LEG_INDEX, OUT_OF_RANGE, CodecError
+from climber_msgs_py.codec import CONTENT, LENGTH, OUT_OF_RANGE, CodecError, check_actions
 from climber_msgs_py.config import ConfigError, from_mapping, option
 from climber_msgs_py.layouts import pack_state_words
 
@@ -210,15 +210,7 @@ class LockstepServer:
 
     def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[Out]:
         ep = self.ep
-        if not 0 <= leg < self.legs:
-            raise CodecError(f"action: leg {leg} does not exist (0..{self.legs - 1})", LEG_INDEX)
-        a = np.asarray(actions)
-        if a.ndim != 1:
-            raise CodecError(f"action: expected one action per robot, got shape {a.shape}",
-                             LENGTH)
-        if a.size and (a.min() < 0 or a.max() > 8):
-            raise CodecError(f"action: actions must be in 0..8, got {a.min()}..{a.max()}",
-                             OUT_OF_RANGE)
+        a = check_actions(leg, self.legs, actions)
         if self.dead[leg]:
             self.heard_while_dead[leg] = True
         if ep is None or (episode, step) != (ep.episode, ep.t):

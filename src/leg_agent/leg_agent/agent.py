@@ -25,7 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from climber_msgs_py import topics
-from climber_msgs_py.codec import CONTENT, LENGTH, LEG_INDEX, OUT_OF_RANGE, CodecError
+from climber_msgs_py.codec import CONTENT, LENGTH, OUT_OF_RANGE, CodecError, check_actions
 from climber_msgs_py.config import ConfigError, from_mapping, option
 from climber_msgs_py.layouts import unpack_state_words
 from climber_sim import seeding
@@ -218,17 +218,9 @@ class LegAgent:
         return self.try_act()
 
     def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[tuple]:
-        if not 0 <= leg < self.legs:
-            raise CodecError(f"action: leg {leg} does not exist (0..{self.legs - 1})", LEG_INDEX)
+        a = check_actions(leg, self.legs, actions)
         if leg == self.leg or leg not in self.slots:
             return []  # not on this leg's message list (a caller may hand every leg everything)
-        a = np.asarray(actions)
-        if a.ndim != 1:
-            raise CodecError(f"action: expected one action per robot, got shape {a.shape}",
-                             LENGTH)
-        if a.size and (a.min() < 0 or a.max() > 8):
-            raise CodecError(f"action: actions must be in 0..8, got {a.min()}..{a.max()}",
-                             OUT_OF_RANGE)
         self._robots("action", episode, a.size)
         if (episode, step) < (self.last[0], self.last[1] - 1):
             self.counters.stale += 1
