@@ -22,7 +22,7 @@ from climber_msgs_py import codec, layouts, qos, topics
 from climber_msgs_py.codec import HEADER, JSON, LAYOUT, LENGTH, LEG_INDEX, NOT_FINITE, \
     OUT_OF_RANGE, CONTENT
 from climber_sim.geometry import neighbours
-from leg_agent.classifier import genome_bits
+from helpers import default_genome_bits
 
 
 def edited(layout, header, data, *, labels=None, offset=None, body=None, stride=None):
@@ -54,7 +54,7 @@ def text(s):
 
 def catalogue(legs, algo="ga"):
     """[(topic, kind, message)]: what the probe sends, and the kind of error each must give."""
-    bits = genome_bits()
+    bits = default_genome_bits()
     out = [
         (topics.RUN_CONFIG, JSON, text("{not json")),
         (topics.RUN_CONFIG, JSON, text("[1, 2]")),

@@ -95,3 +95,11 @@ def read_bag(path):
         for conn, _ts, raw in reader.messages():
             out.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
     return out
+
+
+def default_genome_bits():
+    """Bits of one leg's rule sets in a run with the default configuration."""
+    from gait_trainer.config import TrainConfig
+    from leg_agent.classifier import genome_bits
+    from leg_agent.observation import obs_bits
+    return genome_bits(obs_bits(TrainConfig().observe))

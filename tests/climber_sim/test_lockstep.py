@@ -5,6 +5,7 @@ import random
 
 import numpy as np
 import pytest
+from helpers import default_genome_bits
 
 from climber_msgs_py import codec
 from climber_msgs_py.codec import CodecError
@@ -122,7 +123,7 @@ def test_a_silent_leg_is_lost_after_the_timeout_and_the_run_goes_on():
     cfg = TrainConfig(legs=4, seed=1, population=5, generations=1)
     server, agents = make(cfg)
     for a in agents:
-        a.set_genomes(1, np.zeros((5, 216), np.uint8))
+        a.set_genomes(1, np.zeros((5, default_genome_bits()), np.uint8))
     outs = server.start_episode(1, 0, 5, 20, np.zeros(4, bool))
     # leg 2 never answers: the episode stalls at step 0 until the deadline passes
     assert deliver(server, agents, outs, random.Random(2), drop_leg=2) is None
@@ -194,7 +195,7 @@ def test_messages_before_the_run_configuration_are_kept():
     server = LockstepServer(4, ModelPlant(cfg.sim_params(), 1), dataclasses.asdict(cfg), Clock())
     outs = server.start_episode(1, 0, 3, 20, np.zeros(4, bool))
     leg = LegAgent(0, 4)
-    assert leg.set_genomes(1, np.zeros((3, 216), np.uint8)) == []
+    assert leg.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8)) == []
     assert leg.on_state(1, 0, 0, outs[0].data) == []
     leg.configure(dataclasses.asdict(cfg))
     acted = leg.try_act()

@@ -17,7 +17,7 @@ from gait_trainer.episode import EpisodeResult
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from leg_agent.agent import LegAgent, LegRun
-from leg_agent.classifier import genome_bits
+from helpers import default_genome_bits
 
 RUN = dataclasses.asdict(TrainConfig(legs=4, seed=1, population=3, generations=1))
 
@@ -104,7 +104,7 @@ def test_missing_legs_or_seed_is_refused_but_other_fields_default():
 def test_a_bad_run_configuration_leaves_the_current_run_in_place():
     leg = LegAgent(0, 4)
     leg.configure({**RUN, "run_id": "a"})
-    leg.set_genomes(1, np.zeros((3, genome_bits()), np.uint8))
+    leg.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8))
     with pytest.raises(CodecError):
         leg.configure({**RUN, "run_id": "b", "algo": "q", "alpha": float("inf")})
     assert leg.run.run_id == "a" and leg.algo == "ga" and 1 in leg.genomes
@@ -135,7 +135,7 @@ def configured_leg(leg=1, run=RUN):
 
 def test_a_leg_refuses_states_that_do_not_fit_and_keeps_the_first_of_duplicates():
     a = configured_leg()
-    a.set_genomes(1, np.zeros((3, genome_bits()), np.uint8))
+    a.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8))
     for words, final, kind, text in [
             (np.zeros((3, 6), np.int32), 0, codec.LENGTH, "shape (3, 6), expected (robots, 4)"),
             (np.zeros(4, np.int32), 0, codec.LENGTH, "shape (4,)"),
@@ -154,7 +154,7 @@ def test_a_leg_refuses_states_that_do_not_fit_and_keeps_the_first_of_duplicates(
 
 def test_a_leg_refuses_rule_sets_that_do_not_fit():
     a = configured_leg()
-    bits = genome_bits()
+    bits = default_genome_bits()
     a.on_state(2, 0, 0, np.full((3, 4), 4, np.int32))  # episode 2 has 3 robots
     for g, kind, text in [(np.zeros((3, bits - 1), np.uint8), codec.LENGTH, f"{bits} bits"),
                           (np.zeros(bits, np.uint8), codec.LENGTH, f"{bits} bits"),
@@ -172,7 +172,7 @@ def test_a_leg_refuses_rule_sets_that_do_not_fit():
 
 def test_a_leg_refuses_neighbour_actions_that_do_not_fit():
     a = configured_leg(leg=1)  # R1: neighbours L1 (0) and R2 (3)
-    bits = genome_bits()
+    bits = default_genome_bits()
     a.set_genomes(1, np.zeros((3, bits), np.uint8))
     a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))
     for leg, acts, kind in [(9, np.zeros(3), codec.LEG_INDEX), (-1, np.zeros(3), codec.LEG_INDEX),
@@ -191,10 +191,10 @@ def test_a_leg_refuses_neighbour_actions_that_do_not_fit():
 
 
 def test_an_action_held_before_the_robot_count_was_known_is_checked_when_used():
-    a = configured_leg(leg=1)
+    a = configured_leg(leg=1, run={**RUN, "message": "action"})  # legs wait for actions
     assert a.on_action(1, 0, 0, np.zeros(5)) == []  # nothing says yet how many robots
     a.on_action(1, 0, 3, np.zeros(3))
-    a.set_genomes(1, np.zeros((3, genome_bits()), np.uint8))
+    a.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8))
     a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))
     assert a.on_state(1, 1, 0, np.full((3, 4), 4, np.int32)) == []  # leg 0's action is bad
     assert [(t, e.kind) for t, e in a.late_rejects] == [("leg_0/action", codec.LENGTH)]

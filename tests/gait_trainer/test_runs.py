@@ -88,9 +88,11 @@ def test_experiment_cli_summary_is_honest(tmp_path):
         assert key in s
     assert s["evaluations"] == 500 and len(s["history"]) == 5
     # re-evaluating the reported rules reproduces the reported fitness and forward moves
-    genomes = np.stack([encode_rules([tuple((c.rsplit(":", 1)[0], int(c.rsplit(":", 1)[1])))
-                                      for c in leg]) for leg in s["best_rules"]])
     cfg = TrainConfig(**s["config"])
+    from leg_agent.observation import obs_bits
+    genomes = np.stack([encode_rules([tuple((c.rsplit(":", 1)[0], int(c.rsplit(":", 1)[1])))
+                                      for c in leg], obs_bits(cfg.observe))
+                        for leg in s["best_rules"]])
     res = run_episode(genomes[None], cfg.sim_params(), cfg.episode_params())
     assert res.fitness[0].tolist() == s["best_fitness_per_leg"]
     assert int(res.forward[0]) == s["forward_moves"]

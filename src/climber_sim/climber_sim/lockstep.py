@@ -56,8 +56,8 @@ class SimRun:
     stability: str = option("paper", "stability rule", choices=RULES)
     seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0,
                                  high=1.0)
-    stroke_credit: str = option("any", "which strokes pay a leg", choices=STROKE_CREDITS)
-    progress: str = option("forward", "what a move is worth", choices=PROGRESS)
+    stroke_credit: str = option("cycle", "which strokes pay a leg", choices=STROKE_CREDITS)
+    progress: str = option("net", "what a move is worth", choices=PROGRESS)
     disable_leg: Optional[int] = option(None, "leg to disable during the run", low=0, high=7)
     at: int = option(0, "when to disable it (q: step)", low=0)
 

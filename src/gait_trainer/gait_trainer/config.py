@@ -1,11 +1,12 @@
 """The experiment/trainer configuration: one dataclass, the source of CLI flags and ROS parameters."""
 from __future__ import annotations
 
+import argparse
 import dataclasses
 from dataclasses import dataclass
 from typing import Optional
 
-from climber_msgs_py.config import ConfigError, option
+from climber_msgs_py.config import ConfigError, add_arguments, from_args, option
 from climber_sim.geometry import LEG_COUNTS
 from climber_sim.model import SimParams
 from climber_sim.rewards import PROGRESS
@@ -15,14 +16,18 @@ from leg_agent.observation import MESSAGE_KINDS, OBSERVATIONS
 from leg_agent.qlearning import QParams
 
 from .episode import STROKE_CREDITS, EpisodeParams
-from .ga import SELECTIONS, STRUCTURES, GAParams
+from .ga import SELECTIONS, SHARINGS, STRUCTURES, GAParams
 
 ALGOS = ("ga", "q")
 
 
 @dataclass
 class TrainConfig:
-    """Everything a learning run needs; the paper's settings are the defaults unless noted."""
+    """Everything a learning run needs.
+
+    The defaults are the settings that walk (README, results); each departure from the paper is
+    its own option, and :data:`PAPER` (``--paper`` on the command lines) restores the paper's.
+    """
 
     algo: str = option("ga", "learning algorithm: GA over classifier systems, or Q-learning",
                        choices=ALGOS)
@@ -31,31 +36,39 @@ class TrainConfig:
     # --- the robot model
     stability: str = option("paper", "stability rule", choices=RULES)
     seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0, high=1.0)
-    message: str = option("action", "what a leg posts on its neighbours' message list",
+    message: str = option("state", "what a leg posts on its neighbours' message list (paper "
+                          "reading: action)",
                           choices=MESSAGE_KINDS)
-    observe: str = option("full", "what a leg's rules see: the full 16-bit word (paper reading), or "
+    observe: str = option("compact", "what a leg's rules see: the full 16-bit word (paper reading), or "
                           "a compact 9-bit one (moved, own up/front, each neighbour's first two "
                           "message bits)", choices=OBSERVATIONS)
     disable_leg: Optional[int] = option(None, "leg index to disable during the run", low=0, high=7)
     at: int = option(0, "when to disable it: generation (ga) or step (q)", low=0)
     # --- GA
-    population: int = option(2000, "robots per generation (per leg population size)", low=2,
+    population: int = option(300, "robots per generation (paper: 2000)", low=2,
                              high=1_000_000)
-    generations: int = option(100, "generations to run", low=1, high=1_000_000)
+    generations: int = option(2000, "generation budget", low=1, high=1_000_000)
+    stop_at: int = option(18, "GA: stop once the best robot makes at least this many forward moves "
+                          "in its episode (0 = spend the whole budget)", low=0, high=10_000)
     episode_steps: int = option(20, "time steps per evaluation episode", low=1, high=10_000)
-    selection: str = option("roulette", "parent selection", choices=SELECTIONS)
+    selection: str = option("tournament", "parent selection (paper: roulette)", choices=SELECTIONS)
     tournament_size: int = option(3, "entrants per tournament", low=2, high=100)
-    mutation_rate: float = option(0.001, "per-bit mutation probability", low=0.0, high=1.0)
+    mutation_rate: float = option(0.005, "per-bit mutation probability (paper: 0.001)", low=0.0,
+                                  high=1.0)
     crossover_rate: float = option(0.01, "per-bit parent-switch probability (multi-point)",
                                    low=0.0, high=1.0)
-    elite: int = option(0, "best individuals copied unchanged into the next generation", low=0)
-    structure: str = option("per-leg", "one population per leg, or one joint genome",
+    elite: int = option(1, "best individuals copied unchanged into the next generation "
+                        "(paper: 0)", low=0)
+    structure: str = option("joint", "one population per leg (paper), or one joint genome",
                             choices=STRUCTURES)
+    sharing: str = option("pointer", "rule sets: each leg its own (paper: none), or each leg's "
+                          "genome names the leg whose rule set it runs", choices=SHARINGS)
     restart_after: int = option(0, "restart the population (keeping the best so far) after this "
                                 "many generations without a better best; 0 = never", low=0)
-    stroke_credit: str = option("any", "which strokes pay a leg: every one (paper), or a return "
-                                "only after the leg's own power stroke", choices=STROKE_CREDITS)
-    progress: str = option("forward", "what a move is worth: every forward move (paper), or "
+    stroke_credit: str = option("cycle", "which strokes pay a leg: every one (paper: any), a "
+                                "return only after the leg's own power stroke (alternating), "
+                                "strokes only in turn (cycle), or none", choices=STROKE_CREDITS)
+    progress: str = option("net", "what a move is worth: every forward move (paper: forward), or "
                            "forward minus backward moves", choices=PROGRESS)
     matching: str = option("exact", "rule choice when no rule matches: do nothing (paper), or the "
                            "closest rule", choices=MATCHING)
@@ -96,3 +109,26 @@ class TrainConfig:
 
     def q_params(self) -> QParams:
         return QParams.from_settings(dataclasses.asdict(self))
+
+
+#: the paper's settings, for ``--paper`` (explicit flags still win)
+PAPER = dict(message="action", observe="full", population=2000, generations=100, stop_at=0,
+             selection="roulette", mutation_rate=0.001, crossover_rate=0.01, elite=0,
+             structure="per-leg", sharing="none", stroke_credit="any", progress="forward",
+             matching="exact", alpha=0.2, gamma=0.9, temperature=0.1, hysteresis=1.0,
+             q_init=0.0)
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    """One flag per TrainConfig field, and ``--paper``."""
+    add_arguments(parser, TrainConfig)
+    parser.add_argument("--paper", action="store_true",
+                        help="start from the paper's settings (every option whose default departs "
+                        "from the paper); flags given explicitly still apply")
+
+
+def train_config_from_args(ns: argparse.Namespace) -> TrainConfig:
+    """The run configuration from parsed flags, layered on ``PAPER`` with ``--paper``."""
+    base = dict(PAPER) if getattr(ns, "paper", False) else {}
+    return from_args(TrainConfig, argparse.Namespace(**{**base, **{
+        k: v for k, v in vars(ns).items() if v is not None}}))

@@ -15,12 +15,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from climber_msgs_py.config import (ConfigError, add_arguments, check_output_file,
-                                    check_readable_file, from_args)
+from climber_msgs_py.config import ConfigError, check_output_file, check_readable_file
 from climber_sim import seeding
 from leg_agent.classifier import decode_rules
+from leg_agent.observation import obs_bits
 
-from .config import TrainConfig
+from .config import TrainConfig, add_train_arguments, train_config_from_args
 from .episode import run_episode
 from .ga_run import GARun
 from .gaits import name_gait, stance_pattern
@@ -59,7 +59,8 @@ def summarize_ga(run: GARun, wall: float) -> tuple[dict[str, Any], np.ndarray]:
         "walked": best["forward_moves"] >= WALK_FORWARD,
         "gait": best["gait"], "gait_pattern": best["gait_pattern"],
         "evaluations": run.evaluations, "generations": run.generation, "wall_s": wall,
-        "best_rules": [[f"{c}:{a}" for c, a in decode_rules(g)] for g in run.best_genomes],
+        "best_rules": [[f"{c}:{a}" for c, a in decode_rules(g, obs_bits(run.cfg.observe))]
+                       for g in run.best_genomes],
         "history": run.history,
     }, best["planted"]
 
@@ -115,7 +116,7 @@ def run_q(run: QRun, quiet: bool = False) -> tuple[dict[str, Any], np.ndarray]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m gait_trainer.experiment",
                                 description="Learn a climbing gait in process (no ROS).")
-    add_arguments(p, TrainConfig)
+    add_train_arguments(p)
     p.add_argument("--json", metavar="PATH", help="write the JSON summary here")
     p.add_argument("--plot", metavar="PATH", help="write learning-curve and gait pictures "
                    "(PATH.png/.svg, PATH-gait.png/.svg)")
@@ -141,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 parser.error(f"--resume: {exc}")
             cfg = run.cfg
         else:
-            cfg = from_args(TrainConfig, ns)
+            cfg = train_config_from_args(ns)
             run = GARun(cfg) if cfg.algo == "ga" else QRun(cfg)
     except ConfigError as exc:
         parser.error(str(exc))

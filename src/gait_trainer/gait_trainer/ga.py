@@ -15,6 +15,28 @@ import numpy as np
 
 SELECTIONS = ("roulette", "tournament")
 STRUCTURES = ("per-leg", "joint", "per-leg-best")
+#: "none": each leg runs its own rule set (the paper); "pointer": each leg's genome ends in a
+#: pointer naming the leg whose rule set it runs (itself or another leg of the same robot), so
+#: evolution can discover that legs share rules, and one mutation then changes all of them
+SHARINGS = ("none", "pointer")
+
+
+def pointer_bits(legs: int, sharing: str) -> int:
+    """Bits of the rule-set pointer at the end of each leg's genome."""
+    if sharing not in SHARINGS:
+        raise ValueError(f"sharing must be one of {SHARINGS}, got {sharing!r}")
+    return 0 if sharing == "none" else int(np.ceil(np.log2(legs)))
+
+
+def express(population: np.ndarray, sharing: str) -> np.ndarray:
+    """The (P, N, B) rule sets the legs run, from (P, N, B + pointer bits) genomes."""
+    k = pointer_bits(population.shape[1], sharing)
+    if k == 0:
+        return population
+    p, n, _ = population.shape
+    weights = 1 << np.arange(k - 1, -1, -1)
+    target = (population[..., -k:].astype(np.int64) @ weights) % n      # (P, N) leg to copy
+    return population[np.arange(p)[:, None], target, :-k]
 
 
 @dataclass(frozen=True)

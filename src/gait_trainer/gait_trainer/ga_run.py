@@ -19,7 +19,7 @@ from leg_agent.observation import obs_bits
 from . import checkpoint
 from .config import TrainConfig
 from .episode import EpisodeResult, run_episode
-from .ga import breed, leg_stats, random_population
+from .ga import breed, express, leg_stats, pointer_bits, random_population
 
 Evaluator = Callable[[np.ndarray, np.ndarray | None], EpisodeResult]
 
@@ -31,8 +31,9 @@ class GARun:
         self.cfg = cfg
         self.sim, self.ep, self.ga = cfg.sim_params(), cfg.episode_params(), cfg.ga_params()
         self.rng = seeding.rng(cfg.seed, "ga")
-        self.population = random_population(seeding.rng(cfg.seed, "init"), cfg.population,
-                                            cfg.legs, genome_bits(obs_bits(cfg.observe)))
+        self.population = random_population(
+            seeding.rng(cfg.seed, "init"), cfg.population, cfg.legs,
+            genome_bits(obs_bits(cfg.observe)) + pointer_bits(cfg.legs, cfg.sharing))
         #: per-leg-best: the best member of each leg's population so far (initially the first)
         self.collaborators = self.population[0].copy()
         self.generation = 0
@@ -81,11 +82,11 @@ class GARun:
         if self.cfg.disable_leg is not None and self.generation == self.cfg.at:
             self.best, self.best_genomes = None, None  # the task changed: judge anew
         if self.ga.structure == "per-leg-best":
-            robots = self.collaborator_robots()
+            robots = express(self.collaborator_robots(), self.cfg.sharing)
             res = self._evaluate(robots, self.disabled_mask())
             fitness = self.own_fitness(res.fitness)
         else:
-            robots = self.population
+            robots = express(self.population, self.cfg.sharing)
             res = self._evaluate(robots, self.disabled_mask())
             fitness = res.fitness
         total = res.fitness.sum(axis=1)
@@ -116,6 +117,10 @@ class GARun:
         return record
 
     def done(self) -> bool:
+        """The generation budget is spent, or (``stop_at``) the best robot walks well enough."""
+        if self.cfg.stop_at and self.history and \
+                self.history[-1]["best_forward"] >= self.cfg.stop_at:
+            return True
         return self.generation >= self.cfg.generations
 
     # --- checkpoints

@@ -17,7 +17,7 @@ import numpy as np
 
 from climber_msgs_py.codec import CONTENT, LEG_INDEX, LENGTH, OUT_OF_RANGE, CodecError
 from climber_sim.actions import N_ACTIONS
-from leg_agent.observation import OBS_BITS
+from leg_agent.observation import obs_bits
 
 #: the events the simulator publishes, each naming a leg
 SIM_EVENTS = ("leg_lost", "leg_disabled", "leg_rejoined")
@@ -33,7 +33,9 @@ class InboxCounters:
 
 
 class TrainerInbox:
-    def __init__(self, legs: int, q_steps: int = 0, run: int = 0) -> None:
+    def __init__(self, legs: int, q_steps: int = 0, run: int = 0, observe: str = "full") -> None:
+        #: observation words a Q-table has rows for
+        self.q_states = 2 ** obs_bits(observe)
         #: this run's token (climber_msgs_py.layouts.run_token)
         self.run = run
         self.legs, self.q_steps = legs, q_steps
@@ -93,7 +95,7 @@ class TrainerInbox:
         if head["leg"] != leg:
             raise CodecError(f"qtable: the header says leg {head['leg']} on the topic of leg "
                              f"{leg}", LEG_INDEX)
-        want = (2 ** OBS_BITS, N_ACTIONS)
+        want = (self.q_states, N_ACTIONS)
         if table.shape != want:
             raise CodecError(f"qtable: shape {table.shape}, expected {want}", LENGTH)
         if head["steps"] > self.q_steps:

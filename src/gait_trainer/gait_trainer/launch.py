@@ -27,7 +27,7 @@ from climber_msgs_py.ros_params import as_ros_args
 
 from .bagfile import check_replaceable
 
-from .config import TrainConfig
+from .config import add_train_arguments, train_config_from_args
 
 EXIT_INTERRUPTED = 130
 
@@ -121,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m gait_trainer.launch",
                                 description="Train a gait through the ROS 2 graph: simulator, "
                                 "one process per leg, trainer; record a bag.")
-    add_arguments(p, TrainConfig)
+    add_train_arguments(p)
     add_arguments(p, LaunchConfig)
     p.add_argument("--bag", metavar="DIR", help="bag directory (default bags/<algo>_<legs>legs_"
                    "s<seed>_<time>)")
@@ -149,7 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     ns = parser.parse_args(argv)
     try:
-        cfg = from_args(TrainConfig, ns)
+        cfg = train_config_from_args(ns)
         lc = from_args(LaunchConfig, ns)
     except ConfigError as exc:
         parser.error(str(exc))

@@ -82,7 +82,8 @@ class TrainerNode(runtime.ContractNode):
                                                 qos.LOCKSTEP)
         from diagnostic_msgs.msg import DiagnosticArray
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
-        self.inbox = TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0)
+        self.inbox = TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0,
+                                  observe=self.cfg.observe)
         self.create_subscription(S(layouts.FITNESS.msg_type), topics.FITNESS, self.on_fitness,
                                  qos.inbox(qos.LOCKSTEP))
         if self.cfg.algo == "q":
