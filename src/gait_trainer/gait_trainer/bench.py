@@ -35,7 +35,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import baseline
-from .config import TrainConfig
+from .config import PAPER, TrainConfig
 from .episode import run_episode
 from .experiment import WALK_FORWARD
 from .ga_run import GARun
@@ -118,10 +118,11 @@ def linear_fit(x: Sequence[float], y: Sequence[float], relative: bool = False) -
 
 # --- sections
 def bench_throughput(sz: Sizes) -> dict[str, Any]:
-    """Batched run_episode against the per-robot baseline on generation 0 of the default GA."""
+    """Batched run_episode against the per-robot baseline on generation 0 of the paper's GA (the
+    representation the baseline implements: the full word, one rule set per leg)."""
     rows = []
     for legs in sz.throughput_legs:
-        cfg = TrainConfig(legs=legs, population=sz.throughput_population)
+        cfg = TrainConfig(**{**PAPER, "legs": legs, "population": sz.throughput_population})
         run = GARun(cfg)
         pop, sim, ep = run.population, run.sim, run.ep
         robots = pop.tolist()  # DEAP individuals are lists; converted once, outside the timing
