@@ -304,6 +304,10 @@ class TrainerNode(runtime.ContractNode):
                                        f"{self.trace.forward_per_100(shown[0]):5.1f}")
             return 1 in self.inbox.fitness
         self.spin_until(done, "the end of the Q-learning run")
+        # the fitness and the last states travel on different topics: wait for the trace to be
+        # complete, or its last-episode window would be off by the states still in flight
+        self.spin_until(lambda: self.trace.t >= cfg.steps, "the Q run's last states",
+                        timeout=5.0)
         live = [i for i in range(cfg.legs) if not any(
             ev.get("event") in ("leg_lost", "leg_disabled") and ev.get("leg") == i
             for ev in self.inbox.events)]
