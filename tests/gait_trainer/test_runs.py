@@ -99,6 +99,14 @@ def test_experiment_cli_summary_is_honest(tmp_path):
     assert sum(s["best_fitness_per_leg"]) == max(h["best_total"] for h in s["history"])
 
 
+def test_compact_observation_run_summarizes_its_rules():
+    """The summary decodes the best rules with the run's own observation width (9 bits)."""
+    from gait_trainer.experiment import summarize_ga
+    run = ga_result(TrainConfig(population=20, generations=2, observe="compact"))
+    body, _ = summarize_ga(run, 0.0)
+    assert all(len(rule.split(":")[0]) == 9 for leg in body["best_rules"] for rule in leg)
+
+
 def test_experiment_cli_q_and_plot(tmp_path):
     out = tmp_path / "q.json"
     r = run_cli("gait_trainer.experiment", "--algo", "q", "--legs", 6, "--seed", 2,
