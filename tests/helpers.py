@@ -53,12 +53,15 @@ def ros_env(domain: int) -> dict:
 class Proc:
     """A node process whose merged output goes to a file the test can read."""
 
-    def __init__(self, name, args, env, tmp):
+    def __init__(self, name, args, env, tmp, prefix=(), cwd=None):
+        """``prefix`` goes before the interpreter, e.g. ``ip netns exec HOST`` (which execs it,
+        so signals still reach the node)."""
         self.name = name
         self.log = Path(tmp) / f"{name}.log"
         self._fh = open(self.log, "w")
-        self.p = subprocess.Popen([sys.executable, *map(str, args)], env=env, stdout=self._fh,
-                                  stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        self.p = subprocess.Popen([*prefix, sys.executable, *map(str, args)], env=env,
+                                  stdout=self._fh, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL, cwd=cwd)
 
     def output(self):
         return self.log.read_text()
@@ -103,3 +106,47 @@ def default_genome_bits():
     from leg_agent.classifier import genome_bits
     from leg_agent.observation import obs_bits
     return genome_bits(obs_bits(TrainConfig().observe))
+
+
+def generation_fitness(path):
+    """{generation: (P, N + 1) float32} per-robot fitness of every generation in a bag, gathered
+    from every simulator's ``fitness`` (robot order from each episode command's ``first``)."""
+    import numpy as np
+    from rclpy.serialization import deserialize_message
+
+    from climber_msgs_py import codec, layouts
+    from gait_trainer import bagread
+    first, parts = {}, {}
+    for m in bagread.iter_messages(bagread.read_info(path)):
+        kind = m.topic.rsplit("/", 1)[-1]
+        if kind not in ("episode", "fitness"):
+            continue
+        layout = layouts.EPISODE if kind == "episode" else layouts.FITNESS
+        head, data = codec.decode(layout, deserialize_message(m.data, codec.msg_class(m.type)))
+        if kind == "episode":
+            first[head["episode"]] = head["first"]
+        else:
+            parts.setdefault(head["generation"], []).append((head["episode"], data))
+    return {g: np.concatenate([d for _e, d in sorted(ps, key=lambda x: first[x[0]])])
+            for g, ps in parts.items()}
+
+
+def in_process_ga_robots(cfg):
+    """An in-process GARun of ``cfg`` and, per generation, its (P, N + 1) float32 robot fitness
+    (the layout the simulator publishes: leg fitness, then forward moves)."""
+    import numpy as np
+
+    from gait_trainer.ga_run import GARun
+    run = GARun(cfg)
+    robots = {}
+    inner = run._evaluate
+
+    def evaluate(population, disabled):
+        res = inner(population, disabled)
+        robots[run.generation] = np.concatenate([res.fitness, res.forward[:, None]],
+                                                axis=1).astype(np.float32)
+        return res
+    run._evaluate = evaluate
+    while not run.done():
+        run.step()
+    return run, robots

@@ -1,10 +1,13 @@
 """Every topic of the climber graph, in one place. Nodes never spell a topic name themselves.
 
 Names are relative, so a whole robot (simulator or hardware bridge, legs, trainer) lives under one
-namespace (``/climber`` by default) and two robots on one domain do not mix.
+namespace (``/climber`` by default) and two robots on one domain do not mix. A sharded run
+(``--shards K``, K > 1) puts shard ``k``'s simulator and legs under ``<namespace>/shard_k``; the
+trainer stays in ``<namespace>`` and reaches each shard through :func:`in_shard`.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 #: latched run configuration (JSON): trainer -> simulator, legs
@@ -46,6 +49,24 @@ def leg_qtable(leg: int) -> str:
     return f"leg_{leg}/qtable"
 
 
+def shard_namespace(shard: int) -> str:
+    """The relative namespace of shard ``shard`` of a sharded run."""
+    if shard < 0:
+        raise ValueError(f"shard index must be >= 0, got {shard}")
+    return f"shard_{shard}"
+
+
+def in_shard(name: str, shard: int, shards: int) -> str:
+    """Topic ``name`` as the trainer (one namespace up) sees shard ``shard`` of ``shards``.
+
+    With one shard there is no shard namespace: the graph is exactly the unsharded one.
+    Absolute names (``/diagnostics``) are the same for every shard.
+    """
+    if shards <= 1 or name.startswith("/"):
+        return name
+    return f"{shard_namespace(shard)}/{name}"
+
+
 @dataclass(frozen=True)
 class TopicInfo:
     name: str
@@ -55,8 +76,17 @@ class TopicInfo:
     subscribers: str
 
 
-def catalogue(legs: int) -> list[TopicInfo]:
-    """All topics of a graph with ``legs`` legs, for the README table, the recorder and tests."""
+def catalogue(legs: int, shards: int = 1) -> list[TopicInfo]:
+    """All topics of a graph with ``legs`` legs, for the README table, the recorder and tests.
+
+    With ``shards`` > 1, every shard's simulator and leg topics (named as the trainer sees them,
+    ``shard_k/...``), then the trainer's own ``ga_stats`` and the shared ``/diagnostics``, once.
+    """
+    if shards > 1:
+        per_shard = [t for t in catalogue(legs) if t.name not in (GA_STATS, DIAGNOSTICS)]
+        out = [dataclasses.replace(t, name=in_shard(t.name, k, shards))
+               for k in range(shards) for t in per_shard]
+        return out + [t for t in catalogue(legs) if t.name in (GA_STATS, DIAGNOSTICS)]
     out = [
         TopicInfo(RUN_CONFIG, "std_msgs/msg/String", "latched", "trainer", "simulator, legs"),
         TopicInfo(EPISODE, "std_msgs/msg/Int32MultiArray", "latched", "trainer", "simulator"),

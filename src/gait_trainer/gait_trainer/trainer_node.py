@@ -5,6 +5,11 @@
 the same :class:`~gait_trainer.ga_run.GARun` as in process, with an evaluator that sends each leg its
 rule sets, starts an episode on the simulator and waits for the fitness; so a run with the same seed
 gives exactly the same statistics and best controller as ``gait_trainer.experiment``.
+
+With ``shards:=K`` (K > 1) it drives K simulators, each with its own legs under
+``<namespace>/shard_k``: every generation is split into K contiguous slices (see
+:mod:`gait_trainer.shards`), all shards run at once, and the fitness is gathered in robot order,
+so the run is bit-identical to one shard with the same seed.
 """
 from __future__ import annotations
 
@@ -32,6 +37,7 @@ from .experiment import ga_progress_line, summarize_ga, summarize_q
 from .ga_run import GARun, resumed_config
 from .inbox import TrainerInbox
 from .q_run import QTrace
+from .shards import Chunk, LegHealth, plan, robot_order
 
 
 @dataclass
@@ -57,6 +63,9 @@ class TrainerNodeConfig:
     checkpoint_every: int = option(1, "GA: generations between checkpoints", low=1)
     resume: str = option("", "GA: continue the run saved in this checkpoint; its settings are "
                          "used, and generations only if larger ('' = a new run)")
+    shards: int = option(1, "GA: simulator + leg groups to split each generation among, under "
+                         "<namespace>/shard_0 .. (1 = the unsharded graph in <namespace>)",
+                         low=1, high=64)
 
 
 class TrainerNode(runtime.ContractNode):
@@ -68,24 +77,40 @@ class TrainerNode(runtime.ContractNode):
         if self.node_cfg.resume:
             self.cfg, self.resumed = resumed_config(self.node_cfg.resume, self.cfg)
         n = self.cfg.legs
+        self.shards = k_all = self.node_cfg.shards
+        if k_all > 1 and self.cfg.algo != "ga":
+            raise ConfigError("shards", f"{k_all} shards need algo ga; a Q-learning run steps "
+                              "one robot, which cannot be split", parameter=True)
         S = codec.msg_class
-        self.pub_run = self.create_publisher(S("std_msgs/msg/String"), topics.RUN_CONFIG,
-                                             qos.LATCHED)
-        self.pub_episode = self.create_publisher(S(layouts.EPISODE.msg_type), topics.EPISODE,
-                                                 qos.LATCHED)
-        self.pub_genomes = [self.create_publisher(S(layouts.GENOMES.msg_type),
-                                                  topics.leg_genomes(i), qos.LATCHED)
-                            for i in range(n)]
+
+        def sh(name: str, k: int) -> str:
+            return topics.in_shard(name, k, k_all)
+        self.pub_run = [self.create_publisher(S("std_msgs/msg/String"), sh(topics.RUN_CONFIG, k),
+                                              qos.LATCHED) for k in range(k_all)]
+        self.pub_episode = [self.create_publisher(S(layouts.EPISODE.msg_type),
+                                                  sh(topics.EPISODE, k), qos.LATCHED)
+                            for k in range(k_all)]
+        self.pub_genomes = [[self.create_publisher(S(layouts.GENOMES.msg_type),
+                                                   sh(topics.leg_genomes(i), k), qos.LATCHED)
+                             for i in range(n)] for k in range(k_all)]
         self.pub_stats = self.create_publisher(S(layouts.GA_STATS.msg_type), topics.GA_STATS,
                                                qos.LATCHED)
         self.pub_events = self.create_publisher(S("std_msgs/msg/String"), topics.EVENTS,
                                                 qos.LOCKSTEP)
         from diagnostic_msgs.msg import DiagnosticArray
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
-        self.inbox = TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0,
-                                  observe=self.cfg.observe)
-        self.create_subscription(S(layouts.FITNESS.msg_type), topics.FITNESS, self.on_fitness,
-                                 qos.inbox(qos.LOCKSTEP))
+        #: one inbox per shard (each awaits its own episode); ``inbox`` is shard 0's
+        self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0,
+                                     observe=self.cfg.observe)
+                        for _ in range(k_all)]
+        self.inbox = self.inboxes[0]
+        for k in range(k_all):
+            self.create_subscription(S(layouts.FITNESS.msg_type), sh(topics.FITNESS, k),
+                                     lambda msg, k=k: self.on_fitness(msg, k),
+                                     qos.inbox(qos.LOCKSTEP))
+            self.create_subscription(S("std_msgs/msg/String"), sh(topics.EVENTS, k),
+                                     lambda msg, k=k: self.on_event(msg, k),
+                                     qos.inbox(qos.LOCKSTEP))
         if self.cfg.algo == "q":
             self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
                                      qos.inbox(qos.LOCKSTEP))
@@ -93,8 +118,6 @@ class TrainerNode(runtime.ContractNode):
                 self.create_subscription(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
                                          lambda msg, i=i: self.on_qtable(msg, i),
                                          qos.inbox(qos.LATCHED))
-        self.create_subscription(S("std_msgs/msg/String"), topics.EVENTS, self.on_event,
-                                 qos.inbox(qos.LOCKSTEP))
         self.recorder = None
         self.bag_path: Path | None = None
         if self.node_cfg.json:  # refused now, not after the run
@@ -103,7 +126,7 @@ class TrainerNode(runtime.ContractNode):
             from .recorder import Recorder
             self.bag_path = self._bag_path()
             try:
-                self.recorder = Recorder(self, self.bag_path, topics.catalogue(n),
+                self.recorder = Recorder(self, self.bag_path, topics.catalogue(n, k_all),
                                          overwrite=self.node_cfg.overwrite,
                                          compression=self.node_cfg.compression,
                                          split_bytes=self.node_cfg.max_bag_size,
@@ -123,7 +146,11 @@ class TrainerNode(runtime.ContractNode):
         self.executor_.add_node(self)
         self.run_id = uuid.uuid4().hex[:12]
         self.token = layouts.run_token(self.run_id)
-        self.inbox.run = self.token
+        for box in self.inboxes:
+            box.run = self.token
+        #: the simulators' events, in arrival order (tagged with the shard when sharded)
+        self.events: list[dict[str, Any]] = []
+        self.health = LegHealth(k_all, n)
         self.episode = 0
         self.generation = 0
         self.progress_at = time.monotonic()
@@ -146,13 +173,13 @@ class TrainerNode(runtime.ContractNode):
         return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
 
     # --- callbacks: decode, hand to the inbox; a CodecError rejects the message
-    def on_fitness(self, msg: Any) -> None:
+    def on_fitness(self, msg: Any, shard: int = 0) -> None:
         try:
             head, data = codec.decode(layouts.FITNESS, msg)
-            if self.inbox.on_fitness(head, data):
+            if self.inboxes[shard].on_fitness(head, data):
                 self.progress_at = time.monotonic()
         except codec.CodecError as exc:
-            self.reject(topics.FITNESS, exc)
+            self.reject(topics.in_shard(topics.FITNESS, shard, self.shards), exc)
 
     def on_state(self, msg: Any) -> None:
         try:
@@ -176,19 +203,35 @@ class TrainerNode(runtime.ContractNode):
         except codec.CodecError as exc:
             self.reject(topics.leg_qtable(leg), exc)
 
-    def on_event(self, msg: Any) -> None:
+    def on_event(self, msg: Any, shard: int = 0) -> None:
         try:
-            ev = self.inbox.on_event(codec.decode_json(msg))
+            ev = self.inboxes[shard].on_event(codec.decode_json(msg))
         except codec.CodecError as exc:
-            self.reject(topics.EVENTS, exc)
+            self.reject(topics.in_shard(topics.EVENTS, shard, self.shards), exc)
             return
         if ev is not None:
+            if self.shards > 1:
+                ev["shard"] = shard
+            self.events.append(ev)
+            self.health.on_event(shard, ev)
             self.get_logger().warning(f"simulator event: {ev}")
+
+    def check_legs(self, run_disabled: np.ndarray | None = None) -> None:
+        """Give up when a shard has no leg left (the policy in :class:`LegHealth`)."""
+        dead = self.health.dead_shards(run_disabled)
+        if dead:
+            where = ", ".join(
+                (self.get_namespace().rstrip("/") + "/" + topics.shard_namespace(k)
+                 if self.shards > 1 else (self.get_namespace() or "/"))
+                + f" ({self.health.describe(k)})" for k in dead)
+            raise NodeFailure(f"no live leg left on the simulator in {where}; the run cannot go "
+                              f"on (resume from the checkpoint once the legs are back)")
 
     def on_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
         values = {"run": self.run_id, "generation": self.generation, "episode": self.episode,
-                  **vars(self.inbox.counters), **self.rejection_values()}
+                  **{key: sum(getattr(b.counters, key) for b in self.inboxes)
+                     for key in vars(self.inbox.counters)}, **self.rejection_values()}
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(runtime.diagnostic_array(self, level, "training", values))
 
@@ -206,20 +249,24 @@ class TrainerNode(runtime.ContractNode):
                                   f"waiting for {what}; is climber_sim running?")
 
     def wait_for_graph(self) -> None:
-        n = self.cfg.legs
+        n, k_all = self.cfg.legs, self.shards
         deadline = time.monotonic() + self.node_cfg.ready_timeout
         while True:
             missing = []
-            if self.count_subscribers(topics.EPISODE) < 1:
-                missing.append("simulator")
-            missing += [f"leg {i}" for i in range(n)
-                        if self.count_subscribers(topics.leg_genomes(i)) < 1
-                        or self.count_publishers(topics.leg_action(i)) < 1]
-            if self.recorder is not None:  # the bag must not miss the first steps
-                missing += [f"recorder match on {t}" for t in
-                            [topics.STATE, topics.REWARD, topics.FITNESS]
-                            + [topics.leg_action(i) for i in range(n)]
-                            if self.recorder.publisher_count(t) < 1]
+            for k in range(k_all):
+                def sh(name: str) -> str:
+                    return topics.in_shard(name, k, k_all)
+                where = f" of shard {k}" if k_all > 1 else ""
+                if self.count_subscribers(sh(topics.EPISODE)) < 1:
+                    missing.append(f"simulator{where}")
+                missing += [f"leg {i}{where}" for i in range(n)
+                            if self.count_subscribers(sh(topics.leg_genomes(i))) < 1
+                            or self.count_publishers(sh(topics.leg_action(i))) < 1]
+                if self.recorder is not None:  # the bag must not miss the first steps
+                    missing += [f"recorder match on {sh(t)}" for t in
+                                [topics.STATE, topics.REWARD, topics.FITNESS]
+                                + [topics.leg_action(i) for i in range(n)]
+                                if self.recorder.publisher_count(sh(t)) < 1]
             if not missing:
                 return
             if time.monotonic() > deadline:
@@ -230,28 +277,50 @@ class TrainerNode(runtime.ContractNode):
             self.executor_.spin_once(timeout_sec=0.1)
 
     def evaluate(self, population: np.ndarray, disabled: np.ndarray | None) -> EpisodeResult:
-        """Evaluate a (P, N, B) population through the graph, ``eval_batch`` robots at a time."""
+        """Evaluate a (P, N, B) population through the graph: each shard its slice, all shards
+        at once, ``eval_batch`` robots per episode; the fitness comes back in robot order."""
         p, n, _ = population.shape
-        batch = self.node_cfg.eval_batch or p
         mask = np.zeros(n, np.int32) if disabled is None else disabled.astype(np.int32)
-        parts = []
-        for lo in range(0, p, batch):
-            chunk = population[lo:lo + batch]
-            self.episode += 1
-            e = self.episode
-            self.inbox.expect(e, len(chunk), self.cfg.episode_steps)
+        todo = plan(p, self.shards, self.node_cfg.eval_batch)
+        # episode numbers in robot order: the same numbering whatever order shards finish in
+        number = {c: self.episode + 1 + j for j, c in enumerate(robot_order(todo))}
+        self.episode += len(number)
+        running: dict[int, Chunk] = {}
+        parts: dict[int, np.ndarray] = {}
+
+        def start(k: int) -> None:
+            c = todo[k].pop(0)
+            e, chunk = number[c], population[c.lo:c.hi]
+            self.inboxes[k].expect(e, c.size, self.cfg.episode_steps)
             for i in range(n):
-                self.pub_genomes[i].publish(codec.encode(
+                self.pub_genomes[k][i].publish(codec.encode(
                     layouts.GENOMES, {"episode": e, "generation": self.generation, "leg": i},
                     chunk[:, i]))
-            self.pub_episode.publish(codec.encode(
+            self.pub_episode[k].publish(codec.encode(
                 layouts.EPISODE, {"episode": e, "generation": self.generation,
-                                  "population": len(chunk), "steps": self.cfg.episode_steps,
-                                  "first": lo, "run": self.token},
+                                  "population": c.size, "steps": self.cfg.episode_steps,
+                                  "first": c.lo, "run": self.token},
                 mask))
-            self.spin_until(lambda: e in self.inbox.fitness, f"the fitness of episode {e}")
-            parts.append(self.inbox.fitness.pop(e))
-        f = np.concatenate(parts).astype(float)
+            running[k] = c
+
+        def done() -> bool:
+            for k, c in list(running.items()):
+                e = number[c]
+                if e not in self.inboxes[k].fitness:
+                    continue
+                parts[c.lo] = self.inboxes[k].fitness.pop(e)  # its shape checked by the inbox
+                del running[k]
+                if todo[k]:
+                    start(k)
+            self.check_legs(disabled)
+            return not running
+
+        for k in range(self.shards):
+            if todo[k]:
+                start(k)
+        self.spin_until(done, f"the fitness of generation {self.generation} (episodes "
+                              f"{min(number.values())}..{max(number.values())})")
+        f = np.concatenate([parts[lo] for lo in sorted(parts)]).astype(float)
         forward = f[:, -1].astype(np.int64)
         return EpisodeResult(fitness=f[:, :-1], forward=forward,
                              strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
@@ -290,7 +359,7 @@ class TrainerNode(runtime.ContractNode):
         t0 = time.perf_counter()
         self.episode = 1
         self.inbox.expect(1, 1, cfg.steps)
-        self.pub_episode.publish(codec.encode(
+        self.pub_episode[0].publish(codec.encode(
             layouts.EPISODE, {"episode": 1, "generation": 0, "population": 1,
                               "steps": cfg.steps, "first": 0, "run": self.token},
             np.zeros(cfg.legs, np.int32)))
@@ -302,6 +371,7 @@ class TrainerNode(runtime.ContractNode):
                 shown[0] = self.trace.t - self.trace.t % every
                 self.get_logger().info(f"step {shown[0]:8d}/{cfg.steps}  forward/100 "
                                        f"{self.trace.forward_per_100(shown[0]):5.1f}")
+            self.check_legs()
             return 1 in self.inbox.fitness
         self.spin_until(done, "the end of the Q-learning run")
         live = [i for i in range(cfg.legs) if not any(
@@ -314,14 +384,22 @@ class TrainerNode(runtime.ContractNode):
     def run(self) -> None:
         cfg = self.cfg
         payload = {**dataclasses.asdict(cfg), "run_id": self.run_id}
-        self.pub_run.publish(codec.encode_json(payload))
+        for pub in self.pub_run:
+            pub.publish(codec.encode_json(payload))
         self.get_logger().info(f"run {self.run_id}: {cfg.algo}, {cfg.legs} legs, seed {cfg.seed}"
+                               + (f", {self.shards} shards" if self.shards > 1 else "")
                                + (f", recording to {self.bag_path}" if self.recorder else ""))
         self.wait_for_graph()
-        body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()
+        try:
+            body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()
+        except NodeFailure:
+            if self.recorder is not None and self.context.ok():
+                self.recorder.drain(self.executor_.spin_once)  # e.g. the event that ended it
+            raise
         self.on_diagnostics()  # the final counts, not only those of the last 1 s tick
-        summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed, **body,
-                   "events": body.get("events", self.inbox.events),
+        summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed,
+                   "shards": self.shards, **body,
+                   "events": body.get("events", self.events),
                    "bag": str(self.bag_path) if self.recorder else None,
                    "config": dataclasses.asdict(cfg)}
         if self.recorder is not None:
