@@ -6,12 +6,15 @@ import numpy as np
 import pytest
 
 from climber_msgs_py import topics
+from climber_msgs_py.config import ConfigError
 from gait_trainer.config import PAPER, TrainConfig
 from gait_trainer.episode import EpisodeResult, run_episode
 from gait_trainer.ga_run import GARun
+from gait_trainer.launch import select_parts
 from gait_trainer.shards import LegHealth, plan, robot_order
 from climber_sim import seeding
-from helpers import Proc, read_bag, ros_domain, ros_env
+from helpers import (Proc, generation_fitness, in_process_ga_robots, read_bag, ros_domain, ros_env,
+                     run_cli)
 
 #: a configuration whose vacuum-seal draws change the run's history when a shard gets the wrong
 #: robot indices (checked below), so equality really tests the split: the paper's settings, under
@@ -87,6 +90,60 @@ def test_shard_topics_and_catalogue():
     assert names.count("/diagnostics") == 1 and names.count("ga_stats") == 1
     assert "shard_1/leg_3/genomes" in names and "shard_0/fitness" in names
     assert [t.name for t in topics.catalogue(4, 1)] == [t.name for t in topics.catalogue(4)]
+
+
+def test_only_selects_parts_of_the_graph():
+    def names(only, legs=4, shards=1):
+        return [p.name(shards) for p in select_parts(only, legs, shards)]
+    assert names("") == ["sim", "leg_0", "leg_1", "leg_2", "leg_3", "trainer"]
+    assert names("sim,trainer") == ["sim", "trainer"]
+    assert names("legs") == ["leg_0", "leg_1", "leg_2", "leg_3"]
+    assert names("leg_3, leg_1") == ["leg_1", "leg_3"]
+    assert names("shard_1", shards=2) == ["shard_1/sim"] + [f"shard_1/leg_{i}" for i in range(4)]
+    assert names("trainer,shard_0/sim,leg_2", shards=2) == ["shard_0/sim", "shard_0/leg_2",
+                                                            "shard_1/leg_2", "trainer"]
+    for bad, why in (("legz", "not a part"), ("leg_4", "leg 4 does not exist"),
+                     ("shard_2", "shard 2 does not exist"), ("shard_0/trainer", "not a part")):
+        with pytest.raises(ConfigError, match=why):
+            select_parts(bad, 4, 2)
+
+
+def test_launcher_rejects_bad_shard_settings(tmp_path):
+    r = run_cli("gait_trainer.launch", "--algo", "q", "--shards", 2, cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "--shards: 2 shards need --algo ga" in r.stderr
+    r = run_cli("gait_trainer.launch", "--only", "wheels", cwd=tmp_path, timeout=60)
+    assert r.returncode == 2 and "--only: 'wheels' is not a part of the graph" in r.stderr
+
+
+@pytest.mark.graph
+def test_two_shards_equal_the_in_process_run_bit_for_bit(tmp_path):
+    """K=2, seal failures on, each shard evaluating its half in two episodes (eval batch 7 of
+    12): every robot's fitness, the statistics and the best controller match in process."""
+    cfg = TrainConfig(**SEALS)
+    with ros_domain() as dom:
+        r = run_cli("gait_trainer.launch", *SEAL_FLAGS, "--shards", 2, "--eval-batch", 7,
+                    "--domain-id", dom, "--bag", tmp_path / "bag", "--json", tmp_path / "s.json",
+                    cwd=tmp_path, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "11 processes on namespace /climber (2 shards)" in r.stderr
+    ref, robots = in_process_ga_robots(cfg)
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["shards"] == 2
+    assert summary["history"] == ref.history
+    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
+    got = generation_fitness(tmp_path / "bag")
+    assert sorted(got) == sorted(robots)
+    for g in robots:
+        np.testing.assert_array_equal(got[g], robots[g])
+    bag = read_bag(tmp_path / "bag")
+    for k in range(2):   # both shards' topics are recorded; each ran two episodes a generation
+        ns = f"/climber/shard_{k}"
+        assert len(bag[f"{ns}/episode"]) == 2 * 3
+        assert len(bag[f"{ns}/state"]) == 2 * 3 * 21
+        assert len(bag[f"{ns}/leg_3/action"]) == 2 * 3 * 20
+        firsts = sorted({int(m.data[4]) for m in bag[f"{ns}/episode"]})
+        assert firsts == ([0, 7] if k == 0 else [12, 19])
+    assert len(bag["/climber/ga_stats"]) == 3
 
 
 @pytest.mark.graph

@@ -4,7 +4,16 @@
 starts the simulator, one leg process per leg and the trainer; prefixes and forwards their output;
 when the trainer is done, stops every child with SIGINT, then SIGTERM, then SIGKILL after grace
 periods; and exits non-zero if any node failed (130 if interrupted). DDS discovery stays on this
-host unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` is already set (e.g. to ``SUBNET`` for a real robot).
+host unless ``--discovery-range`` or ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise (e.g.
+``SUBNET`` for a real robot), and ``--static-peers`` names other machines to discover.
+
+``--only PARTS`` starts part of the graph, for a graph spread over machines (README, Deployment):
+e.g. ``--only sim,trainer`` on one machine and ``--only legs`` on another, with the same
+``--domain-id``, ``--legs`` and ``--shards``. A launch without the trainer serves runs until it is
+stopped (SIGINT or SIGTERM) and then exits 0 if every node it started exited 0.
+
+``--shards K`` starts K simulators, each with its own legs, under ``<namespace>/shard_k``; the
+trainer splits each generation among them (:mod:`gait_trainer.shards`).
 """
 from __future__ import annotations
 
@@ -12,6 +21,7 @@ import argparse
 import dataclasses
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -27,9 +37,10 @@ from climber_msgs_py.ros_params import as_ros_args
 
 from .bagfile import check_replaceable
 
-from .config import add_train_arguments, train_config_from_args
+from .config import TrainConfig, add_train_arguments, train_config_from_args
 
 EXIT_INTERRUPTED = 130
+DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 
 @dataclass
@@ -46,6 +57,91 @@ class LaunchConfig:
                                  low=0.0, high=600.0)
     sigterm_grace: float = option(3.0, "seconds between SIGTERM and SIGKILL", low=0.0,
                                   high=600.0)
+    shards: int = option(1, "GA: independent simulator + leg groups, under <namespace>/shard_k, "
+                         "that the trainer splits each generation among", low=1, high=64)
+    only: str = option("", "start only these parts of the graph on this machine, comma-"
+                       "separated: trainer, sim, legs, leg_<i>, shard_<k>, shard_<k>/sim, "
+                       "shard_<k>/legs, shard_<k>/leg_<i> ('' = all)")
+    discovery_range: str = option("inherit", "ROS_AUTOMATIC_DISCOVERY_RANGE of every node "
+                                  "(inherit = the variable if set, else LOCALHOST)",
+                                  choices=DISCOVERY_RANGES)
+    static_peers: str = option("", "ROS_STATIC_PEERS of every node: ';'-separated addresses of "
+                               "the other machines to discover ('' = inherit)")
+
+
+@dataclass(frozen=True)
+class Part:
+    """One node process of the graph: the trainer, or a shard's simulator or leg."""
+
+    role: str            # "trainer", "sim" or "leg"
+    shard: int = 0
+    leg: int = -1
+
+    def name(self, shards: int) -> str:
+        base = "trainer" if self.role == "trainer" else ("sim" if self.role == "sim"
+                                                          else f"leg_{self.leg}")
+        return base if shards == 1 or self.role == "trainer" else f"shard_{self.shard}/{base}"
+
+
+def graph_parts(legs: int, shards: int) -> list[Part]:
+    """Every process of a graph, in start order: each shard's simulator and legs, the trainer."""
+    out = []
+    for k in range(shards):
+        out.append(Part("sim", k))
+        out += [Part("leg", k, i) for i in range(legs)]
+    return out + [Part("trainer")]
+
+
+_ONLY = re.compile(r"^(?:shard_(?P<shard>\d+)(?:/(?P<sub>sim|legs|leg_\d+))?|trainer|sim|legs|"
+                   r"leg_(?P<leg>\d+))$")
+
+
+def select_parts(only: str, legs: int, shards: int) -> list[Part]:
+    """The parts ``--only`` names (all of them for ''); ConfigError for a name that is not one."""
+    parts = graph_parts(legs, shards)
+    if not only.strip():
+        return parts
+    chosen: set[Part] = set()
+    for item in (x.strip() for x in only.split(",")):
+        m = _ONLY.match(item)
+        if not m:
+            raise ConfigError("only", f"{item!r} is not a part of the graph; allowed trainer, "
+                              "sim, legs, leg_<i>, shard_<k>, shard_<k>/sim, shard_<k>/legs, "
+                              "shard_<k>/leg_<i>")
+        shard = int(m["shard"]) if m["shard"] is not None else None
+        if shard is not None and shard >= shards:
+            raise ConfigError("only", f"{item!r}: shard {shard} does not exist with --shards "
+                              f"{shards}; allowed shard_0 .. shard_{shards - 1}")
+        what = m["sub"] if shard is not None else item
+        leg = None
+        if what and what.startswith("leg_"):
+            leg = int(what[4:])
+            if leg >= legs:
+                raise ConfigError("only", f"{item!r}: leg {leg} does not exist with --legs "
+                                  f"{legs}; allowed leg_0 .. leg_{legs - 1}")
+        for p in parts:
+            if shard is not None and (p.role == "trainer" or p.shard != shard):
+                continue
+            if (what is None and p.role != "trainer") or (what == p.role == "trainer") \
+                    or (what == "sim" and p.role == "sim") \
+                    or (what == "legs" and p.role == "leg") \
+                    or (leg is not None and p.role == "leg" and p.leg == leg):
+                chosen.add(p)
+    return [p for p in parts if p in chosen]
+
+
+def discovery_env(env: dict[str, str], lc: "LaunchConfig") -> dict[str, str]:
+    """The discovery variables every node gets: ``--discovery-range`` and ``--static-peers``
+    override the environment; an unset range stays on this host (LOCALHOST)."""
+    env = dict(env)
+    if lc.discovery_range != "inherit":
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = lc.discovery_range
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if lc.static_peers:
+        env["ROS_STATIC_PEERS"] = lc.static_peers
+    if lc.domain_id >= 0:
+        env["ROS_DOMAIN_ID"] = str(lc.domain_id)
+    return env
 
 
 class Child:
@@ -169,69 +265,101 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--max-bag-size / --max-bag-duration: must be >= 0")
     if not lc.namespace.startswith("/"):
         parser.error(f"--namespace: {lc.namespace!r} must start with '/'")
-    stamp = time.strftime("%Y%m%d_%H%M%S")
-    bag = None if ns.no_record else Path(ns.bag or f"bags/{cfg.algo}_{cfg.legs}legs_s{cfg.seed}_"
-                                                      f"{stamp}")
-    json_path = Path(ns.json) if ns.json else (Path(f"{bag}.json") if bag else None)
+    if lc.shards > 1 and cfg.algo != "ga":
+        parser.error(f"--shards: {lc.shards} shards need --algo ga; a Q-learning run steps one "
+                     f"robot, which cannot be split")
     try:
-        check_outputs(bag, ns.overwrite, json_path, ns.plot, default_bag=not ns.bag)
+        parts = select_parts(lc.only, cfg.legs, lc.shards)
     except ConfigError as exc:
         parser.error(str(exc))
-    if ns.plot:
+    with_trainer = any(p.role == "trainer" for p in parts)
+    bag = json_path = None
+    if with_trainer:  # the outputs are the trainer's; a launch without it writes none
+        stamp = time.strftime("%Y%m%d_%H%M%S")
+        bag = None if ns.no_record else Path(ns.bag or f"bags/{cfg.algo}_{cfg.legs}legs_"
+                                                          f"s{cfg.seed}_{stamp}")
+        json_path = Path(ns.json) if ns.json else (Path(f"{bag}.json") if bag else None)
+        try:
+            check_outputs(bag, ns.overwrite, json_path, ns.plot, default_bag=not ns.bag)
+        except ConfigError as exc:
+            parser.error(str(exc))
+    if ns.plot and with_trainer:
         try:
             import matplotlib  # noqa: F401
         except ImportError:
             parser.error("--plot: matplotlib is not installed")
 
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if lc.domain_id >= 0:
-        env["ROS_DOMAIN_ID"] = str(lc.domain_id)
+    env = discovery_env({**os.environ, "PYTHONUNBUFFERED": "1"}, lc)
     py = sys.executable
-    ros = ["--ros-args", "-r", f"__ns:={lc.namespace}"]
+    top = lc.namespace
+
+    def ros(shard: int) -> list[str]:
+        ns_ = top if lc.shards == 1 else f"{top.rstrip('/')}/shard_{shard}"
+        return ["--ros-args", "-r", f"__ns:={ns_}"]
     common = ["-p", f"legs:={cfg.legs}", "-p", f"executor:={lc.executor}"]
-    children = [Child("sim", [py, "-m", "climber_sim.sim_node", *ros, *common,
-                              "-p", f"leg_timeout:={lc.leg_timeout}",
-                              "-p", f"plant:={lc.plant}"], env)]
-    for i in range(cfg.legs):
-        children.append(Child(f"leg_{i}", [py, "-m", "leg_agent.leg_node", *ros,
-                                           "-r", f"__node:=leg_{i}", *common,
-                                           "-p", f"leg:={i}"], env))
-    trainer_args = [*ros, *as_ros_args(cfg), "-p", f"record:={'false' if bag is None else 'true'}",
-                    "-p", f"eval_batch:={lc.eval_batch}", "-p", f"compression:={ns.compression}",
-                    "-p", f"max_bag_size:={ns.max_bag_size}",
-                    "-p", f"max_bag_duration:={float(ns.max_bag_duration)}"]
-    if bag is not None:
-        trainer_args += ["-p", f"bag:={bag}", "-p", f"overwrite:={'true' if ns.overwrite else 'false'}"]
-    if json_path is not None:
-        trainer_args += ["-p", f"json:={json_path}"]
-    if ns.checkpoint:
-        trainer_args += ["-p", f"checkpoint:={ns.checkpoint}"]
-    trainer_args += ["-p", f"checkpoint_every:={ns.checkpoint_every}"]
-    if ns.resume:
-        trainer_args += ["-p", f"resume:={ns.resume}"]
-    trainer = Child("trainer", [py, "-m", "gait_trainer.trainer_node", *trainer_args], env)
-    children.append(trainer)
-    print(f"[launch] {len(children)} processes on namespace {lc.namespace}, discovery "
-          f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
-          + (f", domain {env['ROS_DOMAIN_ID']}" if "ROS_DOMAIN_ID" in env else ""),
-          file=sys.stderr, flush=True)
+    children: list[Child] = []
+    trainer: Child | None = None
+    # a SIGTERM stops the graph the way Ctrl-C does (the nodes are in their own sessions and
+    # would otherwise outlive the launcher)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     interrupted = False
     try:
-        while trainer.proc.poll() is None:
-            sim = children[0].proc.poll()
-            if sim is not None:
-                print(f"[launch] the simulator exited ({sim}); stopping", file=sys.stderr)
-                break
+        for part in parts:
+            name = part.name(lc.shards)
+            if part.role == "sim":
+                children.append(Child(name, [py, "-m", "climber_sim.sim_node", *ros(part.shard),
+                                             *common, "-p", f"leg_timeout:={lc.leg_timeout}",
+                                             "-p", f"plant:={lc.plant}"], env))
+            elif part.role == "leg":
+                children.append(Child(name, [py, "-m", "leg_agent.leg_node", *ros(part.shard),
+                                             "-r", f"__node:=leg_{part.leg}", *common,
+                                             "-p", f"leg:={part.leg}"], env))
+            else:
+                trainer = Child(name, [py, "-m", "gait_trainer.trainer_node",
+                                       *_trainer_args(ns, cfg, lc, bag, json_path)], env)
+                children.append(trainer)
+        print(f"[launch] {len(children)} processes on namespace {lc.namespace}"
+              + (f" ({lc.shards} shards)" if lc.shards > 1 else "")
+              + (f", only {lc.only}" if lc.only else "")
+              + f", discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+              + (f", static peers {env['ROS_STATIC_PEERS']}" if env.get("ROS_STATIC_PEERS")
+                 else "")
+              + (f", domain {env['ROS_DOMAIN_ID']}" if "ROS_DOMAIN_ID" in env else ""),
+              file=sys.stderr, flush=True)
+        sims = [c for c, p in zip(children, parts) if p.role == "sim"]
+        reported: set[str] = set()
+        while True:
+            if trainer is not None:
+                if trainer.proc.poll() is not None:
+                    break
+                gone = [c for c in sims if c.proc.poll() is not None]
+                if gone:
+                    print(f"[launch] the simulator {gone[0].name} exited "
+                          f"({gone[0].proc.returncode}); stopping", file=sys.stderr)
+                    break
+            else:  # serving runs for a trainer elsewhere: until stopped, or nothing is left
+                for c in children:
+                    if c.proc.poll() is not None and c.name not in reported:
+                        reported.add(c.name)
+                        print(f"[launch] {c.name} exited ({c.proc.returncode})",
+                              file=sys.stderr, flush=True)
+                if len(reported) == len(children):
+                    break
             time.sleep(0.1)
     except KeyboardInterrupt:
         interrupted = True
         print("[launch] interrupted; stopping every node", file=sys.stderr, flush=True)
-    stop_all([trainer] if not interrupted else children, lc.sigint_grace, lc.sigterm_grace)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # the shutdown below is not to be cut short
+    stop_all([trainer] if trainer is not None and not interrupted else children,
+             lc.sigint_grace, lc.sigterm_grace)
     stop_all(children, lc.sigint_grace, lc.sigterm_grace)
     codes = {c.name: c.proc.returncode for c in children}
     failed = {k: v for k, v in codes.items() if v != 0}
     print(f"[launch] exit codes: {codes}", file=sys.stderr, flush=True)
+    if trainer is None:  # a partial graph: being stopped is how it ends
+        if failed:
+            print(f"[launch] failed: {failed}", file=sys.stderr, flush=True)
+        return 1 if failed else 0
     if interrupted:
         return EXIT_INTERRUPTED
     if codes["trainer"] != 0 or failed:
@@ -249,6 +377,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps({k: summary[k] for k in ("algo", "legs", "seed", "forward_moves",
                                                    "walked", "gait", "wall_s", "bag")}))
     return 0
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _trainer_args(ns: argparse.Namespace, cfg: TrainConfig, lc: LaunchConfig,
+                  bag: Path | None, json_path: Path | None) -> list[str]:
+    args = ["--ros-args", "-r", f"__ns:={lc.namespace}", *as_ros_args(cfg),
+            "-p", f"record:={'false' if bag is None else 'true'}",
+            "-p", f"eval_batch:={lc.eval_batch}", "-p", f"compression:={ns.compression}",
+            "-p", f"max_bag_size:={ns.max_bag_size}",
+            "-p", f"max_bag_duration:={float(ns.max_bag_duration)}"]
+    if lc.shards > 1:
+        args += ["-p", f"shards:={lc.shards}"]
+    if bag is not None:
+        args += ["-p", f"bag:={bag}", "-p", f"overwrite:={'true' if ns.overwrite else 'false'}"]
+    if json_path is not None:
+        args += ["-p", f"json:={json_path}"]
+    if ns.checkpoint:
+        args += ["-p", f"checkpoint:={ns.checkpoint}"]
+    args += ["-p", f"checkpoint_every:={ns.checkpoint_every}"]
+    if ns.resume:
+        args += ["-p", f"resume:={ns.resume}"]
+    return args
 
 
 if __name__ == "__main__":
