@@ -136,3 +136,26 @@ def test_two_graphs_on_two_domains_do_not_mix(tmp_path):
         s = json.loads((out / "s.json").read_text())
         ref = in_process_ga(TrainConfig(seed=seed, population=30, generations=3))
         assert s["history"] == ref.history, f"seed {seed} mixed with the other graph"
+
+
+def test_a_leg_takes_rule_sets_once_it_hears_its_neighbours(tmp_path):
+    """Leg 0 alone waits for its neighbours (1 and 2) before subscribing to its genomes, and
+    after ``neighbour_wait`` takes them anyway; with its neighbours up it is ready at once."""
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        ros = ["--ros-args", "-r", "__ns:=/n"]
+
+        def leg(i, wait):
+            return Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
+                                    "-p", "legs:=4", "-p", f"leg:={i}",
+                                    "-p", f"neighbour_wait:={wait}"], env, tmp_path)
+        alone = leg(0, 2.0)
+        alone.wait_for("neighbours [1, 2] not heard after 2s; taking rule sets anyway",
+                       timeout=30)
+        alone.wait_for("ready")
+        others = [leg(i, 30.0) for i in (1, 2, 3)]
+        for p in others:
+            p.wait_for("ready", timeout=30)
+        codes = [p.stop() for p in [alone, *others]]
+    assert codes == [0, 0, 0, 0]
+    assert all("not heard" not in p.output() for p in others)

@@ -4,10 +4,16 @@
 outcome of the last step, hence its reward) from the simulator and its neighbours' actions (its
 message list); it gets its rule sets from the trainer; it publishes its action for every step, and
 its Q-table at the end of a Q-learning run.
+
+A leg takes rule sets (subscribes to ``leg_i/genomes``, which is what the trainer waits for) only
+once it hears every neighbour it listens to, or after ``neighbour_wait`` s: on one host the legs
+find each other at once, across hosts discovery takes longer, and a leg that misses its
+neighbours' first actions would otherwise stall and be taken for lost.
 """
 from __future__ import annotations
 
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -24,6 +30,9 @@ class LegNodeConfig:
     leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)
     legs: int = option(4, "number of legs of the robot", choices=LEG_COUNTS)
     executor: str = option("single", "rclpy executor", choices=("single", "events"))
+    neighbour_wait: float = option(15.0, "seconds to wait for every neighbour's action "
+                                   "publisher before taking rule sets anyway", low=0.0,
+                                   high=3600.0)
 
     def check(self) -> None:
         from climber_msgs_py.config import ConfigError
@@ -47,15 +56,35 @@ class LegNode(runtime.ContractNode):
         S = codec.msg_class
         self.create_subscription(S("std_msgs/msg/String"), topics.RUN_CONFIG, self.on_run_config,
                                  qos.inbox(qos.LATCHED))
-        self.create_subscription(S(layouts.GENOMES.msg_type), topics.leg_genomes(leg),
-                                 self.on_genomes, qos.inbox(qos.LATCHED))
         self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
                                  qos.inbox(qos.LOCKSTEP))
-        for k in set(self.agent.slots.tolist()) - {NO_LEG}:
-            self.create_subscription(S(layouts.ACTION.msg_type), topics.leg_action(k),
-                                     lambda msg, k=k: self.on_neighbour(msg, k),
-                                     qos.inbox(qos.LOCKSTEP))
+        self.neighbour_subs = {
+            k: self.create_subscription(S(layouts.ACTION.msg_type), topics.leg_action(k),
+                                        lambda msg, k=k: self.on_neighbour(msg, k),
+                                        qos.inbox(qos.LOCKSTEP))
+            for k in sorted(set(self.agent.slots.tolist()) - {NO_LEG})}
         self.create_timer(1.0, self.on_diagnostics)
+        self.genomes_sub = None
+        self.started = time.monotonic()
+        self.ready_timer = self.create_timer(0.05, self.on_ready_check)
+        self.on_ready_check()
+
+    def on_ready_check(self) -> None:
+        """Subscribe to the rule sets once every neighbour is heard (or after the wait)."""
+        if self.genomes_sub is not None:
+            return
+        unheard = [k for k, sub in self.neighbour_subs.items() if sub.get_publisher_count() < 1]
+        waited = time.monotonic() - self.started
+        if unheard and waited < self.cfg.neighbour_wait:
+            return
+        self.destroy_timer(self.ready_timer)
+        self.genomes_sub = self.create_subscription(
+            codec.msg_class(layouts.GENOMES.msg_type), topics.leg_genomes(self.cfg.leg),
+            self.on_genomes, qos.inbox(qos.LATCHED))
+        leg, n = self.cfg.leg, self.cfg.legs
+        if unheard:
+            self.get_logger().warning(f"neighbours {unheard} not heard after {waited:.0f}s; "
+                                      f"taking rule sets anyway")
         self.get_logger().info(f"leg {leg} ({leg_name(leg)}) of {n} ready; neighbours "
                                f"{[int(k) for k in self.agent.slots if k != NO_LEG]}")
 
