@@ -157,3 +157,44 @@ def test_quick_bench_reports_every_section(tmp_path):
         assert all(p["VmHWM_kB"] > 0 for p in q["processes"].values())
     assert (tmp_path / "b.png").is_file() and (tmp_path / "b.svg").is_file()
     assert "[throughput]" in r.stdout and "[graph]" in r.stdout
+
+
+def test_shards_section_reports_each_k(monkeypatch, tmp_path):
+    """The --shards section without the graph: a stand-in launcher, known CPU traces."""
+    from dataclasses import replace
+
+    from gait_trainer import bench_graph
+    from gait_trainer.bench import FULL, QUICK
+    history = [{"gen": 0}]
+    seen = []
+
+    def fake_run(args, workdir, name, domain_id, timeout):
+        k = int(args[args.index("--shards") + 1])
+        seen.append(k)
+        names = ["trainer", "launch"] + (["sim"] if k == 1 else
+                                         [f"shard_{j}/sim" for j in range(k)])
+        procs = {n: {"pid": i, "VmHWM_kB": 1, "VmRSS_max_kB": 1, "cpu_s": 1.0,
+                     "cpu_trace": [(0, 0.0), (10 ** 9, 0.1 * (i + 1))]}
+                 for i, n in enumerate(names)}
+        return {"returncode": 0, "process_wall_s": 1.0, "processes": procs, "bag": None,
+                "summary": {"wall_s": 2.0 / k, "generations": 2, "history": history}}
+    monkeypatch.setattr(bench_graph, "run_launch", fake_run)
+    monkeypatch.setattr(bench_graph, "_window", lambda msgs, topic: (0, 10 ** 9))
+    monkeypatch.setattr(bench_graph, "_control_or_none",
+                        lambda run: {"ga_stats": [(0, {"generation": 0}),
+                                                  (10 ** 9, {"generation": 1})]})
+    sz = replace(FULL, graph_ga_population=10, graph_ga_generations=2)
+    out = bench_graph.bench_shards(sz, -1, tmp_path, history)
+    assert seen == [1, 2, 4]
+    rows = {r["shards"]: r for r in out["rows"]}
+    assert rows[2]["s_per_generation"] == pytest.approx(0.5)
+    assert rows[4]["history_matches_in_process"] is True
+    # CPU over the 1 s window, per generation (one interval): trainer 100 ms, launch 200 ms,
+    # shard j's simulator 300 + 100 j ms
+    assert rows[2]["cpu_ms_per_generation"]["trainer"] == pytest.approx(100.0)
+    assert rows[2]["cpu_ms_per_generation"]["busiest_shard"] == pytest.approx(400.0)
+    assert rows[2]["cpu_ms_per_generation"]["all"] == pytest.approx(1000.0)
+    text = "\n".join(bench_graph.format_shards(out))
+    assert "K=4: 0.250 s/generation" in text and "same history as in process: True" in text
+    quick = bench_graph.bench_shards(QUICK, -1, tmp_path, history)
+    assert "skipped (not in --quick)" in "\n".join(bench_graph.format_shards(quick))

@@ -60,13 +60,16 @@ class Sizes:
     graph_q_legs: tuple[int, ...] = (4, 8)
     graph_q_steps: int = 1000
     graph_timeout: float = 600.0
+    #: sharded runs (``--shards K``) of the graph GA run; none in --quick (tests/test_shards
+    #: covers their correctness, and K=4 starts 21 processes)
+    graph_shards: tuple[int, ...] = (1, 2, 4)
 
 
 FULL = Sizes()
 QUICK = Sizes(throughput_population=300, throughput_reps=2, scaling_populations=(100, 1000),
               scaling_legs=(4,), scaling_generations=2, walking_seeds=(1,),
               walking_generations=3, graph_ga_population=50, graph_ga_generations=2,
-              graph_q_steps=100, graph_timeout=120.0)
+              graph_q_steps=100, graph_timeout=120.0, graph_shards=())
 
 
 # --- measuring

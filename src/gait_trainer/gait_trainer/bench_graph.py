@@ -60,8 +60,10 @@ def _node_name(pid: int) -> str | None:
         if mod in args:
             if name == "leg":
                 node = next((a for a in args if a.startswith("__node:=")), "__node:=leg")
-                return node.split(":=", 1)[1]
-            return name
+                name = node.split(":=", 1)[1]
+            ns = next((a.split(":=", 1)[1] for a in args if a.startswith("__ns:=")), "")
+            shard = ns.rstrip("/").rsplit("/", 1)[-1]
+            return f"{shard}/{name}" if shard.startswith("shard_") else name
     return None
 
 
@@ -336,6 +338,7 @@ def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
         ga["from_bag"] = generation_times(msgs)
         ga["from_bag"]["steps"] = step_times(msgs)
     out["ga"] = ga
+    out["shards"] = bench_shards(sz, domain_id, workdir, in_proc.history)
     # (b) lock-step rate of one robot (Q-learning: one long episode) and (c) memory
     out["lockstep"] = []
     for legs in sz.graph_q_legs:
@@ -365,6 +368,61 @@ def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
                 row["from_bag"]["steps_per_s"] = (len(msgs["state"]) - 1) / (
                     (window[1] - window[0]) / 1e9)
         out["lockstep"].append(row)
+    return out
+
+
+def bench_shards(sz: Sizes, domain_id: int, workdir: Path,
+                 in_process_history: list[dict[str, Any]] | None) -> dict[str, Any]:
+    """Time per generation of the graph GA run with ``--shards K`` for each K of the sizes."""
+    p, g = sz.graph_ga_population, sz.graph_ga_generations
+    out: dict[str, Any] = {"population": p, "legs": TrainConfig.legs, "generations": g,
+                           "cpus": os.cpu_count(), "rows": [],
+                           "what": "python -m gait_trainer.launch --shards K with a bag; "
+                                   "s/generation from the summary, the median from the bag's "
+                                   "ga_stats times, CPU per generation from /proc over the "
+                                   "ga_stats window, summed over every process; the "
+                                   "busiest process's CPU bounds the generation time from "
+                                   "below on a machine with a core for every process. Leg "
+                                   "timeout 30 s: 21 processes on 2 cores can keep a leg from "
+                                   "decoding its rule sets for 5 s, and a lost leg changes "
+                                   "the run"}
+    if not sz.graph_shards:
+        out["skipped"] = "not in --quick"
+        return out
+    for k in sz.graph_shards:
+        run = run_launch(["--population", p, "--generations", g, "--shards", k,
+                          "--leg-timeout", 30], workdir, f"shards{k}", domain_id,
+                         sz.graph_timeout)
+        msgs = _control_or_none(run)
+        window = _window(msgs, "ga_stats")
+        procs = _process_table(run["processes"], window, len(msgs.get("ga_stats", [])) - 1)
+        row: dict[str, Any] = {"shards": k, "returncode": run["returncode"],
+                               "process_wall_s": run["process_wall_s"],
+                               "processes": len([n for n in procs if n != "launch"])}
+        row.update({k_: run[k_] for k_ in ("bag_error",) if k_ in run})
+        per = {n: r["cpu_ms_per_unit"] for n, r in procs.items()
+               if r.get("cpu_ms_per_unit") is not None}
+        if per:
+            row["cpu_ms_per_generation"] = {
+                "all": sum(per.values()), "trainer": per.get("trainer"),
+                "launch": per.get("launch"),
+                "busiest_process": max(per.items(), key=lambda kv: kv[1]),
+                "busiest_shard": max(sum(v for n, v in per.items()
+                                         if n not in ("trainer", "launch")
+                                         and (k == 1 or n.startswith(f"shard_{j}/")))
+                                     for j in range(k))}
+        if "summary" in run:
+            s = run["summary"]
+            row["s_per_generation"] = s["wall_s"] / s["generations"]
+            row["legs_lost"] = [e for e in s.get("events", []) if e.get("event") == "leg_lost"]
+            if in_process_history is not None:
+                row["history_matches_in_process"] = s["history"] == in_process_history
+        else:
+            row["log_tail"] = run.get("log_tail")
+        gen = generation_times(msgs).get("generation") if msgs else None
+        if gen:
+            row["generation_median_ms"] = gen["median_ms"]
+        out["rows"].append(row)
     return out
 
 
@@ -398,6 +456,7 @@ def format_graph(g: dict[str, Any]) -> list[str]:
             f"{fb['trainer_and_transport']['median_ms']:.0f} ms; lock-step round trip median "
             f"{fb['steps']['step']['median_ms']:.1f} ms, p99 {fb['steps']['step']['p99_ms']:.1f}")
     add("    processes (peak RSS MiB / CPU per generation): " + _procs_line(ga["processes"]))
+    lines += format_shards(g.get("shards") or {})
     for q in g["lockstep"]:
         if "steps_per_s" not in q:
             add(f"  lock-step {q['legs']} legs FAILED (exit {q['returncode']}): "
@@ -411,6 +470,33 @@ def format_graph(g: dict[str, Any]) -> list[str]:
             f"{st.get('median_ms', float('nan')):.1f} ms, p99 {st.get('p99_ms', float('nan')):.1f}"
             f" ms (legs' part median {legs_part.get('median_ms', float('nan')):.1f} ms)")
         add("    processes (peak RSS MiB / CPU per step): " + _procs_line(q["processes"]))
+    return lines
+
+
+def format_shards(sh: dict[str, Any]) -> list[str]:
+    if not sh:
+        return []
+    head = (f"  GA with --shards K (P={sh['population']}, {sh['legs']} legs, "
+            f"{sh['generations']} generations, {sh['cpus']} CPUs)")
+    if sh.get("skipped"):
+        return [head + f": skipped ({sh['skipped']})"]
+    lines = [head + ":"]
+    for r in sh["rows"]:
+        if "s_per_generation" not in r:
+            lines.append(f"    K={r['shards']}: FAILED (exit {r['returncode']}): "
+                         f"{_last_line(r.get('log_tail'))}")
+            continue
+        cpu = r.get("cpu_ms_per_generation") or {}
+        med = r.get("generation_median_ms")
+        lines.append(
+            f"    K={r['shards']}: {r['s_per_generation']:.3f} s/generation"
+            + (f" (median {med:.0f} ms)" if med is not None else "")
+            + (f", CPU {cpu['all']:.0f} ms/generation over {r['processes']} processes "
+               f"(trainer {cpu['trainer'] or 0:.0f}, busiest shard {cpu['busiest_shard']:.0f}, "
+               f"busiest process {cpu['busiest_process'][0]} {cpu['busiest_process'][1]:.0f})"
+               if cpu else "")
+            + f"; same history as in process: {r.get('history_matches_in_process')}"
+            + (f"; LEGS LOST: {len(r['legs_lost'])}" if r.get("legs_lost") else ""))
     return lines
 
 
