@@ -108,3 +108,31 @@ def test_cutting_a_legs_host_link_loses_its_legs_and_the_run_goes_on(tmp_path):
     # the simulator got a back leg's action and the moment a front leg would have: microseconds.)
     assert {2, 3} <= lost, summary["events"]
     assert lost == {2, 3}, summary["events"]
+
+
+def test_a_discovery_server_replaces_multicast(tmp_path):
+    """No multicast route: the simulator + trainer host also runs a Fast DDS discovery server
+    (``--serve-discovery 0``) and every node finds the others through it. The trainer runs as
+    a super client (it checks every leg's endpoints), which a run without a bag needs."""
+    cfg = TrainConfig(**SEALS)
+    with ros_domain() as dom, netns.Hosts(2, multicast=False) as net:
+        env = host_env(dom)
+        server = ["--discovery-server", f"{net.addr(0)}:11811"]
+        main = Proc("main", ["-m", "gait_trainer.launch", "--only", "sim,trainer", *server,
+                             "--serve-discovery", 0, "--domain-id", dom, *SEAL_FLAGS,
+                             "--no-record", "--json", tmp_path / "s.json"],
+                    env, tmp_path, prefix=net.exec_prefix(0), cwd=tmp_path)
+        legs = Proc("legs", ["-m", "gait_trainer.launch", "--only", "legs", *server,
+                             "--domain-id", dom], env, tmp_path, prefix=net.exec_prefix(1),
+                    cwd=tmp_path)
+        try:
+            assert main.p.wait(90) == 0, main.output()[-3000:]
+        finally:
+            main.stop()
+            legs_code = legs.stop()
+    assert legs_code == 0, legs.output()[-3000:]
+    assert f"discovery server {net.addr(0)}:11811" in main.output()
+    assert "'discovery': 0" in main.output()
+    ref, _ = in_process_ga_robots(cfg)
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["history"] == ref.history

@@ -67,6 +67,13 @@ class LaunchConfig:
                                   choices=DISCOVERY_RANGES)
     static_peers: str = option("", "ROS_STATIC_PEERS of every node: ';'-separated addresses of "
                                "the other machines to discover ('' = inherit)")
+    discovery_server: str = option("", "ROS_DISCOVERY_SERVER of every node: ';'-separated "
+                                   "ADDRESS:PORT of Fast DDS discovery servers (the trainer "
+                                   "becomes a super client, to see the whole graph); '' = "
+                                   "inherit")
+    serve_discovery: int = option(-1, "also run Fast DDS discovery server number ID of "
+                                  "--discovery-server on this machine (-1 = none)", low=-1,
+                                  high=255)
 
 
 @dataclass(frozen=True)
@@ -130,6 +137,32 @@ def select_parts(only: str, legs: int, shards: int) -> list[Part]:
     return [p for p in parts if p in chosen]
 
 
+def discovery_server_command(servers: str, index: int) -> tuple[list[str], dict[str, str]]:
+    """The command (and extra environment) that runs discovery server ``index`` of a
+    ``ROS_DISCOVERY_SERVER`` list: Fast DDS's own ``fast-discovery-server``, from this
+    interpreter's environment (the PyPI wheels ship it without a library path) or PATH."""
+    entries = [e.strip() for e in servers.split(";")]
+    if not 0 <= index < len(entries) or not entries[index]:
+        raise ConfigError("serve_discovery", f"{index} is not a position in --discovery-server "
+                          f"{servers!r} ({len(entries)} entries)")
+    host, _, port = entries[index].rpartition(":")
+    if not host or not port.isdigit():
+        host, port = entries[index], "11811"
+    exe = Path(sys.prefix) / "bin" / "fast-discovery-server"
+    if not exe.exists():
+        import shutil
+        found = shutil.which("fast-discovery-server")
+        if found is None:
+            raise ConfigError("serve_discovery", "fast-discovery-server (Fast DDS) not found")
+        exe = Path(found)
+    libs = [str(Path(sys.prefix) / "lib")]
+    import site
+    for sp in site.getsitepackages():
+        libs += [str(d) for d in sorted(Path(sp).glob("ros_fastrtps.libs"))]
+    extra = {"LD_LIBRARY_PATH": ":".join(libs + [os.environ.get("LD_LIBRARY_PATH", "")])}
+    return [str(exe), "-i", str(index), "-l", host, "-p", port], extra
+
+
 def discovery_env(env: dict[str, str], lc: "LaunchConfig") -> dict[str, str]:
     """The discovery variables every node gets: ``--discovery-range`` and ``--static-peers``
     override the environment; an unset range stays on this host (LOCALHOST)."""
@@ -139,6 +172,8 @@ def discovery_env(env: dict[str, str], lc: "LaunchConfig") -> dict[str, str]:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if lc.static_peers:
         env["ROS_STATIC_PEERS"] = lc.static_peers
+    if lc.discovery_server:
+        env["ROS_DISCOVERY_SERVER"] = lc.discovery_server
     if lc.domain_id >= 0:
         env["ROS_DOMAIN_ID"] = str(lc.domain_id)
     return env
@@ -290,6 +325,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--plot: matplotlib is not installed")
 
     env = discovery_env({**os.environ, "PYTHONUNBUFFERED": "1"}, lc)
+    server_cmd = None
+    if lc.serve_discovery >= 0:
+        if not env.get("ROS_DISCOVERY_SERVER"):
+            parser.error("--serve-discovery: needs --discovery-server (or ROS_DISCOVERY_SERVER)")
+        try:
+            server_cmd = discovery_server_command(env["ROS_DISCOVERY_SERVER"],
+                                                  lc.serve_discovery)
+        except ConfigError as exc:
+            parser.error(str(exc))
     py = sys.executable
     top = lc.namespace
 
@@ -304,6 +348,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _raise_interrupt)
     interrupted = False
     try:
+        if server_cmd is not None:  # first, so the nodes find it when they start
+            children.append(Child("discovery", server_cmd[0], {**env, **server_cmd[1]}))
         for part in parts:
             name = part.name(lc.shards)
             if part.role == "sim":
@@ -315,8 +361,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                                              "-r", f"__node:=leg_{part.leg}", *common,
                                              "-p", f"leg:={part.leg}"], env))
             else:
+                # with a discovery server a client hears only of endpoints it matches;
+                # the trainer checks every leg's and simulator's, so it sees everything
+                tenv = {**env, "ROS_SUPER_CLIENT": "TRUE"} if env.get("ROS_DISCOVERY_SERVER") \
+                    else env
                 trainer = Child(name, [py, "-m", "gait_trainer.trainer_node",
-                                       *_trainer_args(ns, cfg, lc, bag, json_path)], env)
+                                       *_trainer_args(ns, cfg, lc, bag, json_path)], tenv)
                 children.append(trainer)
         print(f"[launch] {len(children)} processes on namespace {lc.namespace}"
               + (f" ({lc.shards} shards)" if lc.shards > 1 else "")
@@ -324,9 +374,11 @@ def main(argv: Sequence[str] | None = None) -> int:
               + f", discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
               + (f", static peers {env['ROS_STATIC_PEERS']}" if env.get("ROS_STATIC_PEERS")
                  else "")
+              + (f", discovery server {env['ROS_DISCOVERY_SERVER']}"
+                 if env.get("ROS_DISCOVERY_SERVER") else "")
               + (f", domain {env['ROS_DOMAIN_ID']}" if "ROS_DOMAIN_ID" in env else ""),
               file=sys.stderr, flush=True)
-        sims = [c for c, p in zip(children, parts) if p.role == "sim"]
+        sims = [c for c in children if c.name.rsplit("/", 1)[-1] == "sim"]
         reported: set[str] = set()
         while True:
             if trainer is not None:
