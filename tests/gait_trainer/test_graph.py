@@ -159,3 +159,27 @@ def test_a_leg_takes_rule_sets_once_it_hears_its_neighbours(tmp_path):
         codes = [p.stop() for p in [alone, *others]]
     assert codes == [0, 0, 0, 0]
     assert all("not heard" not in p.output() for p in others)
+
+
+def test_graph_split_over_two_launchers_equals_in_process(tmp_path):
+    """What two machines run (``--only sim,trainer`` and ``--only legs``), on one host: the
+    same result; the legs' launcher serves until SIGTERM and then exits 0."""
+    import signal
+    cfg = TrainConfig(legs=4, seed=7, population=30, generations=2, seal_failure=0.05)
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        legs = Proc("legs", ["-m", "gait_trainer.launch", "--only", "legs", "--domain-id", dom],
+                    env, tmp_path, cwd=tmp_path)
+        main = Proc("main", ["-m", "gait_trainer.launch", "--only", "sim,trainer",
+                             "--domain-id", dom, "--seed", 7, "--population", 30,
+                             "--generations", 2, "--seal-failure", 0.05, "--no-record",
+                             "--json", tmp_path / "s.json"], env, tmp_path, cwd=tmp_path)
+        assert main.p.wait(90) == 0, main.output()[-3000:]
+        assert legs.p.poll() is None   # still serving, for the next run
+        legs.p.send_signal(signal.SIGTERM)
+        assert legs.p.wait(30) == 0, legs.output()[-3000:]
+        legs.stop()
+        main.stop()
+    assert "exit codes: {'leg_0': 0, 'leg_1': 0, 'leg_2': 0, 'leg_3': 0}" in legs.output()
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["history"] == in_process_ga(cfg).history
