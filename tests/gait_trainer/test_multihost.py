@@ -136,3 +136,28 @@ def test_a_discovery_server_replaces_multicast(tmp_path):
     ref, _ = in_process_ga_robots(cfg)
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["history"] == ref.history
+
+
+def test_shards_on_their_own_hosts_equal_the_in_process_run(tmp_path):
+    """The trainer on one host, shard 0 (simulator + legs) on a second, shard 1 on a third."""
+    cfg = TrainConfig(**SEALS)
+    with ros_domain() as dom, netns.Hosts(3) as net:
+        env = host_env(dom)
+        shards = [launch_on(net, k + 1, f"shard{k}", f"shard_{k}", ["--shards", 2], env,
+                            tmp_path, "subnet", dom) for k in range(2)]
+        main = launch_on(net, 0, "main", "trainer",
+                         [*SEAL_FLAGS, "--shards", 2, "--bag", tmp_path / "bag",
+                          "--json", tmp_path / "s.json"], env, tmp_path, "subnet", dom)
+        try:
+            assert main.p.wait(90) == 0, main.output()[-3000:]
+        finally:
+            main.stop()
+            codes = [p.stop() for p in shards]
+    assert codes == [0, 0], "".join(p.output()[-2000:] for p in shards)
+    assert "5 processes on namespace /climber (2 shards), only shard_1" in shards[1].output()
+    ref, robots = in_process_ga_robots(cfg)
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["history"] == ref.history
+    got = generation_fitness(tmp_path / "bag")
+    for g in robots:
+        np.testing.assert_array_equal(got[g], robots[g])
