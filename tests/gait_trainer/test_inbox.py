@@ -102,3 +102,14 @@ def test_another_runs_messages_are_counted_and_never_taken():
     assert q.on_state({"episode": 1, "step": 2, "final": 0, "run": 4}, one, episode=1) is None
     assert q.on_state({"episode": 1, "step": 2, "final": 0, "run": 5}, one, episode=1) == 2
     assert q.counters.other_run == 1
+
+
+def test_configured_says_which_run_a_leg_took():
+    box = TrainerInbox(4)
+    assert box.on_configured(2, {"run_id": "abc", "leg": 2}) == "abc"
+    assert box.configured == {2: "abc"}
+    with pytest.raises(CodecError, match="says leg 3 on the topic of leg 2"):
+        box.on_configured(2, {"run_id": "x", "leg": 3})
+    with pytest.raises(CodecError, match="run_id must be a string"):
+        box.on_configured(1, {"run_id": 5, "leg": 1})
+    assert box.configured == {2: "abc"}

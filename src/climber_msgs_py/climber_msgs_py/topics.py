@@ -44,6 +44,16 @@ def leg_genomes(leg: int) -> str:
     return f"leg_{leg}/genomes"
 
 
+def leg_configured(leg: int) -> str:
+    """Leg ``leg``'s word that it has taken a run's configuration (latched JSON): leg -> trainer.
+
+    The trainer sends no rule sets before every leg has said so: a leg that served an earlier run
+    forgets that run's messages when a new configuration arrives, and would otherwise forget
+    rule sets of the new run that overtook its configuration on the way.
+    """
+    return f"leg_{leg}/configured"
+
+
 def leg_qtable(leg: int) -> str:
     """Leg ``leg``'s Q-table (latched, published at the end of a Q run): leg -> trainer."""
     return f"leg_{leg}/qtable"
@@ -109,6 +119,8 @@ def catalogue(legs: int, shards: int = 1) -> list[TopicInfo]:
             TopicInfo(leg_genomes(i), "std_msgs/msg/UInt8MultiArray", "latched", "trainer",
                       f"leg {i}"),
             TopicInfo(leg_qtable(i), "std_msgs/msg/Float32MultiArray", "latched", f"leg {i}",
+                      "trainer"),
+            TopicInfo(leg_configured(i), "std_msgs/msg/String", "latched", f"leg {i}",
                       "trainer"),
         ]
     return out

@@ -44,6 +44,8 @@ class TrainerInbox:
         self.fitness: dict[int, np.ndarray] = {}
         self.qtables: dict[int, np.ndarray] = {}
         self.events: list[dict[str, Any]] = []
+        #: leg -> the run_id of the configuration it last took (from ``leg_i/configured``)
+        self.configured: dict[int, str] = {}
         self.counters = InboxCounters()
 
     def expect(self, episode: int, robots: int, steps: int) -> None:
@@ -106,6 +108,17 @@ class TrainerInbox:
             return False
         self.qtables[leg] = table
         return True
+
+    def on_configured(self, leg: int, msg: dict[str, Any]) -> str:
+        """Leg ``leg`` says which run's configuration it has taken; the run_id."""
+        if msg.get("leg") != leg or isinstance(msg.get("leg"), bool):
+            raise CodecError(f"configured: the message says leg {msg.get('leg')!r} on the topic "
+                             f"of leg {leg}", LEG_INDEX)
+        run_id = msg.get("run_id")
+        if not isinstance(run_id, str):
+            raise CodecError(f"configured: run_id must be a string, got {run_id!r}", CONTENT)
+        self.configured[leg] = run_id
+        return run_id
 
     def on_event(self, ev: dict[str, Any]) -> dict[str, Any] | None:
         """A simulator event (kept in ``events``); None for another source's."""

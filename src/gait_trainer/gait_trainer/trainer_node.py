@@ -111,6 +111,11 @@ class TrainerNode(runtime.ContractNode):
             self.create_subscription(S("std_msgs/msg/String"), sh(topics.EVENTS, k),
                                      lambda msg, k=k: self.on_event(msg, k),
                                      qos.inbox(qos.LOCKSTEP))
+            for i in range(n):
+                self.create_subscription(S("std_msgs/msg/String"),
+                                         sh(topics.leg_configured(i), k),
+                                         lambda msg, k=k, i=i: self.on_configured(msg, k, i),
+                                         qos.inbox(qos.LATCHED))
         if self.cfg.algo == "q":
             self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
                                      qos.inbox(qos.LOCKSTEP))
@@ -216,6 +221,12 @@ class TrainerNode(runtime.ContractNode):
             self.health.on_event(shard, ev)
             self.get_logger().warning(f"simulator event: {ev}")
 
+    def on_configured(self, msg: Any, shard: int, leg: int) -> None:
+        try:
+            self.inboxes[shard].on_configured(leg, codec.decode_json(msg))
+        except codec.CodecError as exc:
+            self.reject(topics.in_shard(topics.leg_configured(leg), shard, self.shards), exc)
+
     def check_legs(self, run_disabled: np.ndarray | None = None) -> None:
         """Give up when a shard has no leg left (the policy in :class:`LegHealth`)."""
         dead = self.health.dead_shards(run_disabled)
@@ -262,6 +273,9 @@ class TrainerNode(runtime.ContractNode):
                 missing += [f"leg {i}{where}" for i in range(n)
                             if self.count_subscribers(sh(topics.leg_genomes(i))) < 1
                             or self.count_publishers(sh(topics.leg_action(i))) < 1]
+                # no rule sets before a leg has this run's configuration (topics.leg_configured)
+                missing += [f"leg {i}{where} configured for this run" for i in range(n)
+                            if self.inboxes[k].configured.get(i) != self.run_id]
                 if self.recorder is not None:  # the bag must not miss the first steps
                     missing += [f"recorder match on {sh(t)}" for t in
                                 [topics.STATE, topics.REWARD, topics.FITNESS]

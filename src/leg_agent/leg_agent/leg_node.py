@@ -51,6 +51,8 @@ class LegNode(runtime.ContractNode):
                                                 topics.leg_action(leg), qos.LOCKSTEP)
         self.pub_qtable = self.create_publisher(codec.msg_class(layouts.QTABLE.msg_type),
                                                 topics.leg_qtable(leg), qos.LATCHED)
+        self.pub_configured = self.create_publisher(codec.msg_class("std_msgs/msg/String"),
+                                                    topics.leg_configured(leg), qos.LATCHED)
         from diagnostic_msgs.msg import DiagnosticArray
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
         S = codec.msg_class
@@ -115,6 +117,8 @@ class LegNode(runtime.ContractNode):
             if not self.agent.configure(codec.decode_json(msg)):
                 return []  # the same run again
             self.get_logger().info(f"run {self.agent.run.run_id}: {self.agent.algo}")
+            self.pub_configured.publish(codec.encode_json({"run_id": self.agent.run.run_id,
+                                                           "leg": self.cfg.leg}))
             return self.agent.try_act()
         self.receive(topics.RUN_CONFIG, work)
 
