@@ -17,13 +17,14 @@ Within one step (see docs/model.md):
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from .actions import BACKWARD, DOWN, FORWARD, UP, unpack
 from .geometry import check_legs
-from .stability import RULES, is_stable
+from .stability import RULES, stability_table
 
 OK, UNSTABLE, OPPOSED, DRAGGED = 0, 1, 2, 3
 FAILURE_NAMES = ("ok", "unstable", "opposed", "dragged")
@@ -125,51 +126,96 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
         raise ValueError(f"actions must have shape {state.lift.shape}, got {actions.shape}")
     if actions.size and (actions.min() < 0 or actions.max() > 8):
         raise ValueError("actions must be in 0..8")
-    lift_cmd, swing_cmd = unpack(actions)
-    live = ~state.disabled
+    # Each robot's legs as bits of one integer per robot (leg i is bit i), so the robot-level
+    # rules are a few bitwise operations on (P,) arrays.
+    n = state.lift.shape[1]
+    bit = _leg_bits(n)
+    full = np.uint8((1 << n) - 1)
+    cmd = _COMMAND_BITS[actions] @ bit  # (P,) uint32: up | down << 8 | front << 16 | back << 24
+    up, down = (cmd & 0xFF).astype(np.uint8), ((cmd >> 8) & 0xFF).astype(np.uint8)
+    front, back = ((cmd >> 16) & 0xFF).astype(np.uint8), (cmd >> 24).astype(np.uint8)
+    lift, swing = _pack_legs(state.lift, bit), _pack_legs(state.swing, bit)
+    contact, dis = _pack_legs(state.contact, bit), _pack_legs(state.disabled, bit)
+    live = ~dis & full
 
     # 1. lift phase
-    new_lift = np.where(live & (lift_cmd == UP), True,
-                        np.where(live & (lift_cmd == DOWN), False, state.lift)) | state.disabled
-    lowered = state.lift & ~new_lift
+    new_lift = ((lift | (up & live)) & ~(down & live)) | dis
+    lowered = lift & ~new_lift
     if params.seal_failure > 0.0:
         if seal_u is None:
             if rng is None:
                 raise ValueError("seal draws (seal_u or an rng) are required when "
                                  "seal_failure > 0")
             seal_u = rng.random(state.lift.shape)
-        seals = np.asarray(seal_u) >= params.seal_failure
+        seals = _pack_legs(np.asarray(seal_u) >= params.seal_failure, bit)
     else:
-        seals = True
-    new_contact = ~new_lift & np.where(lowered, seals, state.contact)
+        seals = full
+    new_contact = ~new_lift & ((lowered & seals) | (~lowered & contact)) & full
 
     # 2. stability of the planted set
     planted = new_contact
-    stable = is_stable(planted, params.stability)
+    stable = np.take(stability_table(n, params.stability), planted)
 
     # 3. swing phase
-    to_front = live & (swing_cmd == FORWARD) & ~state.swing
-    to_back = live & (swing_cmd == BACKWARD) & state.swing
+    to_front = live & front & ~swing
+    to_back = live & back & swing
     power = planted & to_back
     reverse = planted & to_front
-    any_power, any_reverse = power.any(axis=1), reverse.any(axis=1)
+    any_power, any_reverse = power != 0, reverse != 0
     opposed = any_power & any_reverse
-    dragged = (any_power & (planted & ~to_back).any(axis=1)) | \
-              (any_reverse & (planted & ~to_front).any(axis=1))
+    dragged = (any_power & ((planted & ~to_back) != 0)) | (any_reverse & ((planted & ~to_front) != 0))
 
     failure = np.where(~stable, UNSTABLE,
                        np.where(opposed, OPPOSED, np.where(dragged, DRAGGED, OK))).astype(np.int8)
     ok = failure == OK
-    okc = ok[:, None]
     moved = np.where(ok, any_power.astype(np.int8) - any_reverse.astype(np.int8), 0).astype(np.int8)
+    keep = np.where(ok, full, np.uint8(0))  # all legs' bits where the step succeeded
 
     new_state = RobotState(
-        lift=np.where(okc, new_lift, state.lift),
-        swing=np.where(okc, state.swing ^ (to_front | to_back), state.swing),
-        contact=np.where(okc, new_contact, state.contact),
+        lift=_unpack_legs((new_lift & keep) | (lift & ~keep), bit),
+        swing=_unpack_legs(swing ^ ((to_front | to_back) & keep), bit),
+        contact=_unpack_legs((new_contact & keep) | (contact & ~keep), bit),
         disabled=state.disabled,
         distance=state.distance + moved * params.stroke_m)
+    unstable = np.where(failure == UNSTABLE, full, np.uint8(0))
     outcome = StepOutcome(
-        moved=moved, failure=failure, power=power & okc, ret=new_lift & to_front & okc,
-        culprit=(failure == UNSTABLE)[:, None] & live & (lift_cmd == UP) & ~state.lift)
+        moved=moved, failure=failure, power=_unpack_legs(power & keep, bit),
+        ret=_unpack_legs(new_lift & to_front & keep, bit),
+        culprit=_unpack_legs(unstable & live & up & ~lift, bit))
     return new_state, outcome
+
+
+def _command_bits() -> np.ndarray:
+    """(9,) uint32 per action: up (bit 0), down (bit 8), front (bit 16), back (bit 24)."""
+    lift, swing = unpack(np.arange(9))
+    return ((lift == UP).astype(np.uint32) | (lift == DOWN).astype(np.uint32) << 8
+            | (swing == FORWARD).astype(np.uint32) << 16
+            | (swing == BACKWARD).astype(np.uint32) << 24)
+
+
+_COMMAND_BITS = _command_bits()
+
+
+@functools.lru_cache(maxsize=None)
+def _leg_bits(n: int) -> np.ndarray:
+    bit = (1 << np.arange(n)).astype(np.uint8)
+    bit.setflags(write=False)
+    return bit
+
+
+@functools.lru_cache(maxsize=None)
+def _leg_table(n: int) -> np.ndarray:
+    """(256, N) booleans of every leg mask."""
+    table = (np.arange(256)[:, None] & _leg_bits(n)) != 0
+    table.setflags(write=False)
+    return table
+
+
+def _pack_legs(legs: np.ndarray, bit: np.ndarray) -> np.ndarray:
+    """(P,) uint8 masks of (P, N) booleans."""
+    return np.ascontiguousarray(legs, dtype=bool).view(np.uint8) @ bit
+
+
+def _unpack_legs(mask: np.ndarray, bit: np.ndarray) -> np.ndarray:
+    """(P, N) booleans of (P,) uint8 masks."""
+    return np.take(_leg_table(len(bit)), mask, axis=0)

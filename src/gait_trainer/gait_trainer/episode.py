@@ -56,7 +56,7 @@ def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray,
     neighbours read 0 from it, whatever it posted before (so a leg lost mid-run reads the same in
     process and through the graph)."""
     det = detector(moved, state.lift, state.swing, state.contact)
-    heard = np.where(state.disabled, np.uint64(0), messages).astype(np.uint64)
+    heard = np.where(state.disabled, np.uint64(0), messages) if state.disabled.any() else messages
     return compose(det, gather_slots(heard, state.lift.shape[1]), observe)
 
 

@@ -37,63 +37,134 @@ def genome_bits(obs_bits: int = OBS_BITS, rules: int = RULES) -> int:
     return rules * rule_bits(obs_bits)
 
 
-def _pack_words(bits: np.ndarray) -> np.ndarray:
-    """(..., K) 0/1 uint8 (bit 0 first, K <= 64) as (...) uint64 words."""
-    packed = np.packbits(bits, axis=-1, bitorder="little")
-    full = np.zeros(packed.shape[:-1] + (8,), np.uint8)
-    full[..., :packed.shape[-1]] = packed
-    return full.view("<u8")[..., 0].astype(np.uint64)
+def word_dtype(bits: int) -> type:
+    """The smallest unsigned integer type that holds ``bits`` bits (at most 64)."""
+    for dt in (np.uint8, np.uint16, np.uint32, np.uint64):
+        if bits <= 8 * np.dtype(dt).itemsize:
+            return dt
+    raise ValueError(f"at most 64 observation bits, got {bits}")
+
+
+def _symbol_tables() -> tuple[np.ndarray, np.ndarray]:
+    """For each 16-bit half-word of 8 packed ternary symbols ``(w, v)`` (bit 0 first): the byte
+    of their care bits and the byte of their value bits."""
+    half = np.arange(1 << 16)
+    care = np.zeros(1 << 16, np.uint8)
+    value = np.zeros(1 << 16, np.uint8)
+    for k in range(8):
+        c = 1 - ((half >> (2 * k)) & 1)
+        care |= (c << k).astype(np.uint8)
+        value |= ((c & (half >> (2 * k + 1))) << k).astype(np.uint8)
+    return care, value
+
+
+_CARE_BYTE, _VALUE_BYTE = _symbol_tables()
+
+
+def _action_table() -> np.ndarray:
+    """Action (0..8) of each 4-bit action field (lift 2 bits, swing 2 bits; 3 reads as none),
+    packed bit 0 first."""
+    nib = np.arange(16)
+    lift = ((nib >> 0) & 1) * 2 + ((nib >> 1) & 1)
+    swing = ((nib >> 2) & 1) * 2 + ((nib >> 3) & 1)
+    return pack(np.where(lift == 3, 0, lift), np.where(swing == 3, 0, swing))
+
+
+_ACTION_OF = _action_table()
+_FIELD_WEIGHTS = (1 << np.arange(ACTION_BITS)).astype(np.uint8)
+
+
+def _first_set_bit_table(rules: int) -> np.ndarray:
+    """For each ``rules``-bit match mask: the lowest set bit's index, or ``rules`` if none."""
+    table = np.full(1 << rules, rules, np.intp)
+    for mask in range(1, 1 << rules):
+        table[mask] = (mask & -mask).bit_length() - 1
+    return table
 
 
 class RuleSets:
-    """Decoded rule sets for arbitrary leading shape (e.g. (population, legs))."""
+    """Decoded rule sets for arbitrary leading shape (e.g. (population, legs)).
+
+    ``care``, ``value``, ``specificity`` and ``action`` are per rule, in genome order. For the
+    decision the rules are also kept in priority order (most specific first, ties to the lower
+    index), so the winner is the first matching rule: one small table lookup per decision."""
 
     def __init__(self, genomes: np.ndarray, obs_bits: int = OBS_BITS, rules: int = RULES,
                  matching: str = "exact") -> None:
         if matching not in MATCHING:
             raise ValueError(f"matching must be one of {MATCHING}, got {matching!r}")
+        if rules > 8:
+            raise ValueError(f"at most 8 rules per rule set, got {rules}")
         self.matching = matching
         g = np.asarray(genomes)
         if g.shape[-1] != genome_bits(obs_bits, rules):
             raise ValueError(f"genome must have {genome_bits(obs_bits, rules)} bits, "
                              f"got {g.shape[-1]}")
-        if g.size and (g.min() < 0 or g.max() > 1):
+        if g.size and ((g.dtype.kind != "u" and g.min() < 0) or g.max() > 1):
             raise ValueError("genome bits must be 0 or 1")
         self.obs_bits, self.rules = obs_bits, rules
+        self.dtype = dt = word_dtype(obs_bits)
         r = g.reshape(g.shape[:-1] + (rules, rule_bits(obs_bits))).astype(np.uint8, copy=False)
-        cond = r[..., :2 * obs_bits].reshape(r.shape[:-1] + (obs_bits, 2))
-        care_bits = 1 - cond[..., 0]
-        self.care = _pack_words(care_bits)
-        self.value = _pack_words(care_bits & cond[..., 1])
-        self.specificity = care_bits.sum(axis=-1, dtype=np.int64)
-        act = r[..., 2 * obs_bits:].astype(np.int64)
-        lift, swing = act[..., 0] * 2 + act[..., 1], act[..., 2] * 2 + act[..., 3]
-        lift[lift == 3] = 0
-        swing[swing == 3] = 0
-        self.action = pack(lift, swing)
+        # the condition's symbols packed 8 to a 16-bit half-word; a table gives each half's care
+        # and value bytes, which are the words' bytes in order
+        cond = np.packbits(r[..., :2 * obs_bits], axis=-1, bitorder="little")
+        size = np.dtype(dt).itemsize
+        if cond.shape[-1] != 2 * size:
+            pad = np.zeros(cond.shape[:-1] + (2 * size - cond.shape[-1],), np.uint8)
+            cond = np.concatenate([cond, pad], axis=-1)
+        halves = np.ascontiguousarray(cond).view("<u2")
+        full = dt(np.uint64((1 << obs_bits) - 1) if obs_bits < 64 else ~np.uint64(0))
+        word = f"<u{size}"  # the bytes are in little-endian order
+        self.care = np.take(_CARE_BYTE, halves).view(word)[..., 0].astype(dt, copy=False) & full
+        self.value = np.take(_VALUE_BYTE, halves).view(word)[..., 0].astype(dt, copy=False) & self.care
+        self.specificity = np.bitwise_count(self.care).astype(np.int64)
+        field = r[..., 2 * obs_bits:] @ _FIELD_WEIGHTS  # the 4 action bits, bit 0 first
+        self.action = np.take(_ACTION_OF, field)
+        # priority order: the key is unique within a rule set, so any sort gives the same order
+        key = (self.specificity * rules + (rules - 1 - np.arange(rules))).astype(np.int16)
+        order = np.argsort(-key, axis=-1)
+        self._care = np.take_along_axis(self.care, order, -1)
+        self._value = np.take_along_axis(self.value, order, -1)
+        # actions in priority order, then 0 (do nothing) for "no rule matched"
+        acts = np.take_along_axis(self.action, order, -1).astype(np.uint8)
+        acts = np.concatenate([acts, np.zeros(acts.shape[:-1] + (1,), np.uint8)], -1)
+        self._actions = acts.reshape(-1, rules + 1)
+        self._sort = order
+        self._bit = (1 << np.arange(rules)).astype(np.uint8)
+        self._first = _first_set_bit_table(rules)
 
     def matches(self, obs: np.ndarray) -> np.ndarray:
-        """(..., rules) which rules match observation words (...)."""
-        o = np.asarray(obs, dtype=np.uint64)[..., None]
+        """(..., rules) which rules match observation words (...), in genome order."""
+        o = np.asarray(obs)[..., None].astype(self.dtype)
         return ((o ^ self.value) & self.care) == 0
+
+    def _priority_winner(self, obs: np.ndarray) -> np.ndarray:
+        """(...) winning position in priority order; ``rules`` where none matches (exact).
+        Observation words broadcast against the rule sets' shape."""
+        o = np.asarray(obs).astype(self.dtype, copy=False)[..., None]
+        if self.matching == "partial":
+            # fewest mismatching specified symbols, then the first in priority order
+            return np.bitwise_count((o ^ self._value) & self._care).argmin(axis=-1)
+        hit = ((o ^ self._value) & self._care) == 0
+        return np.take(self._first, hit.view(np.uint8) @ self._bit)
+
+    def _pick(self, table: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Entry ``w`` (in priority order) of each rule set's row of ``table``."""
+        lead = self.care.shape[:-1]
+        if w.shape == lead:
+            flat = np.arange(w.size) * (self.rules + 1) + w.reshape(-1)
+            return table.reshape(-1)[flat].reshape(w.shape)
+        rows = np.broadcast_to(table.reshape(lead + (self.rules + 1,)), w.shape + (self.rules + 1,))
+        return np.take_along_axis(rows, w[..., None], axis=-1)[..., 0]
 
     def winner(self, obs: np.ndarray) -> np.ndarray:
         """(...) index of the winning rule, or -1 where none matches (exact matching)."""
-        o = np.asarray(obs, dtype=np.uint64)[..., None]
-        if self.matching == "partial":
-            miss = np.bitwise_count((o ^ self.value) & self.care).astype(np.int64)
-            # fewest mismatches, then most specific, then lowest index
-            return (miss * (self.obs_bits + 1) - self.specificity).argmin(axis=-1)
-        score = np.where(((o ^ self.value) & self.care) == 0, self.specificity + 1, 0)
-        w = score.argmax(axis=-1)
-        return np.where(score.max(axis=-1) > 0, w, -1)
+        order = np.concatenate([self._sort, np.full(self._sort.shape[:-1] + (1,), -1)], -1)
+        return self._pick(order.reshape(-1, self.rules + 1), self._priority_winner(obs))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(...) actions (0..8) for observation words (...)."""
-        w = self.winner(obs)
-        actions = np.broadcast_to(self.action, w.shape + (self.rules,))
-        a = np.take_along_axis(actions, np.maximum(w, 0)[..., None], axis=-1)[..., 0]
-        return np.where(w >= 0, a, 0)
+        return self._pick(self._actions, self._priority_winner(obs)).astype(np.int64)
 
 
 def encode_rules(rules: list[tuple[str, int]], obs_bits: int = OBS_BITS,

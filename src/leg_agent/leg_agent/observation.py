@@ -19,6 +19,8 @@ A message is either what the sender did (``action``: its lift and swing commands
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from climber_sim.actions import unpack
@@ -41,46 +43,76 @@ def obs_bits(observe: str = "full") -> int:
     raise ValueError(f"observe must be one of {OBSERVATIONS}, got {observe!r}")
 
 
+def _bits(b: np.ndarray) -> np.ndarray:
+    """0/1 uint8 of a boolean (or 0/1) array, without a copy when it is boolean."""
+    b = np.asarray(b)
+    return b.view(np.uint8) if b.dtype == bool else (b != 0).view(np.uint8)
+
+
 def detector(moved: np.ndarray, lift: np.ndarray, swing: np.ndarray,
              contact: np.ndarray) -> np.ndarray:
     """(..., N) detector words from the movement flag (...,) and the legs' (..., N) states."""
-    fwd = (np.asarray(moved) > 0)[..., None]
-    return (np.broadcast_to(fwd, lift.shape).astype(np.uint64)
-            | lift.astype(np.uint64) << np.uint64(1)
-            | swing.astype(np.uint64) << np.uint64(2)
-            | contact.astype(np.uint64) << np.uint64(3))
+    fwd = (np.asarray(moved) > 0).view(np.uint8)[..., None]
+    word = fwd | _bits(lift) << 1 | _bits(swing) << 2 | _bits(contact) << 3
+    return np.broadcast_to(word, np.broadcast_shapes(fwd.shape, np.shape(lift))).astype(np.uint64)
+
+
+def _action_messages() -> np.ndarray:
+    lift, swing = unpack(np.arange(9))
+    return (lift | swing << 2).astype(np.uint64)
+
+
+_ACTION_MESSAGE = _action_messages()
 
 
 def action_message(actions: np.ndarray) -> np.ndarray:
     """4-bit messages saying what each leg did: lift command, then swing command."""
-    lift, swing = unpack(actions)
-    return (lift.astype(np.uint64) | swing.astype(np.uint64) << np.uint64(2))
+    a = np.asarray(actions)
+    if a.size and (a.min() < 0 or a.max() > 8):
+        raise ValueError("actions must be in 0..8")
+    return _ACTION_MESSAGE[a]
 
 
 def state_message(lift: np.ndarray, swing: np.ndarray, contact: np.ndarray,
                   disabled: np.ndarray) -> np.ndarray:
     """4-bit messages saying what each leg is: up, front, sealed, disabled."""
-    return (lift.astype(np.uint64) | swing.astype(np.uint64) << np.uint64(1)
-            | contact.astype(np.uint64) << np.uint64(2)
-            | disabled.astype(np.uint64) << np.uint64(3))
+    word = _bits(lift) | _bits(swing) << 1 | _bits(contact) << 2 | _bits(disabled) << 3
+    return word.astype(np.uint64)
+
+
+@functools.lru_cache(maxsize=None)
+def _slot_index(n_legs: int) -> np.ndarray:
+    """(N, 3) columns of a message array with a zero column appended at N, for each leg's
+    slots (an absent neighbour reads the zero column)."""
+    nb = neighbours(n_legs)
+    idx = np.where(nb == NO_LEG, n_legs, nb)
+    idx.setflags(write=False)
+    return idx
 
 
 def gather_slots(messages: np.ndarray, n_legs: int) -> np.ndarray:
     """(P, N, 3) slot messages of every leg from all legs' (P, N) posted messages."""
-    nb = neighbours(n_legs)
-    slots = messages[:, np.where(nb == NO_LEG, 0, nb)]
-    return np.where(nb == NO_LEG, np.uint64(0), slots).astype(np.uint64)
+    m = np.asarray(messages, dtype=np.uint64)
+    padded = np.concatenate([m, np.zeros(m.shape[:-1] + (1,), np.uint64)], axis=-1)
+    return padded[..., _slot_index(n_legs)]
 
 
-def compose(det: np.ndarray, slots: np.ndarray, observe: str = "full") -> np.ndarray:
-    """Observation words from detector words (...) and slot messages (..., 3)."""
+@functools.lru_cache(maxsize=None)
+def _slot_layout(observe: str) -> tuple[np.uint64, np.uint64, tuple[np.uint64, ...]]:
     obs_bits(observe)  # validates
     if observe == "compact":
         d_bits, m_bits = COMPACT_DETECTOR_BITS, COMPACT_MESSAGE_BITS
     else:
         d_bits, m_bits = DETECTOR_BITS, MESSAGE_BITS
-    obs = np.asarray(det, dtype=np.uint64) & np.uint64((1 << d_bits) - 1)
+    shifts = tuple(np.uint64(d_bits + m_bits * k) for k in range(len(NEIGHBOUR_SLOTS)))
+    return np.uint64((1 << d_bits) - 1), np.uint64((1 << m_bits) - 1), shifts
+
+
+def compose(det: np.ndarray, slots: np.ndarray, observe: str = "full") -> np.ndarray:
+    """Observation words from detector words (...) and slot messages (..., 3)."""
+    d_mask, m_mask, shifts = _slot_layout(observe)
+    slots = np.asarray(slots, dtype=np.uint64) & m_mask
+    obs = np.asarray(det, dtype=np.uint64) & d_mask
     for k in range(slots.shape[-1]):
-        obs = obs | (slots[..., k].astype(np.uint64) & np.uint64((1 << m_bits) - 1)) << np.uint64(
-            d_bits + m_bits * k)
+        obs |= slots[..., k] << shifts[k]
     return obs
