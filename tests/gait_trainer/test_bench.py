@@ -149,7 +149,8 @@ def test_quick_bench_reports_every_section(tmp_path):
     g = rep["graph"]
     assert g["ga"]["returncode"] == 0 and g["ga"]["history_matches_in_process"] is True
     assert g["ga"]["from_bag"]["generation"]["n"] >= 1
-    assert {q["legs"] for q in g["lockstep"]} == {4, 8}
+    assert {(q["legs"], q["executor"]) for q in g["lockstep"]} == {
+        (legs, ex) for legs in (4, 8) for ex in ("single", "events")}
     for q in g["lockstep"]:
         assert q["returncode"] == 0 and q["from_bag"]["step"]["n"] == q["steps"]
         names = set(q["processes"])

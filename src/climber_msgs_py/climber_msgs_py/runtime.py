@@ -31,6 +31,17 @@ def make_executor(kind: str = "single") -> Any:
     return SingleThreadedExecutor()
 
 
+def spin(ex: Any) -> None:
+    """Spin ``ex`` until the context shuts down. The EventsExecutor of the Jazzy wheels never
+    runs a callback inside its own ``spin()`` (seen here: timers and subscriptions both stay
+    silent), while ``spin_once`` works, so it is driven one wake-up at a time."""
+    if type(ex) is SingleThreadedExecutor:
+        ex.spin()
+        return
+    while rclpy.ok():
+        ex.spin_once(timeout_sec=0.25)
+
+
 def exit_process(code: int) -> None:
     """Leave the process with ``code`` once a node has been shut down cleanly.
 
@@ -58,7 +69,7 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         else:
             ex = make_executor(executor)
             ex.add_node(node)
-            ex.spin()
+            spin(ex)
         code = int(getattr(node, "exit_code", EXIT_OK))
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
@@ -144,7 +155,7 @@ class ContractNode(Node):
     def run(self) -> None:
         ex = make_executor(getattr(getattr(self, "cfg", None), "executor", "single"))
         ex.add_node(self)
-        ex.spin()
+        spin(ex)
 
 
 def diagnostic_array(node: Any, level: bytes, message: str, values: dict[str, Any]) -> Any:

@@ -38,7 +38,7 @@ class SimNodeConfig:
                         "through the hardware bridge", choices=PLANTS)
     driver: str = option("climber_sim.bridge:ModelledDriver", "bridge only: module:Class of the "
                          "RobotDriver")
-    executor: str = option("single", "rclpy executor", choices=("single", "events"))
+    executor: str = option("events", "rclpy executor", choices=("single", "events"))
 
 
 def load_driver(spec: str) -> type:

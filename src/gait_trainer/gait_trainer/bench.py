@@ -59,6 +59,8 @@ class Sizes:
     graph_ga_generations: int = 10
     graph_q_legs: tuple[int, ...] = (4, 8)
     graph_q_steps: int = 1000
+    #: rclpy executors of the lock-step runs, measured side by side (the launcher's default last)
+    graph_executors: tuple[str, ...] = ("single", "events")
     graph_timeout: float = 600.0
     #: sharded runs (``--shards K``) of the graph GA run; none in --quick (tests/test_shards
     #: covers their correctness, and K=4 starts 21 processes)
@@ -335,7 +337,7 @@ def plot_report(rep: dict[str, Any], path: str | Path) -> list[Path]:
         colours.append("#ff7f0e")
     for q in g.get("lockstep", []):
         if q.get("steps_per_s"):
-            labels.append(f"graph\n1 robot\n{q['legs']} legs")
+            labels.append(f"graph\n1 robot\n{q['legs']} legs\n{q.get('executor', '')}")
             values.append(q["steps_per_s"])
             colours.append("#d62728")
     ax2.bar(range(len(values)), values, color=colours)

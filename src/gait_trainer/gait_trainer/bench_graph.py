@@ -341,15 +341,19 @@ def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
     out["shards"] = bench_shards(sz, domain_id, workdir, in_proc.history)
     # (b) lock-step rate of one robot (Q-learning: one long episode) and (c) memory
     out["lockstep"] = []
-    for legs in sz.graph_q_legs:
+    runs = [(legs, ex) for legs in sz.graph_q_legs for ex in sz.graph_executors]
+    ref: dict[int, float] = {}
+    for legs, ex in runs:
         steps = sz.graph_q_steps
-        qcfg = TrainConfig(algo="q", legs=legs, steps=steps)
-        ref_s = _time_q(qcfg)
-        run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps], workdir,
-                         f"q{legs}", domain_id, sz.graph_timeout)
+        if legs not in ref:
+            ref[legs] = _time_q(TrainConfig(algo="q", legs=legs, steps=steps))
+        ref_s = ref[legs]
+        run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps, "--executor", ex],
+                         workdir, f"q{legs}_{ex}", domain_id, sz.graph_timeout)
         msgs = _control_or_none(run)
         window = _window(msgs, "state")
-        row: dict[str, Any] = {"legs": legs, "steps": steps, "returncode": run["returncode"],
+        row: dict[str, Any] = {"legs": legs, "executor": ex, "steps": steps,
+                               "returncode": run["returncode"],
                                "process_wall_s": run["process_wall_s"],
                                "in_process_steps_per_s": steps / ref_s,
                                "processes": _process_table(run["processes"], window,
@@ -459,12 +463,14 @@ def format_graph(g: dict[str, Any]) -> list[str]:
     lines += format_shards(g.get("shards") or {})
     for q in g["lockstep"]:
         if "steps_per_s" not in q:
-            add(f"  lock-step {q['legs']} legs FAILED (exit {q['returncode']}): "
+            add(f"  lock-step {q['legs']} legs, {q.get('executor')} executor FAILED "
+                f"(exit {q['returncode']}): "
                 f"{_last_line(q.get('log_tail'))}")
             continue
         st = (q.get("from_bag") or {}).get("step") or {}
         legs_part = (q.get("from_bag") or {}).get("state_to_last_action") or {}
-        add(f"  lock-step, 1 robot, {q['legs']} legs, {q['steps']} steps: "
+        add(f"  lock-step, 1 robot, {q['legs']} legs, {q.get('executor')} executor, "
+            f"{q['steps']} steps: "
             f"{q['steps_per_s']:.0f} steps/s through the graph "
             f"({q['in_process_steps_per_s']:.0f} in process); step latency median "
             f"{st.get('median_ms', float('nan')):.1f} ms, p99 {st.get('p99_ms', float('nan')):.1f}"

@@ -51,7 +51,8 @@ class LaunchConfig:
                                 low=0.01, high=3600.0)
     plant: str = option("model", "what the simulator node drives", choices=("model", "bridge"))
     eval_batch: int = option(0, "robots per episode (0 = whole population)", low=0)
-    executor: str = option("single", "rclpy executor of the simulator and legs",
+    executor: str = option("events", "rclpy executor of the simulator and legs (the trainer "
+                           "keeps the single-threaded one: the events executor fails there)",
                            choices=("single", "events"))
     sigint_grace: float = option(5.0, "seconds between SIGINT and SIGTERM at shutdown",
                                  low=0.0, high=600.0)

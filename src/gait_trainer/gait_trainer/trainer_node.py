@@ -147,6 +147,8 @@ class TrainerNode(runtime.ContractNode):
             if self.resumed is not None:
                 meta["resumed_from"] = json.dumps(self.resumed)
             self.recorder.writer.add_metadata("climber_run", meta)
+        # single-threaded: the Jazzy EventsExecutor raised "SystemError: null argument to
+        # internal routine" in spin_once here (seen in the lock-step benchmark)
         self.executor_ = runtime.make_executor("single")
         self.executor_.add_node(self)
         self.run_id = uuid.uuid4().hex[:12]

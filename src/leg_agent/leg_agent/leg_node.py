@@ -29,7 +29,7 @@ from .agent import LegAgent
 class LegNodeConfig:
     leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)
     legs: int = option(4, "number of legs of the robot", choices=LEG_COUNTS)
-    executor: str = option("single", "rclpy executor", choices=("single", "events"))
+    executor: str = option("events", "rclpy executor", choices=("single", "events"))
     neighbour_wait: float = option(15.0, "seconds to wait for every neighbour's action "
                                    "publisher before taking rule sets anyway", low=0.0,
                                    high=3600.0)
