@@ -56,7 +56,7 @@ def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray,
     neighbours read 0 from it, whatever it posted before (so a leg lost mid-run reads the same in
     process and through the graph)."""
     det = detector(moved, state.lift, state.swing, state.contact)
-    heard = np.where(state.disabled, np.uint64(0), messages) if state.disabled.any() else messages
+    heard = np.where(state.disabled, 0, messages) if state.disabled.any() else messages
     return compose(det, gather_slots(heard, state.lift.shape[1]), observe)
 
 
@@ -80,7 +80,7 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
     rules = RuleSets(genomes, obs_bits(ep.observe), matching=ep.matching)
     state = initial(sim, p, disabled)
     moved = np.zeros(p, dtype=np.int8)
-    messages = np.zeros((p, n), dtype=np.uint64)
+    messages = np.zeros((p, n), dtype=np.uint8)
     counter = StrokeCounter(ep.stroke_credit, (p, n))
     forward = np.zeros(p, dtype=np.int64)
     fitness = np.zeros((p, n))

@@ -54,12 +54,12 @@ def detector(moved: np.ndarray, lift: np.ndarray, swing: np.ndarray,
     """(..., N) detector words from the movement flag (...,) and the legs' (..., N) states."""
     fwd = (np.asarray(moved) > 0).view(np.uint8)[..., None]
     word = fwd | _bits(lift) << 1 | _bits(swing) << 2 | _bits(contact) << 3
-    return np.broadcast_to(word, np.broadcast_shapes(fwd.shape, np.shape(lift))).astype(np.uint64)
+    return np.broadcast_to(word, np.broadcast_shapes(fwd.shape, np.shape(lift))).copy()
 
 
 def _action_messages() -> np.ndarray:
     lift, swing = unpack(np.arange(9))
-    return (lift | swing << 2).astype(np.uint64)
+    return (lift | swing << 2).astype(np.uint8)
 
 
 _ACTION_MESSAGE = _action_messages()
@@ -77,7 +77,7 @@ def state_message(lift: np.ndarray, swing: np.ndarray, contact: np.ndarray,
                   disabled: np.ndarray) -> np.ndarray:
     """4-bit messages saying what each leg is: up, front, sealed, disabled."""
     word = _bits(lift) | _bits(swing) << 1 | _bits(contact) << 2 | _bits(disabled) << 3
-    return word.astype(np.uint64)
+    return word
 
 
 @functools.lru_cache(maxsize=None)
@@ -92,27 +92,27 @@ def _slot_index(n_legs: int) -> np.ndarray:
 
 def gather_slots(messages: np.ndarray, n_legs: int) -> np.ndarray:
     """(P, N, 3) slot messages of every leg from all legs' (P, N) posted messages."""
-    m = np.asarray(messages, dtype=np.uint64)
-    padded = np.concatenate([m, np.zeros(m.shape[:-1] + (1,), np.uint64)], axis=-1)
+    m = np.asarray(messages)
+    padded = np.concatenate([m, np.zeros(m.shape[:-1] + (1,), m.dtype)], axis=-1)
     return padded[..., _slot_index(n_legs)]
 
 
 @functools.lru_cache(maxsize=None)
-def _slot_layout(observe: str) -> tuple[np.uint64, np.uint64, tuple[np.uint64, ...]]:
+def _slot_layout(observe: str) -> tuple[np.uint32, np.uint32, tuple[np.uint32, ...]]:
     obs_bits(observe)  # validates
     if observe == "compact":
         d_bits, m_bits = COMPACT_DETECTOR_BITS, COMPACT_MESSAGE_BITS
     else:
         d_bits, m_bits = DETECTOR_BITS, MESSAGE_BITS
-    shifts = tuple(np.uint64(d_bits + m_bits * k) for k in range(len(NEIGHBOUR_SLOTS)))
-    return np.uint64((1 << d_bits) - 1), np.uint64((1 << m_bits) - 1), shifts
+    shifts = tuple(np.uint32(d_bits + m_bits * k) for k in range(len(NEIGHBOUR_SLOTS)))
+    return np.uint32((1 << d_bits) - 1), np.uint32((1 << m_bits) - 1), shifts
 
 
 def compose(det: np.ndarray, slots: np.ndarray, observe: str = "full") -> np.ndarray:
     """Observation words from detector words (...) and slot messages (..., 3)."""
     d_mask, m_mask, shifts = _slot_layout(observe)
-    slots = np.asarray(slots, dtype=np.uint64) & m_mask
-    obs = np.asarray(det, dtype=np.uint64) & d_mask
+    slots = np.asarray(slots).astype(np.uint32, copy=False) & m_mask
+    obs = np.asarray(det).astype(np.uint32, copy=False) & d_mask
     for k in range(slots.shape[-1]):
         obs |= slots[..., k] << shifts[k]
     return obs
