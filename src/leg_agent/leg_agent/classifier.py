@@ -74,6 +74,22 @@ _ACTION_OF = _action_table()
 _FIELD_WEIGHTS = (1 << np.arange(ACTION_BITS)).astype(np.uint8)
 
 
+def _priority_order(specificity: np.ndarray, rules: int) -> np.ndarray:
+    """(..., rules) rule indices from the highest priority (most specific; among equals the
+    lower index) to the lowest."""
+    shift = max(1, (rules - 1).bit_length())
+    idx = np.arange(rules, dtype=np.int16)
+    # larger key = higher priority; the index part (rules - 1 - i) makes every key unique
+    key = (specificity.astype(np.int16) << shift) | (rules - 1 - idx)
+    cols = [key[..., i] for i in range(rules)]
+    for i in range(rules):  # bubble network: after pass i, column i holds the i-th largest
+        for j in range(rules - 1, i, -1):
+            hi, lo = np.maximum(cols[j - 1], cols[j]), np.minimum(cols[j - 1], cols[j])
+            cols[j - 1], cols[j] = hi, lo
+    mask = np.int16((1 << shift) - 1)
+    return np.stack([rules - 1 - (c & mask) for c in cols], axis=-1).astype(np.intp)
+
+
 def _first_set_bit_table(rules: int) -> np.ndarray:
     """For each ``rules``-bit match mask: the lowest set bit's index, or ``rules`` if none."""
     table = np.full(1 << rules, rules, np.intp)
@@ -120,14 +136,17 @@ class RuleSets:
         self.specificity = np.bitwise_count(self.care).astype(np.int64)
         field = r[..., 2 * obs_bits:] @ _FIELD_WEIGHTS  # the 4 action bits, bit 0 first
         self.action = np.take(_ACTION_OF, field)
-        # priority order: the key is unique within a rule set, so any sort gives the same order
-        key = (self.specificity * rules + (rules - 1 - np.arange(rules))).astype(np.int16)
-        order = np.argsort(-key, axis=-1)
-        self._care = np.take_along_axis(self.care, order, -1)
-        self._value = np.take_along_axis(self.value, order, -1)
+        # priority order, by a sorting network over the rules' unique keys (specificity, then
+        # the lower index), each key carrying its rule's index in its low bits
+        order = _priority_order(self.specificity, rules)
+        lead = self.care.shape[:-1]
+        flat = (np.arange(int(np.prod(lead, dtype=np.int64)))[:, None] * rules
+                + order.reshape(-1, rules)).reshape(order.shape)
+        self._care = np.take(self.care, flat)
+        self._value = np.take(self.value, flat)
         # actions in priority order, then 0 (do nothing) for "no rule matched"
-        acts = np.take_along_axis(self.action, order, -1).astype(np.uint8)
-        acts = np.concatenate([acts, np.zeros(acts.shape[:-1] + (1,), np.uint8)], -1)
+        acts = np.zeros(lead + (rules + 1,), np.uint8)
+        acts[..., :rules] = np.take(self.action, flat)
         self._actions = acts.reshape(-1, rules + 1)
         self._sort = order
         self._bit = (1 << np.arange(rules)).astype(np.uint8)
