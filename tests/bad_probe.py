@@ -75,7 +75,7 @@ def catalogue(legs, algo="ga"):
     ]
     acts = np.zeros(3, np.uint8)
     for k in range(legs):
-        head = {"episode": 1, "step": 0, "leg": k}
+        head = {"episode": 1, "step": 0, "leg": k, "run": 0, "sender": 1}
         out += [
             (topics.leg_action(k), LEG_INDEX, codec.encode(layouts.ACTION,
                                                            {**head, "leg": (k + 1) % legs},

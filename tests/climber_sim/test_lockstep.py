@@ -48,11 +48,12 @@ def deliver(server, agents, outs, rng, drop_leg=None):
             kind, head, data = item
             if kind != "action" or head["leg"] == drop_leg:
                 continue
-            queue += [("server", o) for o in server.on_action(head["episode"], head["step"],
-                                                              head["leg"], data)]
+            queue += [("server", o) for o in server.on_action(
+                head["episode"], head["step"], head["leg"], data, head["sender"], head["run"])]
             for a in agents:
                 queue += [("leg", r) for r in a.on_action(head["episode"], head["step"],
-                                                          head["leg"], data)]
+                                                          head["leg"], data, head["sender"],
+                                                          head["run"])]
     return fitness
 
 
@@ -199,4 +200,5 @@ def test_messages_before_the_run_configuration_are_kept():
     assert leg.on_state(1, 0, 0, outs[0].data) == []
     leg.configure(dataclasses.asdict(cfg))
     acted = leg.try_act()
-    assert [a[0] for a in acted] == ["action"] and acted[0][1] == {"episode": 1, "step": 0, "leg": 0}
+    assert [a[0] for a in acted] == ["action"]
+    assert acted[0][1] == {"episode": 1, "step": 0, "leg": 0, "run": 0, "sender": leg.sender}

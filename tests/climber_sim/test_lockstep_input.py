@@ -187,7 +187,7 @@ def test_a_leg_refuses_neighbour_actions_that_do_not_fit():
     assert a.on_action(1, 0, 0, np.ones(3)) == [] and a.counters.duplicate == 1
     a.on_action(1, 0, 3, np.zeros(3))
     a.on_state(1, 1, 0, np.full((3, 4), 4, np.int32))
-    assert not a.actions[(1, 0)][0].any()  # the first action from leg 0 was used
+    assert not a.actions[(1, 0)][0][0].any()  # the first action from leg 0 was used
 
 
 def test_an_action_held_before_the_robot_count_was_known_is_checked_when_used():

@@ -40,8 +40,8 @@ class Layout:
 
 
 I32, U8 = "std_msgs/msg/Int32MultiArray", "std_msgs/msg/UInt8MultiArray"
-#: the highest state word: bits 0..10 (see the state word constants below)
-STATE_WORD_MAX = (1 << 11) - 1
+#: the highest state word: bits 0..11 (see the state word constants below)
+STATE_WORD_MAX = (1 << 12) - 1
 F32, F64 = "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray"
 
 #: trainer -> simulator: start an episode of robots ``first ..`` of a generation; data =
@@ -53,8 +53,11 @@ EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps"
 #: simulator -> legs: the state at a step, with the outcome of the step before (words below)
 STATE = Layout("state", I32, ("episode", "step", "final", "run"), ("robot", "leg"), np.int32, 0,
                STATE_WORD_MAX)
-#: leg -> simulator, neighbours: one action (0..8) per robot
-ACTION = Layout("action", U8, ("episode", "step", "leg"), ("robot",), np.uint8, 0, 8)
+#: leg -> simulator, neighbours: one action (0..8) per robot. ``sender`` identifies the publishing
+#: process (a random non-zero number it draws at start): the simulator and the neighbours take a
+#: leg's actions from one sender only, so a second publisher on the topic is never applied.
+ACTION = Layout("action", U8, ("episode", "step", "leg", "run", "sender"), ("robot",), np.uint8,
+                0, 8)
 #: simulator -> legs: per robot and leg reward of a step (double, so learners match exactly)
 REWARD = Layout("reward", F64, ("episode", "step", "run"), ("robot", "leg"), np.float64)
 #: simulator -> trainer: per robot, N leg fitness columns then the forward-move count
@@ -82,28 +85,37 @@ LIFT, SWING, CONTACT, DISABLED = 1 << 0, 1 << 1, 1 << 2, 1 << 3
 MOVED_FORWARD, MOVED_BACKWARD = 1 << 4, 1 << 5
 POWER, RETURN, CULPRIT = 1 << 6, 1 << 7, 1 << 8
 FAILURE_SHIFT = 9  # 2 bits: 0 ok, 1 unstable, 2 opposed, 3 dragged (of the previous step)
+#: the simulator has lost this leg (it did not answer in time; it is also DISABLED): a leg that
+#: sees it answers anyway, so the simulator knows it is back and lets it rejoin
+LOST = 1 << 11
 
 
 def pack_state_words(lift: np.ndarray, swing: np.ndarray, contact: np.ndarray,
                      disabled: np.ndarray, moved: np.ndarray, power: np.ndarray,
-                     ret: np.ndarray, culprit: np.ndarray, failure: np.ndarray) -> np.ndarray:
-    """(P, N) int32 state words; ``moved`` and ``failure`` are per robot (P,)."""
+                     ret: np.ndarray, culprit: np.ndarray, failure: np.ndarray,
+                     lost: np.ndarray | None = None) -> np.ndarray:
+    """(P, N) int32 state words; ``moved`` and ``failure`` are per robot (P,), ``lost`` per leg
+    (N,)."""
     m = np.asarray(moved)[:, None]
     w = (lift * LIFT | swing * SWING | contact * CONTACT | disabled * DISABLED
          | (m > 0) * MOVED_FORWARD | (m < 0) * MOVED_BACKWARD
          | power * POWER | ret * RETURN | culprit * CULPRIT
          | np.asarray(failure, dtype=np.int32)[:, None] << FAILURE_SHIFT)
+    if lost is not None:
+        w = w | np.asarray(lost, bool)[None, :] * LOST
     return np.asarray(w, dtype=np.int32)
 
 
 def unpack_state_words(words: np.ndarray) -> dict[str, np.ndarray]:
-    """The fields of (P, N) state words; ``moved`` and ``failure`` per robot (P,)."""
+    """The fields of (P, N) state words; ``moved`` and ``failure`` per robot (P,), ``lost`` per leg
+    (N,)."""
     w = np.asarray(words, dtype=np.int32)
     fwd, back = (w[:, 0] & MOVED_FORWARD) > 0, (w[:, 0] & MOVED_BACKWARD) > 0
     return {"lift": (w & LIFT) > 0, "swing": (w & SWING) > 0, "contact": (w & CONTACT) > 0,
             "disabled": (w & DISABLED) > 0, "moved": fwd.astype(np.int8) - back.astype(np.int8),
             "power": (w & POWER) > 0, "ret": (w & RETURN) > 0, "culprit": (w & CULPRIT) > 0,
-            "failure": ((w[:, 0] >> FAILURE_SHIFT) & 3).astype(np.int8)}
+            "failure": ((w[:, 0] >> FAILURE_SHIFT) & 3).astype(np.int8),
+            "lost": (w[0] & LOST) > 0 if w.shape[0] else np.zeros(w.shape[1], bool)}
 
 
 def joint_names(legs: int) -> list[str]:

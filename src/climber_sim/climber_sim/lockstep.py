@@ -10,6 +10,10 @@ Policies (documented in the README):
 * an action for another episode or step than the one awaited is stale and dropped; a second action
   from a leg for the same step is a duplicate and dropped (the first one counts); both are
   counted;
+* a well-formed action stamped with another run's token is dropped and counted as ``other_run``;
+  so is one from another sender than the leg's owner (``foreign_sender``): the owner is the
+  sender of the first action accepted from that leg in this run, so a second publisher on a leg's
+  topic is never applied (each such sender is reported once, as a ``foreign_sender`` event);
 * malformed input raises :class:`~climber_msgs_py.codec.CodecError` naming the problem, and
   changes nothing: a run configuration with a value the trainer's own flags would refuse
   (:class:`SimRun`), an episode command with a disabled mask of the wrong length or a population
@@ -18,8 +22,11 @@ Policies (documented in the README):
 * a live leg that has not answered ``leg_timeout`` seconds after the state was sent is lost
   (``startup_timeout`` for a leg not heard from yet in this run): it is treated as disabled from
   then on (held up, its neighbours hear nothing), an event says so, and the step goes ahead with
-  the others;
-* a lost leg that is heard from again rejoins at the start of the next episode.
+  the others; the state words mark it ``LOST``, and a leg that sees this answers anyway;
+* a lost leg that is heard from again (a late answer, or a restarted leg process answering a state
+  that marks it lost) rejoins at the start of the next episode, with the sender first heard from it
+  while lost as its owner (a restarted process draws a new one); an event says so. A Q-learning run
+  is one episode, so there a lost leg stays lost.
 """
 from __future__ import annotations
 
@@ -30,7 +37,7 @@ import numpy as np
 
 from climber_msgs_py.codec import CONTENT, LENGTH, OUT_OF_RANGE, CodecError, check_actions
 from climber_msgs_py.config import ConfigError, from_mapping, option
-from climber_msgs_py.layouts import pack_state_words
+from climber_msgs_py.layouts import pack_state_words, run_token
 
 from .geometry import LEG_COUNTS
 from .model import RobotState, SimParams, StepOutcome
@@ -114,7 +121,10 @@ class Counters:
     episodes: int = 0
     stale: int = 0
     duplicate: int = 0
+    other_run: int = 0
+    foreign_sender: int = 0
     legs_lost: int = 0
+    rejoined: int = 0
 
 
 @dataclass
@@ -133,14 +143,15 @@ class _Episode:
     forward: np.ndarray | None = None
 
 
-def state_words(state: RobotState, out: StepOutcome | None) -> np.ndarray:
+def state_words(state: RobotState, out: StepOutcome | None,
+                lost: np.ndarray | None = None) -> np.ndarray:
     p, n = state.lift.shape
     if out is None:
         z, zp = np.zeros((p, n), bool), np.zeros(p, np.int8)
         return pack_state_words(state.lift, state.swing, state.contact, state.disabled, zp, z, z,
-                                z, zp)
+                                z, zp, lost)
     return pack_state_words(state.lift, state.swing, state.contact, state.disabled, out.moved,
-                            out.power, out.ret, out.culprit, out.failure)
+                            out.power, out.ret, out.culprit, out.failure, lost)
 
 
 class LockstepServer:
@@ -153,9 +164,15 @@ class LockstepServer:
         self.algo, self.credit, self.progress = spec.algo, spec.stroke_credit, spec.progress
         self.scheduled_leg = spec.disable_leg if self.algo == "q" else None
         self.scheduled_at = spec.at
+        self.token = run_token(spec.run_id)
         self.dead = np.zeros(legs, bool)
         self.heard = np.zeros(legs, bool)  # legs that have answered a step in this run
         self.heard_while_dead = np.zeros(legs, bool)
+        #: per leg, the sender whose actions count (0 = none accepted yet in this run)
+        self.owner = np.zeros(legs, np.int64)
+        #: per lost leg, the first sender heard from it since it was lost (its owner on rejoining)
+        self.comeback = np.zeros(legs, np.int64)
+        self._reported: set[tuple[int, int]] = set()
         self.last_episode = -1
         self.ep: _Episode | None = None
         #: the state most recently sent (kept after the episode ends, for visualisation)
@@ -186,6 +203,8 @@ class LockstepServer:
             self.dead &= ~rejoin
             self.heard_while_dead &= ~rejoin
             for leg in np.flatnonzero(rejoin):
+                self.owner[leg], self.comeback[leg] = self.comeback[leg], 0
+                self.counters.rejoined += 1
                 out.append(Out("event", {}, {"event": "leg_rejoined", "leg": int(leg),
                                              "episode": episode}))
         mask = np.asarray(disabled, bool) | self.dead | self._scheduled_mask(0)
@@ -202,34 +221,53 @@ class LockstepServer:
         self.counters.episodes += 1
         self.latest = state
         out.append(Out("state", {"episode": episode, "step": 0, "final": 0},
-                       state_words(state, None)))
+                       state_words(state, None, self.dead)))
         return out
 
     def _live(self) -> np.ndarray:
         return ~self.ep.state.disabled[0] & ~self.dead
 
-    def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[Out]:
+    def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray,
+                  sender: int = 0, run: int | None = None) -> list[Out]:
+        """An action from ``sender`` (see :data:`~climber_msgs_py.layouts.ACTION`), stamped with
+        the token of ``run`` (None: not stamped, taken as this run's)."""
         ep = self.ep
         a = check_actions(leg, self.legs, actions)
+        if run is not None and run != self.token:
+            self.counters.other_run += 1
+            return []
+        out: list[Out] = []
         if self.dead[leg]:
             self.heard_while_dead[leg] = True
+            if self.comeback[leg] == 0:
+                self.comeback[leg] = sender
+        elif self.owner[leg] != 0 and sender != self.owner[leg]:
+            self.counters.foreign_sender += 1
+            if (leg, sender) not in self._reported:
+                self._reported.add((leg, sender))
+                out.append(Out("event", {}, {"event": "foreign_sender", "leg": int(leg),
+                                             "sender": int(sender),
+                                             "owner": int(self.owner[leg])}))
+            return out
         if ep is None or (episode, step) != (ep.episode, ep.t):
             self.counters.stale += 1
-            return []
+            return out
         if not self._live()[leg]:
             self.counters.stale += 1
-            return []
+            return out
         if a.shape != (ep.population,):
             raise CodecError(f"action: {a.size} actions for {ep.population} robots", LENGTH)
         if ep.received[leg]:
             self.counters.duplicate += 1
-            return []
+            return out
+        if self.owner[leg] == 0:
+            self.owner[leg] = sender
         ep.actions[:, leg] = a
         ep.received[leg] = True
         self.heard[leg] = True
         if np.all(ep.received | ~self._live()):
-            return self._step()
-        return []
+            return out + self._step()
+        return out
 
     def poll(self) -> list[Out]:
         """Check the deadline; lose the live legs that have not answered in time."""
@@ -276,7 +314,7 @@ class LockstepServer:
         final = ep.t >= ep.steps
         self.latest = ep.state
         out.append(Out("state", {"episode": ep.episode, "step": ep.t, "final": int(final)},
-                       state_words(ep.state, res)))
+                       state_words(ep.state, res, self.dead)))
         if final:
             fit = np.concatenate([ep.fitness, ep.forward[:, None]], axis=1).astype(np.float32)
             out.append(Out("fitness", {"episode": ep.episode, "generation": ep.generation}, fit))

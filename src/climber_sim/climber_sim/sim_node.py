@@ -162,7 +162,8 @@ class SimNode(runtime.ContractNode):
                                        f"topic of leg {leg}", codec.LEG_INDEX)
             if self.server is None:
                 return
-            outs = self.server.on_action(head["episode"], head["step"], leg, actions)
+            outs = self.server.on_action(head["episode"], head["step"], leg, actions,
+                                         head["sender"], head["run"])
         except codec.CodecError as exc:
             self.reject(topic, exc)
             return
@@ -202,6 +203,7 @@ class SimNode(runtime.ContractNode):
         if s is not None:
             values.update(vars(s.counters))
             values["lost_legs"] = np.flatnonzero(s.dead).tolist()
+            values["owners"] = s.owner.tolist()
             if s.ep is not None:
                 values.update(episode=s.ep.episode, step=s.ep.t)
                 text = "stepping"

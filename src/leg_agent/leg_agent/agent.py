@@ -6,7 +6,8 @@ rule sets for episode ``e``. In Q-learning its reward for step ``t - 1`` follows
 bits the state carries (:func:`climber_sim.rewards.leg_rewards`, the same function the simulator
 publishes ``reward`` with), so a leg needs no extra message per step. It acts on
 the newest complete step only: anything older is stale and dropped, so nothing from a stale step
-is ever applied. A leg that the state marks disabled stays silent.
+is ever applied. A leg that the state marks disabled stays silent, unless the state also marks it
+lost: then it answers with an empty action (all 0), so the simulator knows it is back.
 
 Malformed input raises :class:`~climber_msgs_py.codec.CodecError` and changes nothing: a run
 configuration with a value the trainer's flags would refuse (checked whole before anything is
@@ -15,10 +16,17 @@ not 0/1, an action from a leg that does not exist or with values outside 0..8, a
 whose robot count differs from the one the episode already has (from its rule sets or its first
 state; one robot in Q-learning). A second state, rule set or action for what is already held is a
 duplicate: dropped and counted, the first one counts.
+
+A well-formed state or action stamped with another run's token is dropped once the run is known
+(counted as ``other_run``; held ones of another run are dropped when it becomes known). Each
+neighbour's actions are taken from one sender: the first heard from it in this run, and again the
+first after a state that marks the neighbour lost (a restarted leg process has a new sender);
+actions from any other sender on its topic are dropped (``foreign_sender``).
 """
 from __future__ import annotations
 
 import dataclasses
+import secrets
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -27,7 +35,7 @@ import numpy as np
 from climber_msgs_py import topics
 from climber_msgs_py.codec import CONTENT, LENGTH, OUT_OF_RANGE, CodecError, check_actions
 from climber_msgs_py.config import ConfigError, from_mapping, option
-from climber_msgs_py.layouts import unpack_state_words
+from climber_msgs_py.layouts import LOST, run_token, unpack_state_words
 from climber_sim import seeding
 from climber_sim.geometry import LEG_COUNTS, NO_LEG, neighbours
 from climber_sim.lockstep import ALGOS
@@ -44,6 +52,16 @@ class LegCounters:
     acted: int = 0
     stale: int = 0
     duplicate: int = 0
+    other_run: int = 0
+    foreign_sender: int = 0
+    #: empty answers to states that marked this leg lost
+    present: int = 0
+
+
+def new_sender() -> int:
+    """A random non-zero 31-bit number that identifies one leg process's actions (an identity,
+    not a draw of the run's random streams: it never changes what a leg learns)."""
+    return secrets.randbelow(2 ** 31 - 1) + 1
 
 
 @dataclass
@@ -114,10 +132,14 @@ class GaitDetector:
 
 
 class LegAgent:
-    def __init__(self, leg: int, legs: int) -> None:
+    def __init__(self, leg: int, legs: int, sender: int | None = None) -> None:
         if not 0 <= leg < legs:
             raise ValueError(f"leg index {leg} out of range 0..{legs - 1}")
         self.leg, self.legs = leg, legs
+        self.sender = new_sender() if sender is None else int(sender)
+        self.token: int | None = None  # the configured run's token
+        #: per neighbour leg, the sender whose actions count
+        self.owner: dict[int, int] = {}
         self.slots = neighbours(legs)[leg]
         self.run: LegRun | None = None
         self.algo = "ga"
@@ -127,8 +149,8 @@ class LegAgent:
         self.detector: GaitDetector | None = None
         self.genomes: dict[int, np.ndarray] = {}
         self.rules: dict[int, ClassifierController] = {}
-        self.states: dict[tuple[int, int], tuple[int, np.ndarray]] = {}
-        self.actions: dict[tuple[int, int], dict[int, np.ndarray]] = {}
+        self.states: dict[tuple[int, int], tuple[int, np.ndarray, int | None]] = {}
+        self.actions: dict[tuple[int, int], dict[int, tuple[np.ndarray, int | None]]] = {}
         #: robots of each episode, from its rule sets or its first state
         self.population: dict[int, int] = {}
         self.last: tuple[int, int] = (-1, -1)
@@ -147,8 +169,16 @@ class LegAgent:
             self.rules.clear(), self.genomes.clear()
             self.states.clear(), self.actions.clear(), self.population.clear()
             self.last = (-1, -1)
-        # (messages that arrived before the first configuration are this run's: keep them)
+        # messages that arrived before the first configuration: keep this run's
         self.run = spec
+        self.token = run_token(spec.run_id) if spec.run_id else None
+        self.owner.clear()
+        if self.token is not None:
+            for k in [k for k, v in self.states.items() if v[2] not in (None, self.token)]:
+                del self.states[k]
+            for held in self.actions.values():
+                for k in [k for k, v in held.items() if v[1] not in (None, self.token)]:
+                    del held[k]
         self.algo, self.message, self.matching = spec.algo, spec.message, spec.matching
         self.observe = spec.observe
         for e, g in list(self.genomes.items()):  # genomes that came before the configuration
@@ -200,12 +230,22 @@ class LegAgent:
             self.rules.pop(e, None)
         return self.try_act()
 
-    def on_state(self, episode: int, step: int, final: int, words: np.ndarray) -> list[tuple]:
+    def _other_run(self, run: int | None) -> bool:
+        if run is not None and self.token is not None and run != self.token:
+            self.counters.other_run += 1
+            return True
+        return False
+
+    def on_state(self, episode: int, step: int, final: int, words: np.ndarray,
+                 run: int | None = None) -> list[tuple]:
+        """The state of (episode, step), stamped with ``run``'s token (None: not stamped)."""
         w = np.asarray(words)
         if w.ndim != 2 or w.shape[1] != self.legs:
             raise CodecError(f"state: shape {w.shape}, expected (robots, {self.legs})", LENGTH)
         if final not in (0, 1):
             raise CodecError(f"state: final must be 0 or 1, got {final}", OUT_OF_RANGE)
+        if self._other_run(run):
+            return []
         self._robots("state", episode, w.shape[0])
         if (episode, step) <= self.last:
             self.counters.stale += 1
@@ -213,23 +253,34 @@ class LegAgent:
         if (episode, step) in self.states:
             self.counters.duplicate += 1
             return []
-        self.states[(episode, step)] = (final, w)
+        for k in np.flatnonzero(w[0] & LOST):  # it may come back as a new process: new sender
+            if k != self.leg:
+                self.owner.pop(int(k), None)
+        self.states[(episode, step)] = (final, w, run)
         self.population.setdefault(episode, w.shape[0])
         return self.try_act()
 
-    def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray) -> list[tuple]:
+    def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray,
+                  sender: int = 0, run: int | None = None) -> list[tuple]:
+        """Neighbour ``leg``'s action for (episode, step) from ``sender``, stamped with ``run``'s
+        token (None: not stamped)."""
         a = check_actions(leg, self.legs, actions)
         if leg == self.leg or leg not in self.slots:
             return []  # not on this leg's message list (a caller may hand every leg everything)
+        if self._other_run(run):
+            return []
         self._robots("action", episode, a.size)
         if (episode, step) < (self.last[0], self.last[1] - 1):
             self.counters.stale += 1
+            return []
+        if self.owner.setdefault(leg, sender) != sender:
+            self.counters.foreign_sender += 1
             return []
         held = self.actions.setdefault((episode, step), {})
         if leg in held:
             self.counters.duplicate += 1
             return []
-        held[leg] = a
+        held[leg] = (a, run)
         return self.try_act()
 
     # --- acting
@@ -241,13 +292,13 @@ class LegAgent:
         for e in [e for e in self.population if e < self.last[0] - 1]:
             del self.population[e]
 
-    def _held_actions(self, e: int, t: int, robots: int) -> dict[int, np.ndarray]:
+    def _held_actions(self, e: int, t: int, robots: int) -> dict[int, tuple[np.ndarray, Any]]:
         """The neighbours' actions for (e, t) that fit ``robots``; any held before the robot
         count was known and found not to fit are dropped and reported in ``late_rejects``."""
         got = self.actions.get((e, t), {})
-        for k in [k for k, a in got.items() if a.size != robots]:
+        for k in [k for k, (a, _) in got.items() if a.size != robots]:
             self.late_rejects.append((topics.leg_action(k), CodecError(
-                f"action: {got[k].size} actions, episode {e} has {robots} robots", LENGTH)))
+                f"action: {got[k][0].size} actions, episode {e} has {robots} robots", LENGTH)))
             del got[k]
         return got
 
@@ -258,7 +309,7 @@ class LegAgent:
         if key <= self.last:
             return []
         e, t = key
-        final, words = self.states[key]
+        final, words, _ = self.states[key]
         if self.algo == "q" and words.shape[0] != 1:  # held from before the run configuration
             del self.states[key]
             self.late_rejects.append((topics.STATE, CodecError(
@@ -295,6 +346,10 @@ class LegAgent:
                 out.append(("qtable", {"leg": me, "steps": t}, self.learner.table[0]))
             return out
         if f["disabled"][0, me]:
+            if f["lost"][me]:  # the simulator gave up on this leg: say it is here
+                self.counters.present += 1
+                out.append(("action", self._action_header(e, t),
+                            np.zeros(words.shape[0], np.uint8)))
             return out
         obs = self._observation(e, t, f)
         if self.algo == "q":
@@ -306,8 +361,12 @@ class LegAgent:
                                                      matching=self.matching)
             act = self.rules[e].decide(obs)
         self.counters.acted += 1
-        out.append(("action", {"episode": e, "step": t, "leg": me}, act.astype(np.uint8)))
+        out.append(("action", self._action_header(e, t), act.astype(np.uint8)))
         return out
+
+    def _action_header(self, e: int, t: int) -> dict[str, int]:
+        return {"episode": e, "step": t, "leg": self.leg, "run": self.token or 0,
+                "sender": self.sender}
 
     def _observation(self, e: int, t: int, f: dict[str, np.ndarray]) -> np.ndarray:
         me = self.leg
@@ -322,7 +381,7 @@ class LegAgent:
             if t == 0:
                 continue  # nothing posted yet
             if self.message == "action":
-                slots[:, j] = action_message(got[k].astype(np.int64))
+                slots[:, j] = action_message(got[k][0].astype(np.int64))
             else:
                 slots[:, j] = state_message(f["lift"][:, k], f["swing"][:, k], f["contact"][:, k],
                                             f["disabled"][:, k])

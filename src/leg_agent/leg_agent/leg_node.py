@@ -134,7 +134,8 @@ class LegNode(runtime.ContractNode):
     def on_state(self, msg: Any) -> None:
         def work() -> list[tuple]:
             head, words = codec.decode(layouts.STATE, msg)
-            return self.agent.on_state(head["episode"], head["step"], head["final"], words)
+            return self.agent.on_state(head["episode"], head["step"], head["final"], words,
+                                       head["run"])
         self.receive(topics.STATE, work)
 
     def on_neighbour(self, msg: Any, k: int) -> None:
@@ -143,13 +144,14 @@ class LegNode(runtime.ContractNode):
             if head["leg"] != k:
                 raise codec.CodecError(f"action: the header says leg {head['leg']} on the "
                                        f"topic of leg {k}", codec.LEG_INDEX)
-            return self.agent.on_action(head["episode"], head["step"], k, actions)
+            return self.agent.on_action(head["episode"], head["step"], k, actions,
+                                        head["sender"], head["run"])
         self.receive(topics.leg_action(k), work)
 
     def on_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
         values = {**vars(self.agent.counters), **self.rejection_values(),
-                  "last_step": list(self.agent.last)}
+                  "last_step": list(self.agent.last), "sender": self.agent.sender}
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(runtime.diagnostic_array(self, level, "running", values))
 
