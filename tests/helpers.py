@@ -150,3 +150,34 @@ def in_process_ga_robots(cfg):
     while not run.done():
         run.step()
     return run, robots
+
+
+def read_contract(path, suffixes=None):
+    """{topic: [(header, array)]} of a bag's contract messages (the ``*MultiArray`` layouts, by
+    topic suffix: state, action, genomes, ...), decoded with the project's codec."""
+    from rclpy.serialization import deserialize_message
+
+    from climber_msgs_py import codec, layouts
+    from gait_trainer import bagread
+    by = {"state": layouts.STATE, "episode": layouts.EPISODE, "fitness": layouts.FITNESS,
+          "reward": layouts.REWARD, "action": layouts.ACTION, "genomes": layouts.GENOMES,
+          "ga_stats": layouts.GA_STATS, "qtable": layouts.QTABLE}
+    out = {}
+    for m in bagread.iter_messages(bagread.read_info(path)):
+        key = m.topic.rsplit("/", 1)[-1]
+        if key not in by or (suffixes is not None and key not in suffixes):
+            continue
+        msg = deserialize_message(m.data, codec.msg_class(m.type))
+        out.setdefault(m.topic, []).append(codec.decode(by[key], msg))
+    return out
+
+
+def wait_until(cond, timeout, what, proc=None, poll=0.05):
+    """Wait for ``cond()``; fail naming ``what`` (and showing ``proc``'s output) on timeout."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(poll)
+    raise AssertionError(f"{what} not within {timeout}s" +
+                         (f":\n{proc.output()[-3000:]}" if proc is not None else ""))

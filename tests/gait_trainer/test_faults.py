@@ -4,6 +4,7 @@ rostest style: each test starts every node as its own process on its own ROS dom
 """
 import json
 import os
+import signal
 import time
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, read_bag, ros_domain, ros_env, run_cli
+from helpers import Proc, read_bag, read_contract, ros_domain, ros_env, run_cli
 
 pytestmark = pytest.mark.graph
 ROS = ["--ros-args", "-r", "__ns:=/f"]
@@ -130,3 +131,109 @@ def test_killed_simulator_stops_the_trainer_with_an_error_and_a_closed_bag(tmp_p
     assert len(stats) >= 2
     steps = [m.data[1] for m in bag["/f/state"]]  # header: episode, step, final
     assert np.all(np.array(steps) >= 0)
+
+
+def leg_proc(name, leg, env, tmp_path, legs=4):
+    return Proc(name, ["-m", "leg_agent.leg_node", *ROS, "-r", f"__node:=leg_{leg}",
+                       "-p", f"legs:={legs}", "-p", f"leg:={leg}"], env, tmp_path)
+
+
+def replay_leg(leg, run, contract, episode, ns="/f"):
+    """What leg ``leg``'s controller answers in ``episode``, given the bag's genomes for that
+    episode, its states and its neighbours' recorded actions (an offline LegAgent)."""
+    from leg_agent.agent import LegAgent
+    agent = LegAgent(leg, run["legs"])
+    agent.configure(run)
+    ((head, genomes),) = [(h, g) for h, g in contract[f"{ns}/leg_{leg}/genomes"]
+                          if h["episode"] == episode]
+    agent.set_genomes(episode, genomes)
+    for k in agent.slots:
+        if k >= 0:
+            for h, a in contract[f"{ns}/leg_{k}/action"]:
+                if h["episode"] == episode:
+                    agent.on_action(h["episode"], h["step"], k, a, h["sender"], h["run"])
+    out = {}
+    for h, w in contract[f"{ns}/state"]:
+        if h["episode"] == episode:
+            for kind, ah, a in agent.on_state(h["episode"], h["step"], h["final"], w, h["run"]):
+                if kind == "action":
+                    out[ah["step"]] = a
+    return out
+
+
+def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
+    """Leg 1 is stopped (SIGSTOP) past the leg timeout, then continued: its answers come late.
+    Leg 2 is SIGKILLed and a new leg 2 process started. Each is lost, then rejoins at the start of
+    the next episode; the restarted one gets the next episode's rule sets from the trainer and
+    acts on them, and every later episode includes both legs again."""
+    from climber_msgs_py.layouts import DISABLED, LOST
+    ckpt = tmp_path / "bag.ckpt.npz"
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        sim = Proc("sim", ["-m", "climber_sim.sim_node", *ROS, "-p", "legs:=4",
+                           "-p", "leg_timeout:=2.0"], env, tmp_path)
+        agents = [leg_proc(f"leg{i}", i, env, tmp_path) for i in range(4)]
+        for p in [sim, *agents]:
+            p.wait_for("ready")
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS, "-p", "population:=20",
+                                   "-p", "generations:=2000", "-p", f"bag:={tmp_path / 'bag'}",
+                                   "-p", f"checkpoint:={ckpt}"], env, tmp_path)
+        wait_for_checkpoint(ckpt, 2, trainer)
+        # a late leg: stopped for longer than the timeout
+        t0 = time.monotonic()
+        os.kill(agents[1].p.pid, signal.SIGSTOP)
+        sim.wait_for("'leg_lost', 'leg': 1", timeout=20)
+        late_detect = time.monotonic() - t0
+        time.sleep(1.0)
+        os.kill(agents[1].p.pid, signal.SIGCONT)
+        t1 = time.monotonic()
+        sim.wait_for("'leg_rejoined', 'leg': 1", timeout=30)
+        late_rejoin = time.monotonic() - t1
+        # a restarted leg
+        agents[2].p.kill()
+        t2 = time.monotonic()
+        agents[2].p.wait(10)
+        sim.wait_for("'leg_lost', 'leg': 2", timeout=20)
+        kill_detect = time.monotonic() - t2
+        again = leg_proc("leg2b", 2, env, tmp_path)
+        t3 = time.monotonic()
+        again.wait_for("ready", timeout=60)
+        sim.wait_for("'leg_rejoined', 'leg': 2", timeout=60)
+        restart_rejoin = time.monotonic() - t3
+        gen = checkpoint.load(ckpt)[1]["generation"]
+        wait_for_checkpoint(ckpt, gen + 4, trainer)
+        assert trainer.stop() == 0, trainer.output()[-3000:]
+        codes = {p.name: p.stop() for p in [sim, agents[0], agents[1], agents[3], again]}
+    print(f"\nlate leg lost after {late_detect:.2f}s (timeout 2.0 s), rejoined "
+          f"{late_rejoin:.2f}s after SIGCONT; killed leg lost after {kill_detect:.2f}s, "
+          f"rejoined {restart_rejoin:.2f}s after the new process started")
+    assert codes == {"sim": 0, "leg0": 0, "leg1": 0, "leg3": 0, "leg2b": 0}, codes
+    assert "Segmentation fault" not in "".join(p.output() for p in [sim, *agents, again])
+    bag = read_bag(tmp_path / "bag")
+    events = [json.loads(m.data) for m in bag["/f/events"]]
+    lost = {e["leg"]: e["episode"] for e in events if e.get("event") == "leg_lost"}
+    back = {e["leg"]: e["episode"] for e in events if e.get("event") == "leg_rejoined"}
+    assert sorted(lost) == sorted(back) == [1, 2], events
+    assert all(back[k] > lost[k] for k in (1, 2))
+    run = json.loads(bag["/f/run_config"][-1].data)
+    contract = read_contract(tmp_path / "bag", {"state", "action", "genomes"})
+    states = contract["/f/state"]
+    last_done = max(h["episode"] for h, _ in states if h["final"])
+    for k in (1, 2):
+        # from the rejoining episode on, the leg is live in every state and acts in every step
+        later = [w for h, w in states if h["episode"] >= back[k]]
+        assert not any(np.any(w[:, k] & (DISABLED | LOST)) for w in later)
+        acts = contract[f"/f/leg_{k}/action"]
+        for e in range(back[k], last_done + 1):
+            steps = sorted(h["step"] for h, _ in acts if h["episode"] == e)
+            assert steps == list(range(20)), (k, e, steps)
+    # the restarted leg is a new sender, and it acted on the rule sets of its first episode back
+    acts2 = contract["/f/leg_2/action"]
+    old = {h["sender"] for h, _ in acts2 if h["episode"] < lost[2]}
+    new = {h["sender"] for h, _ in acts2 if h["episode"] >= back[2]}
+    assert len(old) == len(new) == 1 and old != new
+    mine = replay_leg(2, run, contract, back[2])
+    got = {h["step"]: a for h, a in acts2 if h["episode"] == back[2]}
+    assert sorted(mine) == sorted(got) == list(range(20))
+    for t in range(20):
+        np.testing.assert_array_equal(mine[t], got[t])
