@@ -237,3 +237,53 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
     assert sorted(mine) == sorted(got) == list(range(20))
     for t in range(20):
         np.testing.assert_array_equal(mine[t], got[t])
+
+
+def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):
+    """A probe publishes on leg 2's action topic during a run (from episode 2 on): actions for the
+    current step from another sender, of another run and naming another leg, exact copies of the
+    leg's own actions and old steps of its sender with other values. The run still equals the
+    in-process one; the simulator counts each kind and reports the second sender once."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    cfg = TrainConfig(legs=4, seed=9, population=30, generations=25, seal_failure=0.05)
+    probe_py = Path(__file__).resolve().parents[1] / "action_probe.py"
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        log = open(tmp_path / "launch.log", "w")
+        launch = subprocess.Popen(
+            [sys.executable, "-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
+             "--population", "30", "--generations", "25", "--seal-failure", "0.05",
+             "--bag", str(tmp_path / "bag"), "--json", str(tmp_path / "s.json")],
+            env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
+        probe = Proc("probe", [probe_py, "/p", "2"], env, tmp_path)
+        probe.wait_for("probe ready", timeout=60)
+        code = launch.wait(300)
+        log.close()
+        probe.stop()
+    out = (tmp_path / "launch.log").read_text()
+    assert code == 0, out[-3000:]
+    sent = json.loads(probe.output().strip().splitlines()[-1])
+    assert min(sent.values()) >= 20, sent  # it really was there for many steps
+    summary = json.loads((tmp_path / "s.json").read_text())
+    ref = GARun(cfg)
+    while not ref.done():
+        ref.step()
+    assert summary["history"] == ref.history
+    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
+    assert not [e for e in summary["events"] if e.get("event") == "leg_lost"]
+    bag = read_bag(tmp_path / "bag")
+    events = [json.loads(m.data) for m in bag["/p/events"]]
+    foreign = [e for e in events if e.get("event") == "foreign_sender"]
+    assert [(e["leg"], e["sender"]) for e in foreign] == [(2, 777)], events
+    sim = [s for m in bag["/diagnostics"] for s in m.status if s.name == "/p/climber_sim"]
+    counts = {kv.key: kv.value for kv in sim[-1].values}
+    print("\nprobe sent", sent, "; simulator counted", {k: counts[k] for k in (
+        "foreign_sender", "other_run", "duplicate", "stale", "rejected", "legs_lost")})
+    assert int(counts["foreign_sender"]) > 0 and int(counts["other_run"]) > 0
+    assert int(counts["duplicate"]) > 0 and int(counts["stale"]) > 0
+    assert int(counts["rejected"]) > 0 and int(counts["legs_lost"]) == 0
+    # the neighbours of leg 2 dropped the second sender's actions too
+    legs = [s for m in bag["/diagnostics"] for s in m.status if s.name in ("/p/leg_0", "/p/leg_3")]
+    assert any(int({kv.key: kv.value for kv in s.values}["foreign_sender"]) > 0 for s in legs)
