@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import faulthandler
 import os
+import signal
 import sys
 from typing import Any, Callable, Sequence
 
@@ -51,6 +52,8 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
     node = None
     code = EXIT_OK
     try:
+        # a launcher starts nodes with SIGINT blocked, so a Ctrl-C during start-up waits for here
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         node = make_node()
         runner = getattr(node, "run", None)
         if callable(runner):

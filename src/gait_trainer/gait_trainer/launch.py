@@ -3,9 +3,15 @@
 ``python -m gait_trainer.launch [--algo ga|q] [--legs 4|6|8] [--seed S] ... [--bag DIR] [--json PATH]``
 starts the simulator, one leg process per leg and the trainer; prefixes and forwards their output;
 when the trainer is done, stops every child with SIGINT, then SIGTERM, then SIGKILL after grace
-periods; and exits non-zero if any node failed (130 if interrupted). DDS discovery stays on this
-host unless ``--discovery-range`` or ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise (e.g.
-``SUBNET`` for a real robot), and ``--static-peers`` names other machines to discover.
+periods; and exits non-zero if any node failed. DDS discovery stays on this host unless
+``--discovery-range`` or ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise (e.g. ``SUBNET`` for a
+real robot), and ``--static-peers`` names other machines to discover.
+
+SIGINT (Ctrl-C) or SIGTERM to the launcher, at any moment (while it starts the nodes, during the
+run, while it stops them), stops every node it has started the same way and exits with 128 + the
+signal (130 for Ctrl-C, 143 for SIGTERM). The nodes run in their own sessions, so a terminal's
+Ctrl-C reaches only the launcher, which then stops them in order (the trainer closes its bag); a
+second Ctrl-C cuts the current grace period short.
 
 ``--only PARTS`` starts part of the graph, for a graph spread over machines (README, Deployment):
 e.g. ``--only sim,trainer`` on one machine and ``--only legs`` on another, with the same
@@ -29,7 +35,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 from climber_msgs_py.config import (ConfigError, add_arguments, check_output_file,
                                     check_writable_dir, from_args, option)
@@ -39,7 +45,6 @@ from .bagfile import check_replaceable
 
 from .config import TrainConfig, add_train_arguments, train_config_from_args
 
-EXIT_INTERRUPTED = 130
 DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 
@@ -180,11 +185,20 @@ def discovery_env(env: dict[str, str], lc: "LaunchConfig") -> dict[str, str]:
 
 
 class Child:
-    def __init__(self, name: str, cmd: list[str], env: dict[str, str]) -> None:
+    def __init__(self, name: str, cmd: list[str], env: dict[str, str],
+                 block_sigint: bool = True) -> None:
         self.name = name
-        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True, text=True, bufsize=1)
+        # a node starts with SIGINT blocked (the mask is inherited through exec), and unblocks
+        # it once rclpy is up (climber_msgs_py.runtime): a Ctrl-C that comes while it is still
+        # importing waits until it can stop cleanly, instead of a fatal error in site.py.
+        # Not for a program that is not ours (the discovery server), which would never unblock.
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT} if block_sigint else set())
+        try:
+            self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                         start_new_session=True, text=True, bufsize=1)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
         self.thread = threading.Thread(target=self._pump, daemon=True)
         self.thread.start()
 
@@ -201,7 +215,34 @@ class Child:
                 pass
 
 
-def stop_all(children: list[Child], sigint_grace: float, sigterm_grace: float) -> None:
+class Interrupt:
+    """SIGINT and SIGTERM to the launcher, remembered instead of raised, so that starting and
+    stopping the nodes is never cut off half way (which would leave nodes running)."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.count = 0
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        if self.signum is None:
+            self.signum = signum
+        self.count += 1
+
+    def install(self) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self)
+
+    def hurry(self) -> bool:
+        """A repeated signal: skip the rest of the current grace period."""
+        return self.count >= 2
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum or 0)
+
+
+def stop_all(children: list[Child], sigint_grace: float, sigterm_grace: float,
+             hurry: Callable[[], bool] = lambda: False) -> None:
     """SIGINT, then SIGTERM, then SIGKILL to whoever is still running."""
     for sig, grace in ((signal.SIGINT, sigint_grace), (signal.SIGTERM, sigterm_grace),
                        (signal.SIGKILL, 5.0)):
@@ -210,8 +251,11 @@ def stop_all(children: list[Child], sigint_grace: float, sigterm_grace: float) -
             break
         for c in alive:
             c.signal(sig)
+        hurried = hurry()
         end = time.monotonic() + grace
         while time.monotonic() < end and any(c.proc.poll() is None for c in alive):
+            if hurry() and not hurried:
+                break
             time.sleep(0.05)
     for c in children:
         c.thread.join(timeout=2.0)
@@ -277,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    interrupt = Interrupt()
+    interrupt.install()
     parser = build_parser()
     ns = parser.parse_args(argv)
     try:
@@ -343,31 +389,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     common = ["-p", f"legs:={cfg.legs}", "-p", f"executor:={lc.executor}"]
     children: list[Child] = []
     trainer: Child | None = None
-    # a SIGTERM stops the graph the way Ctrl-C does (the nodes are in their own sessions and
-    # would otherwise outlive the launcher)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
-    interrupted = False
-    try:
-        if server_cmd is not None:  # first, so the nodes find it when they start
-            children.append(Child("discovery", server_cmd[0], {**env, **server_cmd[1]}))
-        for part in parts:
-            name = part.name(lc.shards)
-            if part.role == "sim":
-                children.append(Child(name, [py, "-m", "climber_sim.sim_node", *ros(part.shard),
-                                             *common, "-p", f"leg_timeout:={lc.leg_timeout}",
-                                             "-p", f"plant:={lc.plant}"], env))
-            elif part.role == "leg":
-                children.append(Child(name, [py, "-m", "leg_agent.leg_node", *ros(part.shard),
-                                             "-r", f"__node:=leg_{part.leg}", *common,
-                                             "-p", f"leg:={part.leg}"], env))
-            else:
-                # with a discovery server a client hears only of endpoints it matches;
-                # the trainer checks every leg's and simulator's, so it sees everything
-                tenv = {**env, "ROS_SUPER_CLIENT": "TRUE"} if env.get("ROS_DISCOVERY_SERVER") \
-                    else env
-                trainer = Child(name, [py, "-m", "gait_trainer.trainer_node",
-                                       *_trainer_args(ns, cfg, lc, bag, json_path)], tenv)
-                children.append(trainer)
+    commands: list[tuple[str, list[str], dict[str, str]]] = []
+    if server_cmd is not None:  # first, so the nodes find it when they start
+        commands.append(("discovery", server_cmd[0], {**env, **server_cmd[1]}))
+    for part in parts:
+        name = part.name(lc.shards)
+        if part.role == "sim":
+            commands.append((name, [py, "-m", "climber_sim.sim_node", *ros(part.shard), *common,
+                                    "-p", f"leg_timeout:={lc.leg_timeout}",
+                                    "-p", f"plant:={lc.plant}"], env))
+        elif part.role == "leg":
+            commands.append((name, [py, "-m", "leg_agent.leg_node", *ros(part.shard),
+                                    "-r", f"__node:=leg_{part.leg}", *common,
+                                    "-p", f"leg:={part.leg}"], env))
+        else:
+            # with a discovery server a client hears only of endpoints it matches;
+            # the trainer checks every leg's and simulator's, so it sees everything
+            tenv = {**env, "ROS_SUPER_CLIENT": "TRUE"} if env.get("ROS_DISCOVERY_SERVER") \
+                else env
+            commands.append((name, [py, "-m", "gait_trainer.trainer_node",
+                                    *_trainer_args(ns, cfg, lc, bag, json_path)], tenv))
+    for name, cmd, cenv in commands:
+        if interrupt.signum is not None:
+            break  # interrupted while starting: stop the ones already started
+        children.append(Child(name, cmd, cenv, block_sigint=name != "discovery"))
+        if name == "trainer":
+            trainer = children[-1]
+    if interrupt.signum is None:
         print(f"[launch] {len(children)} processes on namespace {lc.namespace}"
               + (f" ({lc.shards} shards)" if lc.shards > 1 else "")
               + (f", only {lc.only}" if lc.only else "")
@@ -378,42 +426,41 @@ def main(argv: Sequence[str] | None = None) -> int:
                  if env.get("ROS_DISCOVERY_SERVER") else "")
               + (f", domain {env['ROS_DOMAIN_ID']}" if "ROS_DOMAIN_ID" in env else ""),
               file=sys.stderr, flush=True)
-        sims = [c for c in children if c.name.rsplit("/", 1)[-1] == "sim"]
-        reported: set[str] = set()
-        while True:
-            if trainer is not None:
-                if trainer.proc.poll() is not None:
-                    break
-                gone = [c for c in sims if c.proc.poll() is not None]
-                if gone:
-                    print(f"[launch] the simulator {gone[0].name} exited "
-                          f"({gone[0].proc.returncode}); stopping", file=sys.stderr)
-                    break
-            else:  # serving runs for a trainer elsewhere: until stopped, or nothing is left
-                for c in children:
-                    if c.proc.poll() is not None and c.name not in reported:
-                        reported.add(c.name)
-                        print(f"[launch] {c.name} exited ({c.proc.returncode})",
-                              file=sys.stderr, flush=True)
-                if len(reported) == len(children):
-                    break
-            time.sleep(0.1)
-    except KeyboardInterrupt:
-        interrupted = True
-        print("[launch] interrupted; stopping every node", file=sys.stderr, flush=True)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # the shutdown below is not to be cut short
-    stop_all([trainer] if trainer is not None and not interrupted else children,
-             lc.sigint_grace, lc.sigterm_grace)
-    stop_all(children, lc.sigint_grace, lc.sigterm_grace)
+    sims = [c for c in children if c.name.rsplit("/", 1)[-1] == "sim"]
+    reported: set[str] = set()
+    while interrupt.signum is None:
+        if with_trainer:
+            if trainer is None or trainer.proc.poll() is not None:
+                break
+            gone = [c for c in sims if c.proc.poll() is not None]
+            if gone:
+                print(f"[launch] the simulator {gone[0].name} exited "
+                      f"({gone[0].proc.returncode}); stopping", file=sys.stderr)
+                break
+        else:  # serving runs for a trainer elsewhere: until stopped, or nothing is left
+            for c in children:
+                if c.proc.poll() is not None and c.name not in reported:
+                    reported.add(c.name)
+                    print(f"[launch] {c.name} exited ({c.proc.returncode})",
+                          file=sys.stderr, flush=True)
+            if len(reported) == len(children):
+                break
+        time.sleep(0.1)
+    if interrupt.signum is not None:
+        print(f"[launch] {signal.Signals(interrupt.signum).name}; stopping every node",
+              file=sys.stderr, flush=True)
+    elif trainer is not None:  # the trainer first, so it finishes its bag while the graph is up
+        stop_all([trainer], lc.sigint_grace, lc.sigterm_grace, interrupt.hurry)
+    stop_all(children, lc.sigint_grace, lc.sigterm_grace, interrupt.hurry)
     codes = {c.name: c.proc.returncode for c in children}
     failed = {k: v for k, v in codes.items() if v != 0}
     print(f"[launch] exit codes: {codes}", file=sys.stderr, flush=True)
-    if trainer is None:  # a partial graph: being stopped is how it ends
+    if not with_trainer:  # a partial graph: being stopped is how it ends
         if failed:
             print(f"[launch] failed: {failed}", file=sys.stderr, flush=True)
         return 1 if failed else 0
-    if interrupted:
-        return EXIT_INTERRUPTED
+    if interrupt.signum is not None:  # also when it came while the nodes were being stopped
+        return interrupt.exit_code
     if codes["trainer"] != 0 or failed:
         print(f"[launch] failed: {failed}", file=sys.stderr, flush=True)
         return 1
@@ -429,10 +476,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps({k: summary[k] for k in ("algo", "legs", "seed", "forward_moves",
                                                    "walked", "gait", "wall_s", "bag")}))
     return 0
-
-
-def _raise_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
 
 
 def _trainer_args(ns: argparse.Namespace, cfg: TrainConfig, lc: LaunchConfig,
