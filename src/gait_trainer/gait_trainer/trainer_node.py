@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import signal
 import sys
 import time
 import uuid
@@ -70,6 +71,13 @@ class TrainerNodeConfig:
 
 class TrainerNode(runtime.ContractNode):
     def __init__(self) -> None:
+        # SIGINT (Ctrl-C, or the launcher stopping the graph) is a request to stop at the next
+        # spin, not a KeyboardInterrupt raised wherever the trainer happens to be: that could
+        # land inside the recorder's writer half way through a record, or between creating the
+        # bag and finishing this constructor, and leave a bag that needs repair. (SIGTERM is
+        # already cooperative: rclpy shuts the context down.)
+        self.stop_requested = False
+        signal.signal(signal.SIGINT, self._on_sigint)
         super().__init__("gait_trainer")
         self.cfg = declare(self, TrainConfig)
         self.node_cfg = declare(self, TrainerNodeConfig)
@@ -177,6 +185,12 @@ class TrainerNode(runtime.ContractNode):
         c = self.cfg
         return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
 
+    def _on_sigint(self, _signum: int, _frame: Any) -> None:
+        self.stop_requested = True
+
+    def _stopping(self) -> bool:
+        return self.stop_requested or not self.context.ok()
+
     # --- callbacks: decode, hand to the inbox; a CodecError rejects the message
     def on_fitness(self, msg: Any, shard: int = 0) -> None:
         try:
@@ -252,7 +266,7 @@ class TrainerNode(runtime.ContractNode):
         limit = self.node_cfg.sim_timeout if timeout is None else timeout
         self.progress_at = time.monotonic()
         while not done():
-            if not self.context.ok():  # SIGINT/SIGTERM shut rclpy down: stop, closing the bag
+            if self._stopping():  # SIGINT, or SIGTERM shut rclpy down: stop, closing the bag
                 raise ExternalShutdownException()
             self.executor_.spin_once(timeout_sec=0.05)
             if time.monotonic() - self.progress_at > limit:
@@ -286,7 +300,7 @@ class TrainerNode(runtime.ContractNode):
             if time.monotonic() > deadline:
                 raise NodeFailure(f"not on the graph after {self.node_cfg.ready_timeout:.0f}s: "
                                   f"{', '.join(missing)}")
-            if not self.context.ok():
+            if self._stopping():
                 raise ExternalShutdownException()
             self.executor_.spin_once(timeout_sec=0.1)
 
