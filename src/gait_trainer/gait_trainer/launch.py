@@ -335,7 +335,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             _, meta = _checkpoint_meta(ns.resume)
             saved_legs = int(meta["config"]["legs"])
-            cfg, _ = resumed_config(ns.resume, dataclasses.replace(cfg, legs=saved_legs))
+            # only an explicit --generations extends the run (as in gait_trainer.experiment);
+            # the flag's default would otherwise stretch a short run to 100 generations
+            given = cfg.generations if ns.generations is not None else 1
+            cfg, _ = resumed_config(ns.resume, dataclasses.replace(cfg, legs=saved_legs,
+                                                                   generations=given))
         except ConfigError as exc:
             parser.error(str(exc))
     if ns.checkpoint_every < 1:
