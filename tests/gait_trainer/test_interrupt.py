@@ -62,8 +62,13 @@ def reference():
     return run.history
 
 
-@pytest.mark.parametrize("moment", ["spawning", "startup", "mid-generation", "end"])
-def test_ctrl_c_on_the_launcher(tmp_path, moment):
+@pytest.mark.parametrize("moment,sig", [("spawning", signal.SIGINT), ("startup", signal.SIGINT),
+                                        ("mid-generation", signal.SIGINT),
+                                        ("end", signal.SIGINT),
+                                        ("mid-generation", signal.SIGTERM)],
+                         ids=["spawning", "startup", "mid-generation", "end", "sigterm"])
+def test_ctrl_c_on_the_launcher(tmp_path, moment, sig):
+    """(SIGTERM, as from ``kill`` or a service manager, is handled the same way, exit 143.)"""
     bag, ckpt, log_path = tmp_path / "bag", tmp_path / "bag.ckpt.npz", tmp_path / "launch.log"
     with ros_domain() as dom:
         env = ros_env(dom)
@@ -88,14 +93,14 @@ def test_ctrl_c_on_the_launcher(tmp_path, moment):
             else:  # the trainer is done, the launcher is stopping the rest
                 wait_until(lambda: reached("done: forward"), 180, "the end of the run", poll=0.01)
             before = log_path.read_text()
-            os.killpg(launch.pid, signal.SIGINT)
+            os.killpg(launch.pid, sig)
             t0 = time.monotonic()
             code = launch.wait(SIGINT_GRACE + SIGTERM_GRACE + 30)
             took = time.monotonic() - t0
     out = log_path.read_text()
-    print(f"\n{moment}: launcher exited {code} {took:.2f}s after SIGINT; "
+    print(f"\n{moment}: launcher exited {code} {took:.2f}s after {sig.name}; "
           f"trainer running at the signal: {'run ' in before and 'done: forward' not in before}")
-    assert code == 130, out[-3000:]
+    assert code == 128 + sig, out[-3000:]
     assert took < SIGINT_GRACE + 2.0, out[-3000:]  # nobody needed SIGTERM
     assert not [pid for pid, start in seen.items() if alive(pid, start)], "a node outlived it"
     codes = ast.literal_eval(out.split("[launch] exit codes: ", 1)[1].splitlines()[0])
