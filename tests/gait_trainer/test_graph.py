@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from climber_msgs_py import topics
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
@@ -183,3 +184,34 @@ def test_graph_split_over_two_launchers_equals_in_process(tmp_path):
     assert "exit codes: {'leg_0': 0, 'leg_1': 0, 'leg_2': 0, 'leg_3': 0}" in legs.output()
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["history"] == in_process_ga(cfg).history
+
+
+def test_two_robots_on_one_domain_under_two_namespaces_do_not_mix(tmp_path):
+    """Two launches at the same time on the same domain, --namespace /a and /b, other seeds: each
+    equals its in-process run, and each bag holds its own robot's graph."""
+    import subprocess
+    import sys
+    runs = []
+    with ros_domain() as dom:
+        for ns, seed in (("/a", 21), ("/b", 22)):
+            out = tmp_path / ns[1:]
+            out.mkdir()
+            runs.append((ns, seed, out, subprocess.Popen(
+                [sys.executable, "-m", "gait_trainer.launch", "--namespace", ns, "--seed",
+                 str(seed), "--population", "30", "--generations", "3", "--domain-id", str(dom),
+                 "--bag", str(out / "bag"), "--json", str(out / "s.json")],
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=out)))
+        for ns, seed, out, p in runs:
+            log, _ = p.communicate(timeout=240)
+            assert p.returncode == 0, log[-3000:]
+    for ns, seed, out, _ in runs:
+        s = json.loads((out / "s.json").read_text())
+        ref = in_process_ga(TrainConfig(seed=seed, population=30, generations=3))
+        assert s["history"] == ref.history, f"{ns} mixed with the other robot"
+        bag = read_bag(out / "bag")
+        assert {t for t in bag if t != "/diagnostics"} <= {
+            f"{ns}/{t.name}" for t in topics.catalogue(4)}
+        assert len(bag[f"{ns}/state"]) == 3 * 21
+        sims = {st.name for m in bag["/diagnostics"] for st in m.status if "climber_sim" in st.name}
+        # /diagnostics is global (as in every ROS tool), so each bag sees both simulators there
+        assert f"{ns}/climber_sim" in sims
