@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -210,6 +211,16 @@ class SimNode(runtime.ContractNode):
             if s.dead.any():
                 level, text = DiagnosticStatus.WARN, f"legs lost: {values['lost_legs']}"
         self.pub_diag.publish(runtime.diagnostic_array(self, level, text, values))
+
+
+    def close(self) -> None:
+        """Say what the lock-step server counted (the bench's soak and the tests read it)."""
+        s = self.server
+        if s is not None:
+            counts = {**vars(s.counters), "rejected": sum(self.rejected.values()),
+                      "lost_legs": np.flatnonzero(s.dead).tolist()}
+            print(f"[climber_sim] final counters {json.dumps(counts)}", file=sys.stderr,
+                  flush=True)
 
 
 def main(args: list[str] | None = None) -> int:

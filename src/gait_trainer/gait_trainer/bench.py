@@ -363,6 +363,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS_DOMAIN_ID of the graph runs (-1 = inherit; 0..232)")
     p.add_argument("--keep", metavar="DIR", help="keep the graph runs' bags, summaries and logs "
                    "in a new folder DIR/run_<time> (default: a temporary folder, removed)")
+    p.add_argument("--soak", type=int, metavar="STEPS", help="instead of the sections above: one "
+                   "Q-learning run of STEPS lock-steps through the graph, checking that no command "
+                   "is lost or misapplied and sampling each node's memory (exit 1 if it fails)")
+    p.add_argument("--soak-legs", type=int, default=8, metavar="N", choices=(4, 6, 8),
+                   help="legs of the soak's robot (default 8)")
     return p
 
 
@@ -377,6 +382,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--{flag}: directory of {path} does not exist")
     if ns.keep and not Path(ns.keep).resolve().parent.is_dir():
         parser.error(f"--keep: directory of {ns.keep} does not exist")
+    if ns.soak is not None:
+        if not 1 <= ns.soak <= 10_000_000:
+            parser.error(f"--soak: {ns.soak} is out of range; allowed in [1, 10000000]")
+        return soak_main(ns)
     sz = QUICK if ns.quick else FULL
     t0 = time.perf_counter()
     rep: dict[str, Any] = {
@@ -415,6 +424,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(format_report(rep))
     print(f"[bench] done in {rep['total_s']:.1f}s", file=sys.stderr)
     return 0
+
+
+def soak_main(ns: argparse.Namespace) -> int:
+    from .bench_soak import bench_soak, format_soak
+    rep: dict[str, Any] = {"host": {"cpus": os.cpu_count(), "loadavg_start": list(os.getloadavg()),
+                                    "python": platform.python_version(),
+                                    "platform": platform.platform()}}
+    print(f"[bench] soak: {ns.soak} lock-steps, {ns.soak_legs} legs ...", file=sys.stderr,
+          flush=True)
+    rep["soak"] = bench_soak(ns.soak, ns.soak_legs, ns.domain_id, ns.keep)
+    rep["host"]["loadavg_end"] = list(os.getloadavg())
+    if ns.json:
+        Path(ns.json).write_text(json.dumps(rep, indent=1) + "\n")
+    h = rep["host"]
+    print(f"climber bench soak, {h['cpus']} CPUs, load {h['loadavg_start'][0]:.2f} at start, "
+          f"{h['loadavg_end'][0]:.2f} at end")
+    print("\n".join(format_soak(rep["soak"])))
+    return 0 if rep["soak"]["ok"] else 1
 
 
 if __name__ == "__main__":

@@ -98,11 +98,14 @@ class ProcWatch(threading.Thread):
                 if name is None or (name == "launch" and pid != self.root):
                     continue  # not a node, or forked by the launcher and not yet exec'ed
                 rec = self.procs[pid] = {"name": name, "pid": pid, "VmHWM_kB": 0,
-                                         "VmRSS_max_kB": 0, "cpu_s": 0.0, "cpu_trace": []}
+                                         "VmRSS_max_kB": 0, "cpu_s": 0.0, "cpu_trace": [],
+                                         "rss_trace": []}
             mem, st = proc_status(pid), _stat(pid)
             if mem:
                 rec["VmHWM_kB"] = max(rec["VmHWM_kB"], mem.get("VmHWM_kB", 0))
                 rec["VmRSS_max_kB"] = max(rec["VmRSS_max_kB"], mem.get("VmRSS_kB", 0))
+                if "VmRSS_kB" in mem:
+                    rec["rss_trace"].append((time.time_ns(), mem["VmRSS_kB"]))
             if st is not None:
                 rec["cpu_s"] = st[1]
                 rec["cpu_trace"].append((time.time_ns(), st[1]))  # the bag's clock
@@ -122,7 +125,7 @@ class ProcWatch(threading.Thread):
 
 
 def run_launch(args: list[str], workdir: Path, name: str, domain_id: int,
-               timeout: float) -> dict[str, Any]:
+               timeout: float, period: float = 0.2) -> dict[str, Any]:
     """Run the launcher with ``args``, recording to ``workdir/name``; watch its processes."""
     bag, summary_path, log_path = workdir / name, workdir / f"{name}.json", workdir / f"{name}.log"
     cmd = [sys.executable, "-m", "gait_trainer.launch", *map(str, args), "--bag", str(bag),
@@ -134,7 +137,7 @@ def run_launch(args: list[str], workdir: Path, name: str, domain_id: int,
     with open(log_path, "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, cwd=workdir, env=env)
-        watch = ProcWatch(proc.pid)
+        watch = ProcWatch(proc.pid, period)
         watch.start()
         timed_out = False
         try:

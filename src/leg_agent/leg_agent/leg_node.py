@@ -12,6 +12,7 @@ neighbours' first actions would otherwise stall and be taken for lost.
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -154,6 +155,14 @@ class LegNode(runtime.ContractNode):
                   "last_step": list(self.agent.last), "sender": self.agent.sender}
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(runtime.diagnostic_array(self, level, "running", values))
+
+
+    def close(self) -> None:
+        """Say what this leg counted (the bench's soak and the tests read it)."""
+        counts = {**vars(self.agent.counters), "rejected": sum(self.rejected.values()),
+                  "last_step": list(self.agent.last)}
+        print(f"[leg_{self.cfg.leg}] final counters {json.dumps(counts)}", file=sys.stderr,
+              flush=True)
 
 
 def main(args: list[str] | None = None) -> int:

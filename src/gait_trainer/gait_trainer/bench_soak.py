@@ -1,0 +1,235 @@
+"""The benchmark's lock-step soak: ``python -m gait_trainer.bench --soak STEPS [--soak-legs N]``.
+
+One long Q-learning run through the real graph (``gait_trainer.launch``, with a bag, as the
+default job runs): one robot, ``STEPS`` lock-steps of ``N`` legs in one episode. It checks what a
+long run must not do and measures what it costs over time:
+
+* no lost or misapplied command: the simulator's and every leg's final counters (stale,
+  duplicate, rejected, other run, foreign sender, lost legs: all 0; steps and actions: exactly ``STEPS``), the bag's
+  message counts, and the whole run equal to the in-process one (learning curve and every leg's
+  Q-table), which any action applied to the wrong step or lost would change;
+* no deadlock or stall: the run finishes (the trainer gives up after ``sim_timeout`` s without
+  progress), and from the bag's source times the step intervals (median, p99, max, how many over
+  1 s);
+* memory: each node process's ``VmRSS`` sampled every second; a least-squares slope over the
+  second half of the run (after the start-up growth), in kB per minute and per 1000 steps.
+"""
+from __future__ import annotations
+
+import json
+import re
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import TrainConfig
+from .q_run import QRun
+
+COUNTER_LINE = re.compile(r"^\[(\w+)\] \[(climber_sim|leg_\d+)\] final counters (\{.*\})$", re.M)
+#: which counters must stay 0 in a healthy run
+SIM_ZERO = ("stale", "duplicate", "other_run", "foreign_sender", "legs_lost", "rejoined",
+            "rejected")
+LEG_ZERO = ("stale", "duplicate", "other_run", "foreign_sender", "present", "rejected")
+
+
+def final_counters(log: str) -> dict[str, dict[str, Any]]:
+    """The ``final counters`` lines the simulator and legs print when they stop, by node."""
+    return {m.group(2): json.loads(m.group(3)) for m in COUNTER_LINE.finditer(log)}
+
+
+def rss_slope(trace: list[tuple[int, int]], window: tuple[int, int] | None = None,
+              warmup: float = 0.2) -> dict[str, Any] | None:
+    """Least-squares slope of VmRSS (kB) against time, over the samples in ``window`` (wall-clock
+    ns: the lock-step part of the run) after its first ``warmup`` share; with the first, last
+    and largest value of the whole trace and the growth over the fitted part."""
+    if len(trace) < 3:
+        return None
+    t = np.array([a for a, _ in trace], float)
+    r = np.array([b for _, b in trace], float)
+    lo, hi = window if window is not None else (t[0], t[-1])
+    fit = (t >= lo + warmup * (hi - lo)) & (t <= hi)
+    out: dict[str, Any] = {"samples": int(len(r)), "fitted": int(fit.sum()),
+                           "first_kB": int(r[0]), "last_kB": int(r[-1]), "max_kB": int(r.max())}
+    if fit.sum() >= 3:
+        ts = (t[fit] - t[fit][0]) / 1e9
+        out["slope_kB_per_min"] = float(np.polyfit(ts, r[fit], 1)[0]) * 60.0
+        out["fitted_growth_kB"] = int(r[fit][-1] - r[fit][0])
+        out["fitted_s"] = float(ts[-1])
+    return out
+
+
+def state_intervals(bag: str | Path, topic: str) -> dict[str, Any] | None:
+    """Intervals between consecutive ``state`` messages (their source times) of the bag."""
+    from mcap.reader import make_reader
+
+    from .bagread import read_info
+    info = read_info(bag)
+    times = []
+    for f in info.files:
+        with open(f, "rb") as fh:
+            for _s, _c, m in make_reader(fh).iter_messages(topics=[topic]):
+                times.append(m.publish_time)
+    if len(times) < 2:
+        return None
+    d = np.diff(np.sort(np.array(times, np.int64))) / 1e9
+    times.sort()
+    return {"n": int(d.size), "median_ms": float(np.median(d) * 1e3),
+            "p99_ms": float(np.percentile(d, 99) * 1e3), "max_ms": float(d.max() * 1e3),
+            "over_1s": int((d > 1.0).sum()), "span_s": float((times[-1] - times[0]) / 1e9),
+            "window_ns": [int(times[0]), int(times[-1])]}
+
+
+def bag_counts(bag: str | Path) -> dict[str, int]:
+    from .bagread import read_info
+    return {t.name: t.count for t in read_info(bag).topics}
+
+
+def bag_qtables(bag: str | Path, ns: str, legs: int) -> dict[int, np.ndarray]:
+    """Each leg's last recorded Q-table."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    from climber_msgs_py import codec, layouts
+
+    from .bagread import read_info
+    want = {f"{ns}/leg_{i}/qtable": i for i in range(legs)}
+    out: dict[int, np.ndarray] = {}
+    for f in read_info(bag).files:
+        with open(f, "rb") as fh:
+            for _s, ch, m in make_reader(fh).iter_messages(topics=list(want)):
+                msg = deserialize_message(m.data, codec.msg_class(layouts.QTABLE.msg_type))
+                out[want[ch.topic]] = codec.decode(layouts.QTABLE, msg)[1]
+    return out
+
+
+def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
+    """What went wrong, one line each (empty: the soak passed)."""
+    bad = []
+    if rep["returncode"] != 0 or rep["timed_out"]:
+        bad.append(f"the run did not finish (exit {rep['returncode']}, timed out "
+                   f"{rep['timed_out']})")
+    c = rep.get("counters", {})
+    sim = c.get("climber_sim")
+    if sim is None:
+        bad.append("no final counters from the simulator")
+    else:
+        if sim["steps"] != steps:
+            bad.append(f"simulator stepped {sim['steps']} times, not {steps}")
+        bad += [f"simulator {k} = {sim[k]}" for k in SIM_ZERO if sim.get(k)]
+    for i in range(legs):
+        leg = c.get(f"leg_{i}")
+        if leg is None:
+            bad.append(f"no final counters from leg {i}")
+            continue
+        if leg["acted"] != steps:
+            bad.append(f"leg {i} acted {leg['acted']} times, not {steps}")
+        bad += [f"leg {i} {k} = {leg[k]}" for k in LEG_ZERO if leg.get(k)]
+    counts = rep.get("bag_counts", {})
+    ns = rep["namespace"]
+    expect = {f"{ns}/state": steps + 1, f"{ns}/reward": steps,
+              **{f"{ns}/leg_{i}/action": steps for i in range(legs)}}
+    bad += [f"bag has {counts.get(t)} messages on {t}, expected {n}"
+            for t, n in expect.items() if counts.get(t) != n]
+    for k in ("curve_matches_in_process", "qtables_match_in_process"):
+        if not rep.get(k):
+            bad.append(f"{k}: {rep.get(k)}")
+    return bad
+
+
+def bench_soak(steps: int, legs: int, domain_id: int, keep: str | None,
+               timeout: float | None = None) -> dict[str, Any]:
+    if keep:
+        ctx: Any = None
+        workdir = Path(keep).resolve() / time.strftime("soak_%Y%m%d_%H%M%S")
+        workdir.mkdir(parents=True)
+    else:
+        ctx = tempfile.TemporaryDirectory(prefix="climber-soak-")
+        workdir = Path(ctx.name)
+    try:
+        return _bench_soak(steps, legs, domain_id, workdir, timeout)
+    finally:
+        if ctx is not None:
+            ctx.cleanup()
+
+
+def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
+                timeout: float | None) -> dict[str, Any]:
+    from .bench_graph import run_launch
+    ns = "/climber"
+    cfg = TrainConfig(algo="q", legs=legs, steps=steps)
+    # generous: 20 steps/s would be a fifth of the 8-leg rate on an idle 2-core machine
+    limit = timeout if timeout is not None else 120.0 + steps / 20.0
+    run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps], workdir, "soak",
+                     domain_id, limit, period=1.0)
+    log = (workdir / "soak.log").read_text()
+    rep: dict[str, Any] = {
+        "steps": steps, "legs": legs, "namespace": ns, "workdir": str(workdir),
+        "returncode": run["returncode"], "timed_out": run["timed_out"],
+        "process_wall_s": run["process_wall_s"], "counters": final_counters(log),
+        "what": "one Q-learning run of STEPS lock-steps through the graph with a bag; counters "
+                "from the nodes' final lines, RSS sampled every second per process"}
+    if run["bag"]:
+        rep["bag_counts"] = bag_counts(run["bag"])
+        rep["bag_bytes"] = sum(f.stat().st_size for f in Path(run["bag"]).glob("*.mcap"))
+        rep["step_intervals"] = state_intervals(run["bag"], f"{ns}/state")
+    iv = rep.get("step_intervals")
+    window = tuple(iv["window_ns"]) if iv else None
+    rss = {name: rss_slope(r["rss_trace"], window) for name, r in run["processes"].items()
+           if name != "launch"}
+    rep["rss"] = rss
+    rep["rss_what"] = ("VmRSS of each node process, sampled every second; the slope is a least-"
+                       "squares fit over the lock-step window (first to last state) after its "
+                       "first 20 %")
+    if "summary" in run:
+        s = run["summary"]
+        rep["wall_s"] = s["wall_s"]
+        rep["steps_per_s"] = steps / s["wall_s"]
+        for row in rss.values():
+            if row is not None and "slope_kB_per_min" in row:
+                row["slope_kB_per_1000_steps"] = row["slope_kB_per_min"] / 60.0 / (
+                    rep["steps_per_s"] / 1000.0)
+        ref = QRun(cfg)
+        while not ref.done():
+            ref.step()
+        rep["curve_matches_in_process"] = s["curve_per_100"] == ref.trace.curve()
+        if run["bag"]:
+            tables = bag_qtables(run["bag"], ns, legs)
+            rep["qtables_match_in_process"] = len(tables) == legs and all(
+                np.array_equal(tables[i], ref.learners[i].table[0].astype(np.float32))
+                for i in range(legs))
+    else:
+        rep["log_tail"] = log[-3000:]
+    rep["problems"] = check(rep, steps, legs)
+    rep["ok"] = not rep["problems"]
+    return rep
+
+
+def format_soak(rep: dict[str, Any]) -> list[str]:
+    lines = [f"\n[soak] {rep['steps']} lock-steps, {rep['legs']} legs, one robot, through the "
+             f"graph: {'OK' if rep['ok'] else 'FAILED'}"]
+    add = lines.append
+    if "steps_per_s" in rep:
+        add(f"  {rep['wall_s']:.0f}s, {rep['steps_per_s']:.1f} steps/s; same curve and Q-tables "
+            f"as in process: {rep.get('curve_matches_in_process')}, "
+            f"{rep.get('qtables_match_in_process')}")
+    iv = rep.get("step_intervals")
+    if iv:
+        add(f"  step interval median {iv['median_ms']:.1f} ms, p99 {iv['p99_ms']:.1f} ms, max "
+            f"{iv['max_ms']:.0f} ms, {iv['over_1s']} over 1 s")
+    sim = rep["counters"].get("climber_sim", {})
+    if sim:
+        add("  simulator: " + ", ".join(f"{k} {v}" for k, v in sim.items()))
+    add(f"  {'process':<10} {'RSS first':>9} {'last':>7} {'max':>7} {'slope':>12} "
+        f"{'per 1000 steps':>15}")
+    for name, r in rep["rss"].items():
+        if r is None:
+            continue
+        add(f"  {name:<10} {r['first_kB'] / 1024:>7.1f}Mi {r['last_kB'] / 1024:>5.1f}Mi "
+            f"{r['max_kB'] / 1024:>5.1f}Mi {r.get('slope_kB_per_min', float('nan')):>7.1f}kB/min "
+            f"{r.get('slope_kB_per_1000_steps', float('nan')):>12.1f}kB")
+    for p in rep["problems"]:
+        add(f"  PROBLEM: {p}")
+    return lines

@@ -1,0 +1,35 @@
+"""The lock-step soak, short: ``gait_trainer.bench --soak 3000`` with 8 legs through the real graph
+(the benchmark runs it with 100 000 steps). Nothing is lost or misapplied, nothing stalls, and no
+node's memory keeps growing fast (a generous bound: this catches a leak per step, not noise)."""
+import json
+
+import pytest
+
+from helpers import ros_domain, run_cli
+
+pytestmark = pytest.mark.graph
+STEPS, LEGS = 3000, 8
+#: kB of resident memory a node may gain per 1000 steps once warmed up (keeping every step's
+#: messages, about 1 kB a step for 8 legs, would be far above it). The trainer records the bag:
+#: its MCAP writer keeps one chunk index per chunk (one a second) for the summary, and its queues
+#: grow while it lags behind a loaded machine, so it gets more room.
+RSS_KB_PER_1000_STEPS = {"trainer": 1000.0}
+RSS_KB_PER_1000_STEPS_NODE = 300.0
+
+
+def test_soak_counts_every_step_and_memory_stays_flat(tmp_path):
+    with ros_domain() as dom:
+        r = run_cli("gait_trainer.bench", "--soak", STEPS, "--soak-legs", LEGS, "--domain-id", dom,
+                    "--json", tmp_path / "soak.json", cwd=tmp_path, timeout=STEPS / 10 + 300)
+    rep = json.loads((tmp_path / "soak.json").read_text())["soak"]
+    print("\n" + r.stdout)
+    assert r.returncode == 0 and rep["ok"], rep["problems"]
+    sim = rep["counters"]["climber_sim"]
+    assert sim["steps"] == STEPS and sim["legs_lost"] == 0
+    assert sim["stale"] == sim["duplicate"] == sim["rejected"] == 0
+    assert all(rep["counters"][f"leg_{i}"]["acted"] == STEPS for i in range(LEGS))
+    assert rep["curve_matches_in_process"] and rep["qtables_match_in_process"]
+    assert rep["step_intervals"]["max_ms"] < 10_000  # no stall near the leg timeout
+    for name, row in rep["rss"].items():
+        bound = RSS_KB_PER_1000_STEPS.get(name, RSS_KB_PER_1000_STEPS_NODE)
+        assert row["slope_kB_per_1000_steps"] < bound, (name, row)
