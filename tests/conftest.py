@@ -3,6 +3,14 @@ import numpy as np
 import pytest
 
 
+@pytest.fixture(autouse=True)
+def _stop_leftover_processes():
+    """A graph test that fails half way leaves its node processes running; stop them."""
+    yield
+    from helpers import stop_leftovers
+    stop_leftovers()
+
+
 @pytest.fixture
 def opposite_stance_genomes():
     """A hand-written 4-leg controller: diagonal pairs in phase, the pairs in anti-phase.

@@ -50,10 +50,22 @@ def ros_env(domain: int) -> dict:
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"}
 
 
+#: every Proc started and not yet stopped (conftest stops what a failing test left behind)
+LIVE = []
+
+
+def stop_leftovers():
+    """Stop the processes a test started and did not stop (it failed half way)."""
+    while LIVE:
+        p = LIVE.pop()
+        if p.p.poll() is None:
+            p.stop(timeout=3.0)
+
+
 class Proc:
     """A node process whose merged output goes to a file the test can read."""
 
-    def __init__(self, name, args, env, tmp, prefix=(), cwd=None):
+    def __init__(self, name, args, env, tmp, prefix=(), cwd=None, new_session=False):
         """``prefix`` goes before the interpreter, e.g. ``ip netns exec HOST`` (which execs it,
         so signals still reach the node)."""
         self.name = name
@@ -61,7 +73,9 @@ class Proc:
         self._fh = open(self.log, "w")
         self.p = subprocess.Popen([*prefix, sys.executable, *map(str, args)], env=env,
                                   stdout=self._fh, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL, cwd=cwd)
+                                  stdin=subprocess.DEVNULL, cwd=cwd,
+                                  start_new_session=new_session)
+        LIVE.append(self)
 
     def output(self):
         return self.log.read_text()
@@ -87,6 +101,8 @@ class Proc:
             except subprocess.TimeoutExpired:
                 pass
         self._fh.close()
+        if self in LIVE:
+            LIVE.remove(self)
         return self.p.returncode
 
 

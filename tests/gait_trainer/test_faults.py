@@ -244,25 +244,21 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     current step from another sender, of another run and naming another leg, exact copies of the
     leg's own actions and old steps of its sender with other values. The run still equals the
     in-process one; the simulator counts each kind and reports the second sender once."""
-    import subprocess
-    import sys
     from pathlib import Path
     cfg = TrainConfig(legs=4, seed=9, population=30, generations=25, seal_failure=0.05)
     probe_py = Path(__file__).resolve().parents[1] / "action_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
-        log = open(tmp_path / "launch.log", "w")
-        launch = subprocess.Popen(
-            [sys.executable, "-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
-             "--population", "30", "--generations", "25", "--seal-failure", "0.05",
-             "--bag", str(tmp_path / "bag"), "--json", str(tmp_path / "s.json")],
-            env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT)
+        launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
+                                 "--population", "30", "--generations", "25",
+                                 "--seal-failure", "0.05", "--bag", tmp_path / "bag",
+                                 "--json", tmp_path / "s.json"], env, tmp_path)
         probe = Proc("probe", [probe_py, "/p", "2"], env, tmp_path)
         probe.wait_for("probe ready", timeout=60)
-        code = launch.wait(300)
-        log.close()
+        code = launch.p.wait(300)
+        launch.stop()
         probe.stop()
-    out = (tmp_path / "launch.log").read_text()
+    out = launch.output()
     assert code == 0, out[-3000:]
     sent = json.loads(probe.output().strip().splitlines()[-1])
     assert min(sent.values()) >= 20, sent  # it really was there for many steps

@@ -11,8 +11,6 @@ import ast
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
@@ -20,7 +18,7 @@ import pytest
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import read_bag, ros_domain, ros_env, run_cli, wait_until
+from helpers import Proc, read_bag, ros_domain, ros_env, run_cli, wait_until
 
 pytestmark = pytest.mark.graph
 GENERATIONS = 12
@@ -71,32 +69,29 @@ def test_ctrl_c_on_the_launcher(tmp_path, moment, sig):
     """(SIGTERM, as from ``kill`` or a service manager, is handled the same way, exit 143.)"""
     bag, ckpt, log_path = tmp_path / "bag", tmp_path / "bag.ckpt.npz", tmp_path / "launch.log"
     with ros_domain() as dom:
-        env = ros_env(dom)
-        with open(log_path, "w") as log:
-            launch = subprocess.Popen(
-                [sys.executable, "-m", "gait_trainer.launch", *ARGS, "--bag", str(bag),
-                 "--sigint-grace", str(SIGINT_GRACE), "--sigterm-grace", str(SIGTERM_GRACE)],
-                env=env, cwd=tmp_path, stdout=log, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, start_new_session=True)
-            seen = {}
+        launch = Proc("launch", ["-m", "gait_trainer.launch", *ARGS, "--bag", bag,
+                                 "--sigint-grace", SIGINT_GRACE, "--sigterm-grace", SIGTERM_GRACE],
+                      ros_env(dom), tmp_path, new_session=True)
+        seen = {}
 
-            def reached(text=None, children=0):
-                seen.update(process_tree(launch.pid))
-                assert launch.poll() is None, log_path.read_text()[-3000:]
-                return (text is None or text in log_path.read_text()) and len(seen) >= children
-            if moment == "spawning":  # while the launcher is still starting the nodes
-                wait_until(lambda: reached(children=1), 30, "the first node", poll=0.005)
-            elif moment == "startup":  # the trainer waits for the graph, has made a bag
-                wait_until(lambda: reached("recording to"), 60, "the trainer's start")
-            elif moment == "mid-generation":
-                wait_until(lambda: reached(f"gen     4/{GENERATIONS}"), 120, "generation 4")
-            else:  # the trainer is done, the launcher is stopping the rest
-                wait_until(lambda: reached("done: forward"), 180, "the end of the run", poll=0.01)
-            before = log_path.read_text()
-            os.killpg(launch.pid, sig)
-            t0 = time.monotonic()
-            code = launch.wait(SIGINT_GRACE + SIGTERM_GRACE + 30)
-            took = time.monotonic() - t0
+        def reached(text=None, children=0):
+            seen.update(process_tree(launch.p.pid))
+            assert launch.p.poll() is None, launch.output()[-3000:]
+            return (text is None or text in launch.output()) and len(seen) >= children
+        if moment == "spawning":  # while the launcher is still starting the nodes
+            wait_until(lambda: reached(children=1), 30, "the first node", poll=0.005)
+        elif moment == "startup":  # the trainer waits for the graph, has made a bag
+            wait_until(lambda: reached("recording to"), 60, "the trainer's start")
+        elif moment == "mid-generation":
+            wait_until(lambda: reached(f"gen     4/{GENERATIONS}"), 120, "generation 4")
+        else:  # the trainer is done, the launcher is stopping the rest
+            wait_until(lambda: reached("done: forward"), 180, "the end of the run", poll=0.01)
+        before = launch.output()
+        os.killpg(launch.p.pid, sig)
+        t0 = time.monotonic()
+        code = launch.p.wait(SIGINT_GRACE + SIGTERM_GRACE + 30)
+        took = time.monotonic() - t0
+        launch.stop()
     out = log_path.read_text()
     print(f"\n{moment}: launcher exited {code} {took:.2f}s after {sig.name}; "
           f"trainer running at the signal: {'run ' in before and 'done: forward' not in before}")
