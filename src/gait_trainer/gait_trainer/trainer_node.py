@@ -74,8 +74,9 @@ class TrainerNode(runtime.ContractNode):
         # SIGINT (Ctrl-C, or the launcher stopping the graph) is a request to stop at the next
         # spin, not a KeyboardInterrupt raised wherever the trainer happens to be: that could
         # land inside the recorder's writer half way through a record, or between creating the
-        # bag and finishing this constructor, and leave a bag that needs repair. (SIGTERM is
-        # already cooperative: rclpy shuts the context down.)
+        # bag and finishing this constructor, and leave a bag that needs repair. A second SIGINT
+        # still interrupts at once. (SIGTERM is already cooperative: rclpy shuts the context
+        # down.)
         self.stop_requested = False
         signal.signal(signal.SIGINT, self._on_sigint)
         super().__init__("gait_trainer")
@@ -186,6 +187,8 @@ class TrainerNode(runtime.ContractNode):
         return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
 
     def _on_sigint(self, _signum: int, _frame: Any) -> None:
+        if self.stop_requested:  # a second Ctrl-C: stop now, wherever it is
+            raise KeyboardInterrupt
         self.stop_requested = True
 
     def _stopping(self) -> bool:
