@@ -44,16 +44,47 @@ def exit_process(code: int) -> None:
     os._exit(code)
 
 
+class _Sigint:
+    """SIGINT (Ctrl-C, or a launcher stopping the graph) asks the node to stop.
+
+    Python's own handler raises KeyboardInterrupt wherever the main thread is: inside an rclpy
+    call that comes out as a RuntimeError from pybind11 ("Unable to convert call argument"),
+    and the node exits 1 with a traceback; inside the trainer's bag writer it leaves a broken
+    record. With this handler installed before ``rclpy.init``, rclpy's own signal handler shuts
+    the context down instead, and the executor leaves at its next wait (ExternalShutdownException,
+    exit 0). A second SIGINT raises KeyboardInterrupt, to get out of anything that hangs.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, _signum: int, _frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+
+_SIGINT = _Sigint()
+
+
+def stop_requested() -> bool:
+    """Whether this process has been asked to stop with SIGINT."""
+    return _SIGINT.requested
+
+
 def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         executor: str = "single") -> int:
     """Run one node until it finishes (``node.finished``), fails, or the process is signalled."""
     faulthandler.enable()  # a native crash prints where it happened
+    signal.signal(signal.SIGINT, _SIGINT)  # before rclpy.init, whose handler calls this one
+    # a launcher starts nodes with SIGINT blocked, so a Ctrl-C during start-up waits for here
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     rclpy.init(args=args)
     node = None
     code = EXIT_OK
     try:
-        # a launcher starts nodes with SIGINT blocked, so a Ctrl-C during start-up waits for here
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        if _SIGINT.requested:  # came while rclpy was starting
+            raise ExternalShutdownException()
         node = make_node()
         runner = getattr(node, "run", None)
         if callable(runner):
@@ -147,7 +178,8 @@ class ContractNode(Node):
     def run(self) -> None:
         ex = make_executor(getattr(getattr(self, "cfg", None), "executor", "single"))
         ex.add_node(self)
-        ex.spin()
+        while not stop_requested() and self.context.ok():
+            ex.spin_once(timeout_sec=0.5)
 
 
 def diagnostic_array(node: Any, level: bytes, message: str, values: dict[str, Any]) -> Any:

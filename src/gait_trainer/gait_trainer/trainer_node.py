@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import signal
 import sys
 import time
 import uuid
@@ -71,14 +70,6 @@ class TrainerNodeConfig:
 
 class TrainerNode(runtime.ContractNode):
     def __init__(self) -> None:
-        # SIGINT (Ctrl-C, or the launcher stopping the graph) is a request to stop at the next
-        # spin, not a KeyboardInterrupt raised wherever the trainer happens to be: that could
-        # land inside the recorder's writer half way through a record, or between creating the
-        # bag and finishing this constructor, and leave a bag that needs repair. A second SIGINT
-        # still interrupts at once. (SIGTERM is already cooperative: rclpy shuts the context
-        # down.)
-        self.stop_requested = False
-        signal.signal(signal.SIGINT, self._on_sigint)
         super().__init__("gait_trainer")
         self.cfg = declare(self, TrainConfig)
         self.node_cfg = declare(self, TrainerNodeConfig)
@@ -186,13 +177,10 @@ class TrainerNode(runtime.ContractNode):
         c = self.cfg
         return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
 
-    def _on_sigint(self, _signum: int, _frame: Any) -> None:
-        if self.stop_requested:  # a second Ctrl-C: stop now, wherever it is
-            raise KeyboardInterrupt
-        self.stop_requested = True
-
     def _stopping(self) -> bool:
-        return self.stop_requested or not self.context.ok()
+        """SIGINT (see runtime.run: a request, never an exception raised inside the recorder's
+        writer) or SIGTERM (rclpy shuts the context down): stop at the next spin."""
+        return runtime.stop_requested() or not self.context.ok()
 
     # --- callbacks: decode, hand to the inbox; a CodecError rejects the message
     def on_fitness(self, msg: Any, shard: int = 0) -> None:
@@ -376,9 +364,11 @@ class TrainerNode(runtime.ContractNode):
         while not ga.done():
             self.generation = ga.generation
             rec = ga.step()
-            self.publish_stats(rec)
+            # the checkpoint before anything goes out: a stop request shuts rclpy down, and
+            # the next publish fails, but the finished generation is kept
             if ckpt is not None and (ga.generation % save_every == 0 or ga.done()):
                 ga.save(ckpt)
+            self.publish_stats(rec)
             if rec["gen"] % every == 0 or ga.done():
                 self.get_logger().info(ga_progress_line(rec, cfg))
         self.ga_run = ga
@@ -448,9 +438,13 @@ class TrainerNode(runtime.ContractNode):
                     json.dumps({"genomes": self.ga_run.best_genomes.tolist(), **best}).encode())
             self.recorder.writer.add_metadata("climber_result", {
                 k: json.dumps(v) for k, v in best.items()})
-            self.recorder.drain(self.executor_.spin_once)  # the run's last messages
         if self.node_cfg.json:
             Path(self.node_cfg.json).write_text(json.dumps(summary, indent=1) + "\n")
+        if self.recorder is not None:
+            try:
+                self.recorder.drain(self.executor_.spin_once)  # the run's last messages
+            except ExternalShutdownException:
+                pass  # stopped while draining: the bag closes with what it has
         self.get_logger().info(
             f"done: forward {summary['forward_moves']}, gait {summary['gait']!r}, "
             f"walked={summary['walked']}, {summary['wall_s']:.1f}s"
