@@ -1,7 +1,9 @@
 """The benchmark's lock-step soak: ``python -m gait_trainer.bench --soak STEPS [--soak-legs N]``.
 
 One long Q-learning run through the real graph (``gait_trainer.launch``, with a bag, as the
-default job runs): one robot, ``STEPS`` lock-steps of ``N`` legs in one episode. It checks what a
+default job runs): one robot, ``STEPS`` lock-steps of ``N`` legs in one episode, with the legs
+posting actions on their neighbours' message lists and the full observation (``SOAK_SETTINGS``:
+the most messages a step, whatever the defaults are). It checks what a
 long run must not do and measures what it costs over time:
 
 * no lost or misapplied command: the simulator's and every leg's final counters (stale,
@@ -33,6 +35,8 @@ COUNTER_LINE = re.compile(r"^\[(\w+)\] \[(climber_sim|leg_\d+)\] final counters 
 SIM_ZERO = ("stale", "duplicate", "other_run", "foreign_sender", "legs_lost", "rejoined",
             "rejected")
 LEG_ZERO = ("stale", "duplicate", "other_run", "foreign_sender", "present", "rejected")
+#: pinned, so that soaks stay comparable when the defaults change
+SOAK_SETTINGS = {"message": "action", "observe": "full"}
 
 
 def final_counters(log: str) -> dict[str, dict[str, Any]]:
@@ -159,14 +163,16 @@ def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
                 timeout: float | None) -> dict[str, Any]:
     from .bench_graph import run_launch
     ns = "/climber"
-    cfg = TrainConfig(algo="q", legs=legs, steps=steps)
+    cfg = TrainConfig(algo="q", legs=legs, steps=steps, **SOAK_SETTINGS)
     # generous: 20 steps/s would be a fifth of the 8-leg rate on an idle 2-core machine
     limit = timeout if timeout is not None else 120.0 + steps / 20.0
-    run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps], workdir, "soak",
+    pinned = [a for k, v in SOAK_SETTINGS.items() for a in (f"--{k}", v)]
+    run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps, *pinned], workdir, "soak",
                      domain_id, limit, period=1.0)
     log = (workdir / "soak.log").read_text()
     rep: dict[str, Any] = {
-        "steps": steps, "legs": legs, "namespace": ns, "workdir": str(workdir),
+        "steps": steps, "legs": legs, "settings": SOAK_SETTINGS, "namespace": ns,
+        "workdir": str(workdir),
         "returncode": run["returncode"], "timed_out": run["timed_out"],
         "process_wall_s": run["process_wall_s"], "counters": final_counters(log),
         "what": "one Q-learning run of STEPS lock-steps through the graph with a bag; counters "
