@@ -176,8 +176,9 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
         for p in [sim, *agents]:
             p.wait_for("ready")
         trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS, "-p", "population:=20",
-                                   "-p", "generations:=2000", "-p", f"bag:={tmp_path / 'bag'}",
-                                   "-p", f"checkpoint:={ckpt}"], env, tmp_path)
+                                   "-p", "generations:=2000", "-p", "stop_at:=0",
+                                   "-p", f"bag:={tmp_path / 'bag'}", "-p", f"checkpoint:={ckpt}"],
+                       env, tmp_path)
         wait_for_checkpoint(ckpt, 2, trainer)
         # a late leg: stopped for longer than the timeout
         t0 = time.monotonic()

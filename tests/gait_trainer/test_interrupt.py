@@ -23,7 +23,7 @@ from helpers import Proc, read_bag, ros_domain, ros_env, run_cli, wait_until
 pytestmark = pytest.mark.graph
 GENERATIONS = 12
 ARGS = ["--seed", "5", "--population", "30", "--generations", str(GENERATIONS),
-        "--seal-failure", "0.05"]
+        "--seal-failure", "0.05", "--stop-at", "0"]  # all 12 generations, walker or not
 SIGINT_GRACE, SIGTERM_GRACE = 5.0, 3.0
 
 
@@ -54,7 +54,8 @@ def alive(pid, start):
 
 
 def reference():
-    run = GARun(TrainConfig(seed=5, population=30, generations=GENERATIONS, seal_failure=0.05))
+    run = GARun(TrainConfig(seed=5, population=30, generations=GENERATIONS, seal_failure=0.05,
+                            stop_at=0))
     while not run.done():
         run.step()
     return run.history
