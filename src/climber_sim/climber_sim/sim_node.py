@@ -212,7 +212,6 @@ class SimNode(runtime.ContractNode):
                 level, text = DiagnosticStatus.WARN, f"legs lost: {values['lost_legs']}"
         self.pub_diag.publish(runtime.diagnostic_array(self, level, text, values))
 
-
     def close(self) -> None:
         """Say what the lock-step server counted (the bench's soak and the tests read it)."""
         s = self.server

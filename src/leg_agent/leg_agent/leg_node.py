@@ -156,7 +156,6 @@ class LegNode(runtime.ContractNode):
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
         self.pub_diag.publish(runtime.diagnostic_array(self, level, "running", values))
 
-
     def close(self) -> None:
         """Say what this leg counted (the bench's soak and the tests read it)."""
         counts = {**vars(self.agent.counters), "rejected": sum(self.rejected.values()),
