@@ -155,15 +155,18 @@ def test_evaluate_reproduces_the_recorded_run(recorded, tmp_path):
 
 
 def replay_to_probe(bag, topic_spec, *replay_args):
-    """Replay ``bag`` (after a 3 s delay for discovery) to a probe subscriber on a fresh domain;
-    return the probe's messages (topic, arrival time, hex data) in arrival order."""
+    """Replay ``bag`` to a probe subscriber on a fresh domain, once the player's publishers have
+    matched the probe (a fixed 3 s delay was sometimes too short under load: the first messages
+    were lost, or came late in a burst); return the probe's messages (topic, arrival time, hex
+    data) in arrival order. The 0.5 s after the match lets the probe's side of it complete too
+    (the player's count can come first)."""
     with ros_domain() as dom:
         env = ros_env(dom)
         probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "probe.py"), "3",
                                   topic_spec], env=env, stdout=subprocess.PIPE, text=True)
         assert json.loads(probe.stdout.readline())["ready"]
         play = subprocess.run([sys.executable, "-m", "gait_trainer.replay", str(bag), *replay_args,
-                               "--delay", "3"], env=env, capture_output=True, text=True,
+                               "--wait-for-subscribers", "60", "--delay", "0.5"], env=env, capture_output=True, text=True,
                               timeout=120)
         out, _ = probe.communicate(timeout=60)
     assert play.returncode == 0, play.stderr

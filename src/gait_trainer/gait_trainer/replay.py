@@ -3,7 +3,9 @@
 Options users know from ``ros2 bag play``: ``--rate``, ``--loop``, ``--topics`` /
 ``--exclude-topics`` / ``--topics-regex``, ``--start-offset``, ``--playback-duration``, ``--delay``,
 ``--clock [HZ]`` (publish ``/clock``), ``--start-paused``, ``--remap FROM:=TO``; each topic is
-published with the QoS its recorded publisher offered. While playing, the services
+published with the QoS its recorded publisher offered. ``--wait-for-subscribers S`` holds playback
+until every played topic has a matched subscriber (at most S seconds; exit 1 naming the topics
+without one), so that nothing is published before a listener could hear it. While playing, the services
 ``~/pause``, ``~/resume`` and ``~/toggle_paused`` (``std_srvs/srv/Trigger``) pause and resume.
 
 ``--evaluate`` needs no graph: it re-runs the run recorded in the bag (its configuration, seed and
@@ -89,9 +91,20 @@ def play(ns: argparse.Namespace, info: BagInfo) -> int:
     t_end = t0 + int(ns.playback_duration * 1e9) if ns.playback_duration > 0 else None
     sent = 0
     try:
+        if ns.wait_for_subscribers > 0:
+            deadline = time.monotonic() + ns.wait_for_subscribers
+            while True:
+                unheard = sorted(t for t, p in pubs.items() if p.get_subscription_count() < 1)
+                if not unheard:
+                    break
+                if time.monotonic() > deadline:
+                    print(f"error: no subscriber on {', '.join(unheard)} after "
+                          f"{ns.wait_for_subscribers:g}s", file=sys.stderr)
+                    return 1
+                ex.spin_once(timeout_sec=0.05)
         time.sleep(ns.delay)
         while True:
-            wall0 = time.monotonic()
+            wall0: float | None = None
             paused_for = 0.0
             next_clock = 0.0
             for m in iter_messages(info):
@@ -99,6 +112,11 @@ def play(ns: argparse.Namespace, info: BagInfo) -> int:
                     continue
                 if t_end is not None and m.log_time > t_end:
                     break
+                if wall0 is None:
+                    # the play clock starts once the first message is read, not before the bag
+                    # is opened: reading and decompressing its first chunk can take a while on a
+                    # busy machine, and the messages due in that time would go out in a burst
+                    wall0 = time.monotonic()
                 due = (m.log_time - t0) / 1e9 / ns.rate
                 while True:
                     now = time.monotonic()
@@ -212,6 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stop after this many seconds of bag time (0 = all)")
     p.add_argument("-d", "--delay", type=float, default=0.0, metavar="S",
                    help="wait this long before playing")
+    p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
+                   help="before playing (and --delay), wait up to S seconds for every played "
+                   "topic to have a matched subscriber; exit 1 if one has none (0 = do not wait)")
     p.add_argument("--clock", type=float, nargs="?", const=40.0, metavar="HZ",
                    help="publish /clock with the bag time (default 40 Hz)")
     p.add_argument("-p", "--start-paused", action="store_true", help="start paused")
@@ -227,7 +248,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ns = parser.parse_args(argv)
     if ns.rate <= 0 or not np.isfinite(ns.rate):
         parser.error(f"--rate: {ns.rate} must be > 0")
-    for flag in ("start_offset", "playback_duration", "delay"):
+    for flag in ("start_offset", "playback_duration", "delay", "wait_for_subscribers"):
         if getattr(ns, flag) < 0:
             parser.error(f"--{flag.replace('_', '-')}: must be >= 0")
     if ns.clock is not None and ns.clock <= 0:
