@@ -3,9 +3,11 @@
 
 Once the run is under way (it has heard a ``state``) and every subscriber of each topic is
 matched, it publishes ``REPEAT`` copies of each malformed message below on every topic the
-simulator, the legs and the trainer (of an ``ALGO`` run) subscribe to, then prints one JSON line
-``{"sent": [[topic, kind, count], ...]}``. It keeps the newest ``/diagnostics`` status of every
-node and prints ``{"diagnostics": {node: {key: value}}}`` when SIGINT arrives or TIMEOUT s pass.
+simulator, the legs and the trainer (of an ``ALGO`` run) subscribe to (from publishers deep
+enough to hold them all), waits until every subscriber has acknowledged them, then prints one
+JSON line ``{"sent": [[topic, kind, count], ...], "unacked": [topic, ...]}`` (topics with a
+message not acknowledged within 30 s). It keeps the newest ``/diagnostics`` status of every node
+and prints ``{"diagnostics": {node: {key: value}}}`` when SIGINT arrives or TIMEOUT s pass.
 """
 import array
 import json
@@ -17,6 +19,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
 
 from climber_msgs_py import codec, layouts, qos, topics
 from climber_msgs_py.codec import HEADER, JSON, LAYOUT, LENGTH, LEG_INDEX, NOT_FINITE, \
@@ -150,6 +153,11 @@ def main() -> None:
         if topic not in pubs:
             latched = "genomes" in topic or "qtable" in topic
             profile = QOS.get(topic, qos.LATCHED if latched else qos.LOCKSTEP)
+            # the contract's durability and reliability, but a history that holds every message
+            # sent: reliable keep-last drops a message it no longer holds (the latched profile
+            # holds one) before a busy subscriber has it, and the test counts every one
+            profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=len(plan) * repeat,
+                                 reliability=profile.reliability, durability=profile.durability)
             pubs[topic] = node.create_publisher(type(msg), topic, profile)
     # who must hear each topic: the simulator, every leg, the trainer (and its recorder)
     nb = neighbours(legs)
@@ -175,14 +183,18 @@ def main() -> None:
     while not stop[0] and time.monotonic() < end and not (
             started[0] and all(pubs[t].get_subscription_count() >= n for t, n in need.items())):
         rclpy.spin_once(node, timeout_sec=0.05)
-    sent = {}
+    sent, unacked = {}, []
     if started[0]:
+        from rclpy.duration import Duration
         for _ in range(repeat):
             for topic, kind, msg in plan:
                 pubs[topic].publish(msg)
                 sent[(topic, kind)] = sent.get((topic, kind), 0) + 1
             rclpy.spin_once(node, timeout_sec=0.01)
-    print(json.dumps({"sent": [[t, k, n] for (t, k), n in sorted(sent.items())]}), flush=True)
+        # before saying "sent": every message is with every subscriber
+        unacked = [t for t, p in pubs.items() if not p.wait_for_all_acked(Duration(seconds=30))]
+    print(json.dumps({"sent": [[t, k, n] for (t, k), n in sorted(sent.items())],
+                      "unacked": sorted(unacked)}), flush=True)
     while not stop[0] and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
     print(json.dumps({"diagnostics": diags}), flush=True)

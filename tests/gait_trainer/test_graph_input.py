@@ -75,7 +75,9 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo):
     assert summary["events"] == []
 
     lines = json_lines(probe.output())
-    sent = {(t, k): n for t, k, n in next(x["sent"] for x in lines if "sent" in x)}
+    report = next(x for x in lines if "sent" in x)
+    assert report["unacked"] == [], report["unacked"]  # every message reached every subscriber
+    sent = {(t, k): n for t, k, n in report["sent"]}
     diags = next(x["diagnostics"] for x in lines if "diagnostics" in x)
     assert sent and all(n == REPEAT or n == 2 * REPEAT for n in sent.values())
     for name, node_topics in subscribed(LEGS, algo).items():

@@ -7,6 +7,7 @@ parameters (the message names the parameter and its allowed range).
 from __future__ import annotations
 
 import faulthandler
+import inspect
 import os
 import signal
 import sys
@@ -155,6 +156,39 @@ class ContractNode(Node):
         super().__init__(name, **kwargs)
         self.rejected: dict[str, int] = {}
         self.rejected_kinds: dict[tuple[str, str], int] = {}
+        #: messages taken by any subscription callback (see take_pending)
+        self.taken = 0
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., None],
+                            *args: Any, **kwargs: Any) -> Any:
+        # rclpy passes the message info too when the callback cannot take the message alone
+        # (the recorder's); the counting wrapper follows the same rule
+        try:
+            inspect.signature(callback).bind(object())
+            with_info = False
+        except TypeError:
+            with_info = True
+        if with_info:
+            def counted(msg: Any, info: Any) -> None:
+                self.taken += 1
+                callback(msg, info)
+        else:
+            def counted(msg: Any) -> None:  # type: ignore[misc]
+                self.taken += 1
+                callback(msg)
+        return super().create_subscription(msg_type, topic, counted, *args, **kwargs)
+
+    def take_pending(self, spin_once: Callable[..., None], limit: int = 100_000) -> None:
+        """Take every message that has already arrived (without waiting for more): e.g. before
+        final counts are published, so they include what came just before the end. Done when
+        three spins in a row took nothing (a timer can take a spin)."""
+        idle = 0
+        for _ in range(limit):
+            before = self.taken
+            spin_once(timeout_sec=0.0)
+            idle = idle + 1 if self.taken == before else 0
+            if idle >= 3:
+                return
 
     def reject(self, topic: str, error: Exception | str) -> None:
         """Count a malformed message on ``topic``; log the first of each kind of problem."""

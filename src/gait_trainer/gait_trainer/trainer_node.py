@@ -421,7 +421,10 @@ class TrainerNode(runtime.ContractNode):
             if self.recorder is not None and self.context.ok():
                 self.recorder.drain(self.executor_.spin_once)  # e.g. the event that ended it
             raise
-        self.on_diagnostics()  # the final counts, not only those of the last 1 s tick
+        # the final counts, not only those of the last 1 s tick, and with every message that
+        # has arrived by now (a spin that ended the run leaves the rest of its wait set untaken)
+        self.take_pending(self.executor_.spin_once)
+        self.on_diagnostics()
         summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed,
                    "shards": self.shards, **body,
                    "events": body.get("events", self.events),
