@@ -48,6 +48,8 @@ class Recorder:
         #: monotonic time of the last lock-step or latched message recorded (see ``drain``)
         self.last_control = time.monotonic()
         self._control = {node.resolve_topic_name(t.name) for t in topics if t.qos != "sensor"}
+        #: messages recorded per topic (resolved name)
+        self.counts: dict[str, int] = {}
 
     def _on(self, name: str, data: bytes, info: Any) -> None:
         if self.writer is None:
@@ -56,6 +58,7 @@ class Recorder:
         recv = int(info.get("received_timestamp") or now)
         src = int(info.get("source_timestamp") or recv)
         self.writer.write(name, bytes(data), log_time=recv, publish_time=src)
+        self.counts[name] = self.counts.get(name, 0) + 1
         if name in self._control:
             self.last_control = time.monotonic()
 
@@ -63,12 +66,26 @@ class Recorder:
         """Publishers the recorder's subscription to ``topic`` (contract name) has matched."""
         return self._by_name[topic].get_publisher_count()
 
-    def drain(self, spin_once: Any, quiet: float = 0.5, limit: float = 5.0) -> None:
-        """Spin until no control message has arrived for ``quiet`` s (at most ``limit`` s), so
-        the queued end of a run reaches the bag before it is closed."""
+    def missing(self, expect: dict[str, int]) -> dict[str, tuple[int, int]]:
+        """{topic: (recorded, expected)} of the topics with fewer messages than ``expect`` says
+        (resolved names)."""
+        return {t: (self.counts.get(t, 0), n) for t, n in expect.items()
+                if self.counts.get(t, 0) < n}
+
+    def drain(self, spin_once: Any, quiet: float = 0.5, limit: float = 5.0,
+              expect: dict[str, int] | None = None) -> dict[str, tuple[int, int]]:
+        """Spin until no control message has arrived for ``quiet`` s and every topic of
+        ``expect`` has its count of messages (at most ``limit`` s), so the queued end of a run
+        reaches the bag before it is closed. A message whose first delivery was lost on a busy
+        machine comes later, when the reliable protocol repairs it: the counts wait for that,
+        where a quiet period alone would close the bag without it. Returns what is still
+        missing (see :meth:`missing`)."""
+        expect = expect or {}
         end = time.monotonic() + limit
-        while time.monotonic() < end and time.monotonic() - self.last_control < quiet:
+        while time.monotonic() < end and (time.monotonic() - self.last_control < quiet
+                                          or self.missing(expect)):
             spin_once(timeout_sec=0.05)
+        return self.missing(expect)
 
     @property
     def path(self) -> Path:

@@ -124,6 +124,8 @@ class TrainerNode(runtime.ContractNode):
                                          lambda msg, i=i: self.on_qtable(msg, i),
                                          qos.inbox(qos.LATCHED))
         self.recorder = None
+        #: {topic: messages} the bag must hold at the end of the run (see Recorder.drain)
+        self.bag_expect: dict[str, int] = {}
         self.bag_path: Path | None = None
         if self.node_cfg.json:  # refused now, not after the run
             check_output_file("json", self.node_cfg.json, parameter=True)
@@ -404,6 +406,11 @@ class TrainerNode(runtime.ContractNode):
             for ev in self.inbox.events)]
         self.spin_until(lambda: all(i in self.inbox.qtables for i in live), "the legs' Q-tables",
                         timeout=5.0)
+        if self.recorder is not None:  # what the bag must hold: every step of every live leg
+            name = self.resolve_topic_name
+            self.bag_expect = {name(topics.STATE): cfg.steps + 1,
+                               name(topics.REWARD): cfg.steps,
+                               **{name(topics.leg_action(i)): cfg.steps for i in live}}
         return summarize_q(self.trace, self.inbox.events, time.perf_counter() - t0)
 
     def run(self) -> None:
@@ -444,8 +451,13 @@ class TrainerNode(runtime.ContractNode):
         if self.node_cfg.json:
             Path(self.node_cfg.json).write_text(json.dumps(summary, indent=1) + "\n")
         if self.recorder is not None:
-            try:
-                self.recorder.drain(self.executor_.spin_once)  # the run's last messages
+            try:  # the run's last messages
+                missing = self.recorder.drain(self.executor_.spin_once, limit=10.0,
+                                              expect=self.bag_expect)
+                if missing:
+                    self.get_logger().warning(
+                        "the bag misses messages (recorded, expected): " + ", ".join(
+                            f"{t} {got}/{n}" for t, (got, n) in sorted(missing.items())))
             except ExternalShutdownException:
                 pass  # stopped while draining: the bag closes with what it has
         self.get_logger().info(
