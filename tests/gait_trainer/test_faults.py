@@ -284,3 +284,70 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     # the neighbours of leg 2 dropped the second sender's actions too
     legs = [s for m in bag["/diagnostics"] for s in m.status if s.name in ("/p/leg_0", "/p/leg_3")]
     assert any(int({kv.key: kv.value for kv in s.values}["foreign_sender"]) > 0 for s in legs)
+
+
+def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(tmp_path):
+    """--shards 2 (two simulators, each with its own legs under /s/shard_k): shard 1's leg 2 is
+    SIGKILLed and a new process started. Only shard 1's simulator loses it and marks it LOST;
+    the new process takes the run's configuration (and says so on its latched ``configured``),
+    answers the LOST state, and rejoins shard 1 at its next episode with a new sender; the
+    trainer, whose lost-leg policy looks at each shard, goes on; shard 0 never lost a leg."""
+    from climber_msgs_py.layouts import DISABLED, LOST
+    ckpt = tmp_path / "bag.ckpt.npz"
+
+    def shard(k):
+        return ["--ros-args", "-r", f"__ns:=/s/shard_{k}"]
+
+    def leg(name, k, i):
+        return Proc(name, ["-m", "leg_agent.leg_node", *shard(k), "-r", f"__node:=leg_{i}",
+                           "-p", "legs:=4", "-p", f"leg:={i}"], env, tmp_path)
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        # the launcher's leg timeout: with 11 processes on 2 busy cores a 2 s one once lost a
+        # healthy leg too (it answered 0.3 s later and rejoined), which is not this test's case
+        sims = [Proc(f"sim{k}", ["-m", "climber_sim.sim_node", *shard(k), "-p", "legs:=4",
+                                 "-p", "leg_timeout:=5.0"], env, tmp_path) for k in (0, 1)]
+        agents = {(k, i): leg(f"s{k}leg{i}", k, i) for k in (0, 1) for i in range(4)}
+        for p in [*sims, *agents.values()]:
+            p.wait_for("ready")
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", "--ros-args", "-r",
+                                   "__ns:=/s", "-p", "shards:=2", "-p", "population:=20",
+                                   "-p", "generations:=2000", "-p", "stop_at:=0",
+                                   "-p", f"bag:={tmp_path / 'bag'}", "-p", f"checkpoint:={ckpt}"],
+                       env, tmp_path)
+        wait_for_checkpoint(ckpt, 2, trainer)
+        agents[(1, 2)].p.kill()
+        agents[(1, 2)].p.wait(10)
+        sims[1].wait_for("'leg_lost', 'leg': 2", timeout=20)
+        again = leg("s1leg2b", 1, 2)
+        again.wait_for("ready", timeout=60)
+        sims[1].wait_for("'leg_rejoined', 'leg': 2", timeout=60)
+        gen = checkpoint.load(ckpt)[1]["generation"]
+        wait_for_checkpoint(ckpt, gen + 3, trainer)
+        assert trainer.stop() == 0, trainer.output()[-3000:]
+        rest = [*sims, *(p for key, p in agents.items() if key != (1, 2)), again]
+        codes = {p.name: p.stop() for p in rest}
+    assert set(codes.values()) == {0}, codes
+    assert "leg_lost" not in sims[0].output()
+    assert "run " in again.output()  # the restarted leg took the run's configuration
+    bag = read_bag(tmp_path / "bag")
+    ev = {k: [json.loads(m.data) for m in bag.get(f"/s/shard_{k}/events", [])] for k in (0, 1)}
+    assert not any(e.get("event") in ("leg_lost", "leg_rejoined") for e in ev[0]), ev[0]
+    lost = [e for e in ev[1] if e.get("event") == "leg_lost"]
+    back = [e for e in ev[1] if e.get("event") == "leg_rejoined"]
+    assert [e["leg"] for e in lost] == [e["leg"] for e in back] == [2], ev[1]
+    assert back[0]["episode"] > lost[0]["episode"]
+    configured = [json.loads(m.data) for m in bag["/s/shard_1/leg_2/configured"]]
+    run_id = json.loads(bag["/s/shard_1/run_config"][-1].data)["run_id"]
+    assert all(c == {"run_id": run_id, "leg": 2} for c in configured)
+    contract = read_contract(tmp_path / "bag", {"state", "action"})
+    s1 = contract["/s/shard_1/state"]
+    marked = [h["episode"] for h, w in s1 if np.any(w[:, 2] & LOST)]
+    assert marked and min(marked) >= lost[0]["episode"] and max(marked) < back[0]["episode"]
+    assert not any(np.any(w & (DISABLED | LOST)) for _h, w in contract["/s/shard_0/state"])
+    later = [w for h, w in s1 if h["episode"] >= back[0]["episode"]]
+    assert later and not any(np.any(w[:, 2] & (DISABLED | LOST)) for w in later)
+    acts = contract["/s/shard_1/leg_2/action"]
+    old = {h["sender"] for h, _ in acts if h["episode"] < lost[0]["episode"]}
+    new = {h["sender"] for h, _ in acts if h["episode"] >= back[0]["episode"]}
+    assert len(old) == len(new) == 1 and old != new
