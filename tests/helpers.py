@@ -50,10 +50,22 @@ def ros_env(domain: int) -> dict:
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"}
 
 
+#: every Proc started and not yet stopped (conftest stops what a failing test left behind)
+LIVE = []
+
+
+def stop_leftovers():
+    """Stop the processes a test started and did not stop (it failed half way)."""
+    while LIVE:
+        p = LIVE.pop()
+        if p.p.poll() is None:
+            p.stop(timeout=3.0)
+
+
 class Proc:
     """A node process whose merged output goes to a file the test can read."""
 
-    def __init__(self, name, args, env, tmp, prefix=(), cwd=None):
+    def __init__(self, name, args, env, tmp, prefix=(), cwd=None, new_session=False):
         """``prefix`` goes before the interpreter, e.g. ``ip netns exec HOST`` (which execs it,
         so signals still reach the node)."""
         self.name = name
@@ -61,7 +73,9 @@ class Proc:
         self._fh = open(self.log, "w")
         self.p = subprocess.Popen([*prefix, sys.executable, *map(str, args)], env=env,
                                   stdout=self._fh, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL, cwd=cwd)
+                                  stdin=subprocess.DEVNULL, cwd=cwd,
+                                  start_new_session=new_session)
+        LIVE.append(self)
 
     def output(self):
         return self.log.read_text()
@@ -87,6 +101,8 @@ class Proc:
             except subprocess.TimeoutExpired:
                 pass
         self._fh.close()
+        if self in LIVE:
+            LIVE.remove(self)
         return self.p.returncode
 
 
@@ -150,3 +166,34 @@ def in_process_ga_robots(cfg):
     while not run.done():
         run.step()
     return run, robots
+
+
+def read_contract(path, suffixes=None):
+    """{topic: [(header, array)]} of a bag's contract messages (the ``*MultiArray`` layouts, by
+    topic suffix: state, action, genomes, ...), decoded with the project's codec."""
+    from rclpy.serialization import deserialize_message
+
+    from climber_msgs_py import codec, layouts
+    from gait_trainer import bagread
+    by = {"state": layouts.STATE, "episode": layouts.EPISODE, "fitness": layouts.FITNESS,
+          "reward": layouts.REWARD, "action": layouts.ACTION, "genomes": layouts.GENOMES,
+          "ga_stats": layouts.GA_STATS, "qtable": layouts.QTABLE}
+    out = {}
+    for m in bagread.iter_messages(bagread.read_info(path)):
+        key = m.topic.rsplit("/", 1)[-1]
+        if key not in by or (suffixes is not None and key not in suffixes):
+            continue
+        msg = deserialize_message(m.data, codec.msg_class(m.type))
+        out.setdefault(m.topic, []).append(codec.decode(by[key], msg))
+    return out
+
+
+def wait_until(cond, timeout, what, proc=None, poll=0.05):
+    """Wait for ``cond()``; fail naming ``what`` (and showing ``proc``'s output) on timeout."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(poll)
+    raise AssertionError(f"{what} not within {timeout}s" +
+                         (f":\n{proc.output()[-3000:]}" if proc is not None else ""))

@@ -4,6 +4,7 @@ rostest style: each test starts every node as its own process on its own ROS dom
 """
 import json
 import os
+import signal
 import time
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, read_bag, ros_domain, ros_env, run_cli
+from helpers import Proc, read_bag, read_contract, ros_domain, ros_env, run_cli
 
 pytestmark = pytest.mark.graph
 ROS = ["--ros-args", "-r", "__ns:=/f"]
@@ -130,3 +131,223 @@ def test_killed_simulator_stops_the_trainer_with_an_error_and_a_closed_bag(tmp_p
     assert len(stats) >= 2
     steps = [m.data[1] for m in bag["/f/state"]]  # header: episode, step, final
     assert np.all(np.array(steps) >= 0)
+
+
+def leg_proc(name, leg, env, tmp_path, legs=4):
+    return Proc(name, ["-m", "leg_agent.leg_node", *ROS, "-r", f"__node:=leg_{leg}",
+                       "-p", f"legs:={legs}", "-p", f"leg:={leg}"], env, tmp_path)
+
+
+def replay_leg(leg, run, contract, episode, ns="/f"):
+    """What leg ``leg``'s controller answers in ``episode``, given the bag's genomes for that
+    episode, its states and its neighbours' recorded actions (an offline LegAgent)."""
+    from leg_agent.agent import LegAgent
+    agent = LegAgent(leg, run["legs"])
+    agent.configure(run)
+    ((head, genomes),) = [(h, g) for h, g in contract[f"{ns}/leg_{leg}/genomes"]
+                          if h["episode"] == episode]
+    agent.set_genomes(episode, genomes)
+    for k in agent.slots:
+        if k >= 0:
+            for h, a in contract[f"{ns}/leg_{k}/action"]:
+                if h["episode"] == episode:
+                    agent.on_action(h["episode"], h["step"], k, a, h["sender"], h["run"])
+    out = {}
+    for h, w in contract[f"{ns}/state"]:
+        if h["episode"] == episode:
+            for kind, ah, a in agent.on_state(h["episode"], h["step"], h["final"], w, h["run"]):
+                if kind == "action":
+                    out[ah["step"]] = a
+    return out
+
+
+def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
+    """Leg 1 is stopped (SIGSTOP) past the leg timeout, then continued: its answers come late.
+    Leg 2 is SIGKILLed and a new leg 2 process started. Each is lost, then rejoins at the start of
+    the next episode; the restarted one gets the next episode's rule sets from the trainer and
+    acts on them, and every later episode includes both legs again."""
+    from climber_msgs_py.layouts import DISABLED, LOST
+    ckpt = tmp_path / "bag.ckpt.npz"
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        sim = Proc("sim", ["-m", "climber_sim.sim_node", *ROS, "-p", "legs:=4",
+                           "-p", "leg_timeout:=2.0"], env, tmp_path)
+        agents = [leg_proc(f"leg{i}", i, env, tmp_path) for i in range(4)]
+        for p in [sim, *agents]:
+            p.wait_for("ready")
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS, "-p", "population:=20",
+                                   "-p", "generations:=2000", "-p", "stop_at:=0",
+                                   "-p", f"bag:={tmp_path / 'bag'}", "-p", f"checkpoint:={ckpt}"],
+                       env, tmp_path)
+        wait_for_checkpoint(ckpt, 2, trainer)
+        # a late leg: stopped for longer than the timeout
+        t0 = time.monotonic()
+        os.kill(agents[1].p.pid, signal.SIGSTOP)
+        sim.wait_for("'leg_lost', 'leg': 1", timeout=20)
+        late_detect = time.monotonic() - t0
+        time.sleep(1.0)
+        os.kill(agents[1].p.pid, signal.SIGCONT)
+        t1 = time.monotonic()
+        sim.wait_for("'leg_rejoined', 'leg': 1", timeout=30)
+        late_rejoin = time.monotonic() - t1
+        # a restarted leg
+        agents[2].p.kill()
+        t2 = time.monotonic()
+        agents[2].p.wait(10)
+        sim.wait_for("'leg_lost', 'leg': 2", timeout=20)
+        kill_detect = time.monotonic() - t2
+        again = leg_proc("leg2b", 2, env, tmp_path)
+        t3 = time.monotonic()
+        again.wait_for("ready", timeout=60)
+        sim.wait_for("'leg_rejoined', 'leg': 2", timeout=60)
+        restart_rejoin = time.monotonic() - t3
+        gen = checkpoint.load(ckpt)[1]["generation"]
+        wait_for_checkpoint(ckpt, gen + 4, trainer)
+        assert trainer.stop() == 0, trainer.output()[-3000:]
+        codes = {p.name: p.stop() for p in [sim, agents[0], agents[1], agents[3], again]}
+    print(f"\nlate leg lost after {late_detect:.2f}s (timeout 2.0 s), rejoined "
+          f"{late_rejoin:.2f}s after SIGCONT; killed leg lost after {kill_detect:.2f}s, "
+          f"rejoined {restart_rejoin:.2f}s after the new process started")
+    assert codes == {"sim": 0, "leg0": 0, "leg1": 0, "leg3": 0, "leg2b": 0}, codes
+    assert "Segmentation fault" not in "".join(p.output() for p in [sim, *agents, again])
+    bag = read_bag(tmp_path / "bag")
+    events = [json.loads(m.data) for m in bag["/f/events"]]
+    lost = {e["leg"]: e["episode"] for e in events if e.get("event") == "leg_lost"}
+    back = {e["leg"]: e["episode"] for e in events if e.get("event") == "leg_rejoined"}
+    assert sorted(lost) == sorted(back) == [1, 2], events
+    assert all(back[k] > lost[k] for k in (1, 2))
+    run = json.loads(bag["/f/run_config"][-1].data)
+    contract = read_contract(tmp_path / "bag", {"state", "action", "genomes"})
+    states = contract["/f/state"]
+    last_done = max(h["episode"] for h, _ in states if h["final"])
+    for k in (1, 2):
+        # from the rejoining episode on, the leg is live in every state and acts in every step
+        later = [w for h, w in states if h["episode"] >= back[k]]
+        assert not any(np.any(w[:, k] & (DISABLED | LOST)) for w in later)
+        acts = contract[f"/f/leg_{k}/action"]
+        for e in range(back[k], last_done + 1):
+            steps = sorted(h["step"] for h, _ in acts if h["episode"] == e)
+            assert steps == list(range(20)), (k, e, steps)
+    # the restarted leg is a new sender, and it acted on the rule sets of its first episode back
+    acts2 = contract["/f/leg_2/action"]
+    old = {h["sender"] for h, _ in acts2 if h["episode"] < lost[2]}
+    new = {h["sender"] for h, _ in acts2 if h["episode"] >= back[2]}
+    assert len(old) == len(new) == 1 and old != new
+    mine = replay_leg(2, run, contract, back[2])
+    got = {h["step"]: a for h, a in acts2 if h["episode"] == back[2]}
+    assert sorted(mine) == sorted(got) == list(range(20))
+    for t in range(20):
+        np.testing.assert_array_equal(mine[t], got[t])
+
+
+def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):
+    """A probe publishes on leg 2's action topic during a run (from episode 2 on): actions for the
+    current step from another sender, of another run and naming another leg, exact copies of the
+    leg's own actions and old steps of its sender with other values. The run still equals the
+    in-process one; the simulator counts each kind and reports the second sender once."""
+    from pathlib import Path
+    cfg = TrainConfig(legs=4, seed=9, population=30, generations=25, seal_failure=0.05)
+    probe_py = Path(__file__).resolve().parents[1] / "action_probe.py"
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
+                                 "--population", "30", "--generations", "25",
+                                 "--seal-failure", "0.05", "--bag", tmp_path / "bag",
+                                 "--json", tmp_path / "s.json"], env, tmp_path)
+        probe = Proc("probe", [probe_py, "/p", "2"], env, tmp_path)
+        probe.wait_for("probe ready", timeout=60)
+        code = launch.p.wait(300)
+        launch.stop()
+        probe.stop()
+    out = launch.output()
+    assert code == 0, out[-3000:]
+    sent = json.loads(probe.output().strip().splitlines()[-1])
+    assert min(sent.values()) >= 20, sent  # it really was there for many steps
+    summary = json.loads((tmp_path / "s.json").read_text())
+    ref = GARun(cfg)
+    while not ref.done():
+        ref.step()
+    assert summary["history"] == ref.history
+    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
+    assert not [e for e in summary["events"] if e.get("event") == "leg_lost"]
+    bag = read_bag(tmp_path / "bag")
+    events = [json.loads(m.data) for m in bag["/p/events"]]
+    foreign = [e for e in events if e.get("event") == "foreign_sender"]
+    assert [(e["leg"], e["sender"]) for e in foreign] == [(2, 777)], events
+    sim = [s for m in bag["/diagnostics"] for s in m.status if s.name == "/p/climber_sim"]
+    counts = {kv.key: kv.value for kv in sim[-1].values}
+    print("\nprobe sent", sent, "; simulator counted", {k: counts[k] for k in (
+        "foreign_sender", "other_run", "duplicate", "stale", "rejected", "legs_lost")})
+    assert int(counts["foreign_sender"]) > 0 and int(counts["other_run"]) > 0
+    assert int(counts["duplicate"]) > 0 and int(counts["stale"]) > 0
+    assert int(counts["rejected"]) > 0 and int(counts["legs_lost"]) == 0
+    # the neighbours of leg 2 dropped the second sender's actions too
+    legs = [s for m in bag["/diagnostics"] for s in m.status if s.name in ("/p/leg_0", "/p/leg_3")]
+    assert any(int({kv.key: kv.value for kv in s.values}["foreign_sender"]) > 0 for s in legs)
+
+
+def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(tmp_path):
+    """--shards 2 (two simulators, each with its own legs under /s/shard_k): shard 1's leg 2 is
+    SIGKILLed and a new process started. Only shard 1's simulator loses it and marks it LOST;
+    the new process takes the run's configuration (and says so on its latched ``configured``),
+    answers the LOST state, and rejoins shard 1 at its next episode with a new sender; the
+    trainer, whose lost-leg policy looks at each shard, goes on; shard 0 never lost a leg."""
+    from climber_msgs_py.layouts import DISABLED, LOST
+    ckpt = tmp_path / "bag.ckpt.npz"
+
+    def shard(k):
+        return ["--ros-args", "-r", f"__ns:=/s/shard_{k}"]
+
+    def leg(name, k, i):
+        return Proc(name, ["-m", "leg_agent.leg_node", *shard(k), "-r", f"__node:=leg_{i}",
+                           "-p", "legs:=4", "-p", f"leg:={i}"], env, tmp_path)
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        # the launcher's leg timeout: with 11 processes on 2 busy cores a 2 s one once lost a
+        # healthy leg too (it answered 0.3 s later and rejoined), which is not this test's case
+        sims = [Proc(f"sim{k}", ["-m", "climber_sim.sim_node", *shard(k), "-p", "legs:=4",
+                                 "-p", "leg_timeout:=5.0"], env, tmp_path) for k in (0, 1)]
+        agents = {(k, i): leg(f"s{k}leg{i}", k, i) for k in (0, 1) for i in range(4)}
+        for p in [*sims, *agents.values()]:
+            p.wait_for("ready")
+        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", "--ros-args", "-r",
+                                   "__ns:=/s", "-p", "shards:=2", "-p", "population:=20",
+                                   "-p", "generations:=2000", "-p", "stop_at:=0",
+                                   "-p", f"bag:={tmp_path / 'bag'}", "-p", f"checkpoint:={ckpt}"],
+                       env, tmp_path)
+        wait_for_checkpoint(ckpt, 2, trainer)
+        agents[(1, 2)].p.kill()
+        agents[(1, 2)].p.wait(10)
+        sims[1].wait_for("'leg_lost', 'leg': 2", timeout=20)
+        again = leg("s1leg2b", 1, 2)
+        again.wait_for("ready", timeout=60)
+        sims[1].wait_for("'leg_rejoined', 'leg': 2", timeout=60)
+        gen = checkpoint.load(ckpt)[1]["generation"]
+        wait_for_checkpoint(ckpt, gen + 3, trainer)
+        assert trainer.stop() == 0, trainer.output()[-3000:]
+        rest = [*sims, *(p for key, p in agents.items() if key != (1, 2)), again]
+        codes = {p.name: p.stop() for p in rest}
+    assert set(codes.values()) == {0}, codes
+    assert "leg_lost" not in sims[0].output()
+    assert "run " in again.output()  # the restarted leg took the run's configuration
+    bag = read_bag(tmp_path / "bag")
+    ev = {k: [json.loads(m.data) for m in bag.get(f"/s/shard_{k}/events", [])] for k in (0, 1)}
+    assert not any(e.get("event") in ("leg_lost", "leg_rejoined") for e in ev[0]), ev[0]
+    lost = [e for e in ev[1] if e.get("event") == "leg_lost"]
+    back = [e for e in ev[1] if e.get("event") == "leg_rejoined"]
+    assert [e["leg"] for e in lost] == [e["leg"] for e in back] == [2], ev[1]
+    assert back[0]["episode"] > lost[0]["episode"]
+    configured = [json.loads(m.data) for m in bag["/s/shard_1/leg_2/configured"]]
+    run_id = json.loads(bag["/s/shard_1/run_config"][-1].data)["run_id"]
+    assert all(c == {"run_id": run_id, "leg": 2} for c in configured)
+    contract = read_contract(tmp_path / "bag", {"state", "action"})
+    s1 = contract["/s/shard_1/state"]
+    marked = [h["episode"] for h, w in s1 if np.any(w[:, 2] & LOST)]
+    assert marked and min(marked) >= lost[0]["episode"] and max(marked) < back[0]["episode"]
+    assert not any(np.any(w & (DISABLED | LOST)) for _h, w in contract["/s/shard_0/state"])
+    later = [w for h, w in s1 if h["episode"] >= back[0]["episode"]]
+    assert later and not any(np.any(w[:, 2] & (DISABLED | LOST)) for w in later)
+    acts = contract["/s/shard_1/leg_2/action"]
+    old = {h["sender"] for h, _ in acts if h["episode"] < lost[0]["episode"]}
+    new = {h["sender"] for h, _ in acts if h["episode"] >= back[0]["episode"]}
+    assert len(old) == len(new) == 1 and old != new

@@ -7,7 +7,9 @@ parameters (the message names the parameter and its allowed range).
 from __future__ import annotations
 
 import faulthandler
+import inspect
 import os
+import signal
 import sys
 from typing import Any, Callable, Sequence
 
@@ -31,15 +33,14 @@ def make_executor(kind: str = "single") -> Any:
     return SingleThreadedExecutor()
 
 
-def spin(ex: Any) -> None:
-    """Spin ``ex`` until the context shuts down. The EventsExecutor of the Jazzy wheels never
-    runs a callback inside its own ``spin()`` (seen here: timers and subscriptions both stay
-    silent), while ``spin_once`` works, so it is driven one wake-up at a time."""
-    if type(ex) is SingleThreadedExecutor:
-        ex.spin()
-        return
-    while rclpy.ok():
-        ex.spin_once(timeout_sec=0.25)
+def spin(ex: Any, context: Any = None) -> None:
+    """Spin ``ex`` until SIGINT or the context shuts down, one wake-up at a time: a SIGINT is a
+    stop request (see ``_Sigint``), and the EventsExecutor of the Jazzy wheels never runs a
+    callback inside its own ``spin()`` (seen here: timers and subscriptions both stay silent),
+    while ``spin_once`` works."""
+    ok = context.ok if context is not None else rclpy.ok
+    while not stop_requested() and ok():
+        ex.spin_once(timeout_sec=0.5)
 
 
 def exit_process(code: int) -> None:
@@ -54,14 +55,47 @@ def exit_process(code: int) -> None:
     os._exit(code)
 
 
+class _Sigint:
+    """SIGINT (Ctrl-C, or a launcher stopping the graph) asks the node to stop.
+
+    Python's own handler raises KeyboardInterrupt wherever the main thread is: inside an rclpy
+    call that comes out as a RuntimeError from pybind11 ("Unable to convert call argument"),
+    and the node exits 1 with a traceback; inside the trainer's bag writer it leaves a broken
+    record. With this handler installed before ``rclpy.init``, rclpy's own signal handler shuts
+    the context down instead, and the executor leaves at its next wait (ExternalShutdownException,
+    exit 0). A second SIGINT raises KeyboardInterrupt, to get out of anything that hangs.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, _signum: int, _frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+
+_SIGINT = _Sigint()
+
+
+def stop_requested() -> bool:
+    """Whether this process has been asked to stop with SIGINT."""
+    return _SIGINT.requested
+
+
 def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         executor: str = "single") -> int:
     """Run one node until it finishes (``node.finished``), fails, or the process is signalled."""
     faulthandler.enable()  # a native crash prints where it happened
+    signal.signal(signal.SIGINT, _SIGINT)  # before rclpy.init, whose handler calls this one
+    # a launcher starts nodes with SIGINT blocked, so a Ctrl-C during start-up waits for here
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     rclpy.init(args=args)
     node = None
     code = EXIT_OK
     try:
+        if _SIGINT.requested:  # came while rclpy was starting
+            raise ExternalShutdownException()
         node = make_node()
         runner = getattr(node, "run", None)
         if callable(runner):
@@ -132,6 +166,39 @@ class ContractNode(Node):
         super().__init__(name, **kwargs)
         self.rejected: dict[str, int] = {}
         self.rejected_kinds: dict[tuple[str, str], int] = {}
+        #: messages taken by any subscription callback (see take_pending)
+        self.taken = 0
+
+    def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., None],
+                            *args: Any, **kwargs: Any) -> Any:
+        # rclpy passes the message info too when the callback cannot take the message alone
+        # (the recorder's); the counting wrapper follows the same rule
+        try:
+            inspect.signature(callback).bind(object())
+            with_info = False
+        except TypeError:
+            with_info = True
+        if with_info:
+            def counted(msg: Any, info: Any) -> None:
+                self.taken += 1
+                callback(msg, info)
+        else:
+            def counted(msg: Any) -> None:  # type: ignore[misc]
+                self.taken += 1
+                callback(msg)
+        return super().create_subscription(msg_type, topic, counted, *args, **kwargs)
+
+    def take_pending(self, spin_once: Callable[..., None], limit: int = 100_000) -> None:
+        """Take every message that has already arrived (without waiting for more): e.g. before
+        final counts are published, so they include what came just before the end. Done when
+        three spins in a row took nothing (a timer can take a spin)."""
+        idle = 0
+        for _ in range(limit):
+            before = self.taken
+            spin_once(timeout_sec=0.0)
+            idle = idle + 1 if self.taken == before else 0
+            if idle >= 3:
+                return
 
     def reject(self, topic: str, error: Exception | str) -> None:
         """Count a malformed message on ``topic``; log the first of each kind of problem."""
@@ -155,7 +222,7 @@ class ContractNode(Node):
     def run(self) -> None:
         ex = make_executor(getattr(getattr(self, "cfg", None), "executor", "single"))
         ex.add_node(self)
-        spin(ex)
+        spin(ex, self.context)
 
 
 def diagnostic_array(node: Any, level: bytes, message: str, values: dict[str, Any]) -> Any:

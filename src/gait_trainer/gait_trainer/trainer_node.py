@@ -124,6 +124,8 @@ class TrainerNode(runtime.ContractNode):
                                          lambda msg, i=i: self.on_qtable(msg, i),
                                          qos.inbox(qos.LATCHED))
         self.recorder = None
+        #: {topic: messages} the bag must hold at the end of the run (see Recorder.drain)
+        self.bag_expect: dict[str, int] = {}
         self.bag_path: Path | None = None
         if self.node_cfg.json:  # refused now, not after the run
             check_output_file("json", self.node_cfg.json, parameter=True)
@@ -178,6 +180,11 @@ class TrainerNode(runtime.ContractNode):
         stamp = time.strftime("%Y%m%d_%H%M%S")
         c = self.cfg
         return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
+
+    def _stopping(self) -> bool:
+        """SIGINT (see runtime.run: a request, never an exception raised inside the recorder's
+        writer) or SIGTERM (rclpy shuts the context down): stop at the next spin."""
+        return runtime.stop_requested() or not self.context.ok()
 
     # --- callbacks: decode, hand to the inbox; a CodecError rejects the message
     def on_fitness(self, msg: Any, shard: int = 0) -> None:
@@ -254,7 +261,7 @@ class TrainerNode(runtime.ContractNode):
         limit = self.node_cfg.sim_timeout if timeout is None else timeout
         self.progress_at = time.monotonic()
         while not done():
-            if not self.context.ok():  # SIGINT/SIGTERM shut rclpy down: stop, closing the bag
+            if self._stopping():  # SIGINT, or SIGTERM shut rclpy down: stop, closing the bag
                 raise ExternalShutdownException()
             self.executor_.spin_once(timeout_sec=0.05)
             if time.monotonic() - self.progress_at > limit:
@@ -288,7 +295,7 @@ class TrainerNode(runtime.ContractNode):
             if time.monotonic() > deadline:
                 raise NodeFailure(f"not on the graph after {self.node_cfg.ready_timeout:.0f}s: "
                                   f"{', '.join(missing)}")
-            if not self.context.ok():
+            if self._stopping():
                 raise ExternalShutdownException()
             self.executor_.spin_once(timeout_sec=0.1)
 
@@ -361,9 +368,11 @@ class TrainerNode(runtime.ContractNode):
         while not ga.done():
             self.generation = ga.generation
             rec = ga.step()
-            self.publish_stats(rec)
+            # the checkpoint before anything goes out: a stop request shuts rclpy down, and
+            # the next publish fails, but the finished generation is kept
             if ckpt is not None and (ga.generation % save_every == 0 or ga.done()):
                 ga.save(ckpt)
+            self.publish_stats(rec)
             if rec["gen"] % every == 0 or ga.done():
                 self.get_logger().info(ga_progress_line(rec, cfg))
         self.ga_run = ga
@@ -399,6 +408,11 @@ class TrainerNode(runtime.ContractNode):
             for ev in self.inbox.events)]
         self.spin_until(lambda: all(i in self.inbox.qtables for i in live), "the legs' Q-tables",
                         timeout=5.0)
+        if self.recorder is not None:  # what the bag must hold: every step of every live leg
+            name = self.resolve_topic_name
+            self.bag_expect = {name(topics.STATE): cfg.steps + 1,
+                               name(topics.REWARD): cfg.steps,
+                               **{name(topics.leg_action(i)): cfg.steps for i in live}}
         return summarize_q(self.trace, self.inbox.events, time.perf_counter() - t0)
 
     def run(self) -> None:
@@ -416,7 +430,10 @@ class TrainerNode(runtime.ContractNode):
             if self.recorder is not None and self.context.ok():
                 self.recorder.drain(self.executor_.spin_once)  # e.g. the event that ended it
             raise
-        self.on_diagnostics()  # the final counts, not only those of the last 1 s tick
+        # the final counts, not only those of the last 1 s tick, and with every message that
+        # has arrived by now (a spin that ended the run leaves the rest of its wait set untaken)
+        self.take_pending(self.executor_.spin_once)
+        self.on_diagnostics()
         summary = {"algo": cfg.algo, "legs": cfg.legs, "seed": cfg.seed,
                    "shards": self.shards, **body,
                    "events": body.get("events", self.events),
@@ -433,9 +450,18 @@ class TrainerNode(runtime.ContractNode):
                     json.dumps({"genomes": self.ga_run.best_genomes.tolist(), **best}).encode())
             self.recorder.writer.add_metadata("climber_result", {
                 k: json.dumps(v) for k, v in best.items()})
-            self.recorder.drain(self.executor_.spin_once)  # the run's last messages
         if self.node_cfg.json:
             Path(self.node_cfg.json).write_text(json.dumps(summary, indent=1) + "\n")
+        if self.recorder is not None:
+            try:  # the run's last messages
+                missing = self.recorder.drain(self.executor_.spin_once, limit=10.0,
+                                              expect=self.bag_expect)
+                if missing:
+                    self.get_logger().warning(
+                        "the bag misses messages (recorded, expected): " + ", ".join(
+                            f"{t} {got}/{n}" for t, (got, n) in sorted(missing.items())))
+            except ExternalShutdownException:
+                pass  # stopped while draining: the bag closes with what it has
         self.get_logger().info(
             f"done: forward {summary['forward_moves']}, gait {summary['gait']!r}, "
             f"walked={summary['walked']}, {summary['wall_s']:.1f}s"
