@@ -83,7 +83,14 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo):
     for name, node_topics in subscribed(LEGS, algo).items():
         proc = {p.name: p for p in [sim, *legs, trainer]}[name]
         log = proc.output()
-        values = diags[f"/t/{name}"]
+        if name == "gait_trainer":
+            # its last status may be its only one in a short run, and /diagnostics is best
+            # effort: its final counts are also in the summary; a status heard must agree
+            values = summary["diagnostics"]
+            heard = diags.get(f"/t/{name}")
+            assert heard is None or int(heard["rejected"]) <= int(values["rejected"]), heard
+        else:
+            values = diags[f"/t/{name}"]
         expected = {(t, k): n for (t, k), n in sent.items() if t in node_topics}
         assert expected, name
         for (topic, kind), n in expected.items():

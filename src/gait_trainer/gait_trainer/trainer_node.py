@@ -247,13 +247,16 @@ class TrainerNode(runtime.ContractNode):
             raise NodeFailure(f"no live leg left on the simulator in {where}; the run cannot go "
                               f"on (resume from the checkpoint once the legs are back)")
 
+    def diagnostic_values(self) -> dict[str, Any]:
+        return {"run": self.run_id, "generation": self.generation, "episode": self.episode,
+                **{key: sum(getattr(b.counters, key) for b in self.inboxes)
+                   for key in vars(self.inbox.counters)}, **self.rejection_values()}
+
     def on_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
-        values = {"run": self.run_id, "generation": self.generation, "episode": self.episode,
-                  **{key: sum(getattr(b.counters, key) for b in self.inboxes)
-                     for key in vars(self.inbox.counters)}, **self.rejection_values()}
         level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
-        self.pub_diag.publish(runtime.diagnostic_array(self, level, "training", values))
+        self.pub_diag.publish(runtime.diagnostic_array(self, level, "training",
+                                                       self.diagnostic_values()))
 
     # --- the run
     def spin_until(self, done: Any, what: str, timeout: float | None = None) -> None:
@@ -438,6 +441,9 @@ class TrainerNode(runtime.ContractNode):
                    "shards": self.shards, **body,
                    "events": body.get("events", self.events),
                    "bag": str(self.bag_path) if self.recorder else None,
+                   # the final /diagnostics values: that topic is best effort (sensor QoS), and
+                   # the trainer leaves right after its last status
+                   "diagnostics": {k: str(v) for k, v in self.diagnostic_values().items()},
                    "config": dataclasses.asdict(cfg)}
         if self.recorder is not None:
             keys = ("best_fitness_per_leg", "forward_moves", "gait", "walked") + (
