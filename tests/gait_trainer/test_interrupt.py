@@ -116,9 +116,11 @@ def test_ctrl_c_on_the_launcher(tmp_path, moment, sig):
         print(f"{moment}: the bag opens with rosbags as it is: {sum(map(len, topics.values()))} "
               f"messages")
     # the checkpoint next to the bag, and --resume from it
-    if moment in ("spawning", "startup"):
+    if moment == "spawning" or (moment == "startup" and not ckpt.exists()):
         assert not ckpt.exists()  # no generation finished: nothing to resume, start again
         return
+    # at "startup" the graph may be up and a 30-robot generation done before the signal lands;
+    # then its checkpoint must resume like any other
     _, meta = checkpoint.load(ckpt)
     assert meta["generation"] >= (4 if moment == "mid-generation" else 0)
     if moment == "end":
