@@ -54,7 +54,7 @@ BAD_RUNS = [
     ({"seed": -1}, "seed -1 is out of range; allowed in [0, 4294967295]"),
     ({"seed": "1"}, "seed expected a number"),
     ({"seed": 1.5}, "seed expected an integer"),
-    ({"algo": "sarsa"}, "algo 'sarsa' is not allowed; allowed one of ga, q"),
+    ({"algo": "sarsa"}, "algo 'sarsa' is not allowed; allowed one of ga, q, lcs"),
     ({"seal_failure": 1.5}, "seal_failure 1.5 is out of range; allowed in [0.0, 1.0]"),
     ({"seal_failure": float("nan")}, "seal_failure nan is not finite"),
     ({"stability": "wobbly"}, "stability 'wobbly' is not allowed"),

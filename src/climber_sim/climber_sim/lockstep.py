@@ -35,10 +35,13 @@ from climber_msgs_py.layouts import pack_state_words
 from .geometry import LEG_COUNTS
 from .model import RobotState, SimParams, StepOutcome
 from .plant import Plant
-from .rewards import PROGRESS, STROKE_CREDITS, StrokeCounter, ga_step_reward, leg_rewards
+from .rewards import (LCS_REWARDS, PROGRESS, STROKE_CREDITS, StrokeCounter, ga_step_reward,
+                      lcs_rewards, leg_rewards)
 from .stability import RULES
 
-ALGOS = ("ga", "q")
+ALGOS = ("ga", "q", "lcs")
+#: algorithms that learn online, one robot, lock-step
+ONLINE = ("q", "lcs")
 #: the largest population and episode an episode command may ask for (the trainer's own bounds)
 MAX_POPULATION = 1_000_000
 MAX_STEPS = 100_000_000
@@ -58,6 +61,7 @@ class SimRun:
                                  high=1.0)
     stroke_credit: str = option("cycle", "which strokes pay a leg", choices=STROKE_CREDITS)
     progress: str = option("net", "what a move is worth", choices=PROGRESS)
+    lcs_reward: str = option("fitness", "LCS: payoff per step", choices=LCS_REWARDS)
     disable_leg: Optional[int] = option(None, "leg to disable during the run", low=0, high=7)
     at: int = option(0, "when to disable it (q: step)", low=0)
 
@@ -151,7 +155,8 @@ class LockstepServer:
         self.leg_timeout, self.startup_timeout = leg_timeout, startup_timeout
         spec = parse_run(run, legs)
         self.algo, self.credit, self.progress = spec.algo, spec.stroke_credit, spec.progress
-        self.scheduled_leg = spec.disable_leg if self.algo == "q" else None
+        self.lcs_reward = spec.lcs_reward
+        self.scheduled_leg = spec.disable_leg if self.algo in ONLINE else None
         self.scheduled_at = spec.at
         self.dead = np.zeros(legs, bool)
         self.heard = np.zeros(legs, bool)  # legs that have answered a step in this run
@@ -261,9 +266,12 @@ class LockstepServer:
         ep.state, res = self.plant.step(ep.state, actions)
         if self.algo == "q":
             rewards = leg_rewards(res.moved, res.culprit, self.progress)
+        elif self.algo == "lcs":
+            rewards = lcs_rewards(self.lcs_reward, ep.counter, res.moved, res.culprit, res.power,
+                                  res.ret, self.progress)
         else:
             rewards = ga_step_reward(ep.counter, res.moved, res.power, res.ret, self.progress)
-        ep.fitness += rewards * (self.algo != "q")
+        ep.fitness += rewards * (self.algo not in ONLINE)
         ep.forward += res.moved > 0
         out = [Out("reward", {"episode": ep.episode, "step": ep.t}, rewards.astype(np.float64))]
         ep.t += 1

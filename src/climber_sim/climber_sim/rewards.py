@@ -71,3 +71,20 @@ def ga_step_reward(counter: StrokeCounter, moved: np.ndarray, power: np.ndarray,
                    ret: np.ndarray, progress: str = "forward") -> np.ndarray:
     """(P, N) fitness earned in one step: the move (every leg) plus the leg's credited strokes."""
     return progress_of(moved, progress)[:, None] + counter.add(power, ret)
+
+
+#: what an online learning classifier system is paid per step (``--lcs-reward``): the
+#: Q-learners' reward ("q"), or the GA's per-step fitness with the same unstable-raise penalty
+LCS_REWARDS = ("q", "fitness")
+
+
+def lcs_rewards(kind: str, counter: StrokeCounter, moved: np.ndarray, culprit: np.ndarray,
+                power: np.ndarray, ret: np.ndarray, progress: str = "net") -> np.ndarray:
+    """(P, N) payoff of one step for the LCS: the Q-learners' reward (``q``), or (``fitness``)
+    the GA's per-step fitness (the move, plus the leg's own credited strokes, kept by
+    ``counter``) with the same -0.3 to a leg that raised its foot in an unstable step."""
+    if kind == "q":
+        return leg_rewards(moved, culprit, progress)
+    if kind != "fitness":
+        raise ValueError(f"lcs reward must be one of {LCS_REWARDS}, got {kind!r}")
+    return ga_step_reward(counter, moved, power, ret, progress) + UNSTABLE_PENALTY * culprit

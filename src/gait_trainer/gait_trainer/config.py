@@ -13,12 +13,13 @@ from climber_sim.rewards import PROGRESS
 from climber_sim.stability import RULES
 from leg_agent.classifier import MATCHING
 from leg_agent.observation import MESSAGE_KINDS, OBSERVATIONS
+from leg_agent.lcs import LCSParams
 from leg_agent.qlearning import QParams
 
 from .episode import STROKE_CREDITS, EpisodeParams
 from .ga import SELECTIONS, SHARINGS, STRUCTURES, GAParams
 
-ALGOS = ("ga", "q")
+ALGOS = ("ga", "q", "lcs")
 
 
 @dataclass
@@ -29,7 +30,8 @@ class TrainConfig:
     its own option, and :data:`PAPER` (``--paper`` on the command lines) restores the paper's.
     """
 
-    algo: str = option("ga", "learning algorithm: GA over classifier systems, or Q-learning",
+    algo: str = option("ga", "learning algorithm: GA over classifier systems, Q-learning, or an "
+                       "online XCS-style learning classifier system per leg (lcs)",
                        choices=ALGOS)
     legs: int = option(4, "number of legs", choices=LEG_COUNTS)
     seed: int = option(1, "run seed; every random stream is derived from it", low=0, high=2**32 - 1)
@@ -81,6 +83,42 @@ class TrainConfig:
                                "(hysteretic Q-learning); 1 = plain Q-learning (paper)",
                                low=0.0, high=1.0)
     q_init: float = option(0.0, "initial Q-value (paper: 0)", low=-100.0, high=100.0)
+    # --- the online learning classifier system (--algo lcs; shares steps, gamma, freeze with q)
+    lcs_population: int = option(2000, "LCS: most micro-classifiers per leg (N)", low=10,
+                                 high=100_000)
+    lcs_beta: float = option(0.2, "LCS: learning rate of prediction, error, fitness", low=0.0,
+                             high=1.0)
+    lcs_eps0: float = option(0.01, "LCS: prediction error below which a classifier is accurate",
+                             low=0.0, high=100.0)
+    lcs_theta_ga: int = option(25, "LCS: mean steps since the last GA in an action set that "
+                               "starts one there", low=0, high=1_000_000)
+    lcs_mutation: float = option(0.0, "LCS: per-symbol mutation probability of the rule GA "
+                                 "(XCS: 0.04; generalising rules made the legs fail here)",
+                                 low=0.0, high=1.0)
+    lcs_p_hash: float = option(0.0, "LCS: probability of # per bit in a covering condition "
+                               "(XCS: 0.33)",
+                               low=0.0, high=1.0)
+    lcs_explore: float = option(0.3, "LCS: probability of an exploration step", low=0.0,
+                                high=1.0)
+    lcs_explore_group: str = option("group", "LCS: each leg explores on its own (plain XCS: "
+                                    "independent), or the legs of a checkerboard group (diagonal "
+                                    "pairs, tripods) explore together, the same action on the "
+                                    "same steps (group)", choices=("independent", "group"))
+    lcs_explore_schedule: str = option("progress", "LCS: exploration probability fixed (plain "
+                                       "XCS), or --lcs-explore x (1 - f)^2 with f the robot's "
+                                       "recent net progress (averaged over about "
+                                       "--lcs-progress-window steps)",
+                                       choices=("fixed", "progress"))
+    lcs_progress_window: int = option(100, "LCS: steps the progress average of the exploration "
+                                      "schedule looks back over", low=1, high=1_000_000)
+    lcs_p_init: float = option(0.0, "LCS: initial prediction of a covering classifier",
+                               low=-100.0, high=100.0)
+    lcs_reward: str = option("fitness", "LCS: payoff per step: the Q-learners' reward (paper's "
+                             "Q-learning: q), or the GA's fitness per step (the move plus the "
+                             "leg's own strokes under --stroke-credit) with the same -0.3 for "
+                             "an unstable raise (fitness)", choices=("q", "fitness"))
+    lcs_stop: bool = option(True, "LCS: end the run once it walks (net forward moves over the "
+                            "last 100 steps reach 90)")
     freeze: bool = option(False, "stop learning (act greedily) once a gait is detected")
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction in the window that counts as a gait",
@@ -110,13 +148,17 @@ class TrainConfig:
     def q_params(self) -> QParams:
         return QParams.from_settings(dataclasses.asdict(self))
 
+    def lcs_params(self) -> LCSParams:
+        return LCSParams.from_settings(dataclasses.asdict(self))
+
 
 #: the paper's settings, for ``--paper`` (explicit flags still win)
 PAPER = dict(message="action", observe="full", population=2000, generations=100, stop_at=0,
              selection="roulette", mutation_rate=0.001, crossover_rate=0.01, elite=0,
              structure="per-leg", sharing="none", stroke_credit="any", progress="forward",
              matching="exact", alpha=0.2, gamma=0.9, temperature=0.1, hysteresis=1.0,
-             q_init=0.0)
+             q_init=0.0, lcs_explore_group="independent",
+             lcs_explore_schedule="fixed")
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:

@@ -25,6 +25,7 @@ from .episode import run_episode
 from .ga_run import GARun
 from .gaits import name_gait, stance_pattern
 from .q_run import QRun, QTrace
+from .lcs_run import LCSRun, summarize_lcs_run
 
 #: forward moves in 20 steps that count as walking (the learning issue's criterion)
 WALK_FORWARD = 18
@@ -110,6 +111,8 @@ def run_q(run: QRun, quiet: bool = False) -> tuple[dict[str, Any], np.ndarray]:
         if run.t % every == 0:
             progress(f"step {run.t:8d}/{cfg.steps}  forward/100 "
                      f"{run.trace.forward_per_100():5.1f}", quiet)
+    if isinstance(run, LCSRun):
+        return summarize_lcs_run(run, time.perf_counter() - t0)
     return summarize_q(run.trace, run.events, time.perf_counter() - t0)
 
 
@@ -143,7 +146,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             cfg = run.cfg
         else:
             cfg = train_config_from_args(ns)
-            run = GARun(cfg) if cfg.algo == "ga" else QRun(cfg)
+            run = {"ga": GARun, "q": QRun, "lcs": LCSRun}[cfg.algo](cfg)
     except ConfigError as exc:
         parser.error(str(exc))
     if ns.plot:

@@ -36,8 +36,12 @@ from .episode import EpisodeResult
 from .experiment import ga_progress_line, summarize_ga, summarize_q
 from .ga_run import GARun, resumed_config
 from .inbox import TrainerInbox
+from .lcs_run import summarize_lcs
 from .q_run import QTrace
 from .shards import Chunk, LegHealth, plan, robot_order
+
+#: algorithms that learn online (one robot, lock-step, the legs learn)
+ONLINE = ("q", "lcs")
 
 
 @dataclass
@@ -100,7 +104,7 @@ class TrainerNode(runtime.ContractNode):
         from diagnostic_msgs.msg import DiagnosticArray
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
         #: one inbox per shard (each awaits its own episode); ``inbox`` is shard 0's
-        self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0,
+        self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.algo in ONLINE else 0,
                                      observe=self.cfg.observe)
                         for _ in range(k_all)]
         self.inbox = self.inboxes[0]
@@ -116,7 +120,7 @@ class TrainerNode(runtime.ContractNode):
                                          sh(topics.leg_configured(i), k),
                                          lambda msg, k=k, i=i: self.on_configured(msg, k, i),
                                          qos.inbox(qos.LATCHED))
-        if self.cfg.algo == "q":
+        if self.cfg.algo in ONLINE:
             self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
                                      qos.inbox(qos.LOCKSTEP))
             for i in range(n):
@@ -200,6 +204,7 @@ class TrainerNode(runtime.ContractNode):
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
                               (f["power"] | f["ret"])[0])
+            self.net[t - 1] = f["moved"][0]
 
     def on_qtable(self, msg: Any, leg: int) -> None:
         try:
@@ -370,6 +375,7 @@ class TrainerNode(runtime.ContractNode):
     def run_q(self) -> tuple[dict[str, Any], np.ndarray]:
         cfg = self.cfg
         self.trace = QTrace(cfg.steps, cfg.legs, cfg.episode_steps)
+        self.net = np.zeros(cfg.steps, dtype=np.int8)
         t0 = time.perf_counter()
         self.episode = 1
         self.inbox.expect(1, 1, cfg.steps)
@@ -397,6 +403,8 @@ class TrainerNode(runtime.ContractNode):
             for ev in self.inbox.events)]
         self.spin_until(lambda: all(i in self.inbox.qtables for i in live), "the legs' Q-tables",
                         timeout=5.0)
+        if cfg.algo == "lcs":
+            return summarize_lcs(self.trace, self.net, self.inbox.events, time.perf_counter() - t0)
         return summarize_q(self.trace, self.inbox.events, time.perf_counter() - t0)
 
     def run(self) -> None:
@@ -409,7 +417,7 @@ class TrainerNode(runtime.ContractNode):
                                + (f", recording to {self.bag_path}" if self.recorder else ""))
         self.wait_for_graph()
         try:
-            body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()
+            body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()  # q, lcs
         except NodeFailure:
             if self.recorder is not None and self.context.ok():
                 self.recorder.drain(self.executor_.spin_once)  # e.g. the event that ended it

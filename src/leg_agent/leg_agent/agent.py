@@ -31,12 +31,17 @@ from climber_msgs_py.layouts import unpack_state_words
 from climber_sim import seeding
 from climber_sim.geometry import LEG_COUNTS, NO_LEG, neighbours
 from climber_sim.lockstep import ALGOS
-from climber_sim.rewards import PROGRESS, leg_rewards
+from climber_sim.rewards import LCS_REWARDS, PROGRESS, STROKE_CREDITS, StrokeCounter, \
+    lcs_rewards, leg_rewards
 
 from .classifier import MATCHING, ClassifierController, genome_bits
 from .observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose, detector,
                           obs_bits, state_message)
+from .lcs import EXPLORE_GROUPS, EXPLORE_SCHEDULES, LCSLearner, make_learner
 from .qlearning import QLearner, QParams
+
+#: algorithms that learn online, one robot, lock-step (the rest evaluate GA rule sets)
+ONLINE = ("q", "lcs")
 
 
 @dataclass
@@ -65,6 +70,23 @@ class LegRun:
     hysteresis: float = option(1.0, "learning rate for Q-value decreases / alpha", low=0.0,
                                high=1.0)
     q_init: float = option(0.0, "initial Q-value", low=-100.0, high=100.0)
+    stroke_credit: str = option("cycle", "which strokes pay a leg (lcs fitness payoff)",
+                                choices=STROKE_CREDITS)
+    lcs_population: int = option(2000, "LCS: most micro-classifiers per leg", low=10,
+                                 high=100_000)
+    lcs_beta: float = option(0.2, "LCS: learning rate", low=0.0, high=1.0)
+    lcs_eps0: float = option(0.01, "LCS: accuracy threshold", low=0.0, high=100.0)
+    lcs_theta_ga: int = option(25, "LCS: GA threshold", low=0, high=1_000_000)
+    lcs_mutation: float = option(0.0, "LCS: GA mutation", low=0.0, high=1.0)
+    lcs_p_hash: float = option(0.0, "LCS: # probability in covering", low=0.0, high=1.0)
+    lcs_explore: float = option(0.3, "LCS: exploration probability", low=0.0, high=1.0)
+    lcs_explore_group: str = option("group", "LCS: exploration stream", choices=EXPLORE_GROUPS)
+    lcs_explore_schedule: str = option("progress", "LCS: exploration schedule",
+                                       choices=EXPLORE_SCHEDULES)
+    lcs_progress_window: int = option(100, "LCS: progress average window", low=1,
+                                      high=1_000_000)
+    lcs_p_init: float = option(0.0, "LCS: initial prediction", low=-100.0, high=100.0)
+    lcs_reward: str = option("fitness", "LCS: payoff per step", choices=LCS_REWARDS)
     freeze: bool = option(False, "stop learning once a gait is detected")
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction that counts as a gait", low=0.0,
@@ -123,7 +145,8 @@ class LegAgent:
         self.algo = "ga"
         self.message = "action"
         self.matching, self.observe = "exact", "full"
-        self.learner: QLearner | None = None
+        self.learner: QLearner | LCSLearner | None = None
+        self.credit: StrokeCounter | None = None
         self.detector: GaitDetector | None = None
         self.genomes: dict[int, np.ndarray] = {}
         self.rules: dict[int, ClassifierController] = {}
@@ -156,10 +179,14 @@ class LegAgent:
                 del self.genomes[e]
                 self.population.pop(e, None)
         self.rules.clear()
-        if self.algo == "q":
-            self.learner = QLearner(QParams.from_settings(dataclasses.asdict(spec)),
-                                    seeding.rng(spec.seed, "leg", self.leg),
-                                    obs_bits(self.observe))
+        if self.algo in ONLINE:
+            if self.algo == "q":
+                self.learner = QLearner(QParams.from_settings(dataclasses.asdict(spec)),
+                                        seeding.rng(spec.seed, "leg", self.leg),
+                                        obs_bits(self.observe))
+            else:
+                self.learner = make_learner(dataclasses.asdict(spec), self.leg)
+                self.credit = StrokeCounter(spec.stroke_credit, (1, self.legs))
             self.detector = GaitDetector(spec.gait_window, spec.gait_threshold) \
                 if spec.freeze else None
         else:
@@ -168,7 +195,7 @@ class LegAgent:
 
     def _robots(self, what: str, episode: int, robots: int) -> None:
         """Check (and, if it is the first word on it, fix) the robot count of an episode."""
-        if self.run is not None and self.algo == "q" and robots != 1:
+        if self.run is not None and self.algo in ONLINE and robots != 1:
             raise CodecError(f"{what}: {robots} robots, Q-learning runs one", LENGTH)
         known = self.population.get(episode)
         if known is not None and robots != known:
@@ -259,7 +286,7 @@ class LegAgent:
             return []
         e, t = key
         final, words = self.states[key]
-        if self.algo == "q" and words.shape[0] != 1:  # held from before the run configuration
+        if self.algo in ONLINE and words.shape[0] != 1:  # held from before the run configuration
             del self.states[key]
             self.late_rejects.append((topics.STATE, CodecError(
                 f"state: {words.shape[0]} robots, Q-learning runs one", LENGTH)))
@@ -277,10 +304,15 @@ class LegAgent:
                     if k != NO_LEG and not f["disabled"][0, k] and k not in got:
                         return []
         # everything needed is here: learn from the last step, then decide
-        if self.algo == "q":
+        if self.algo in ONLINE:
             if consecutive:  # state (e, t) carries the outcome, hence the reward, of step t - 1
-                self.learner.update(leg_rewards(f["moved"], f["culprit"],
-                                                self.run.progress)[:, me])
+                if self.algo == "q":
+                    self.learner.update(leg_rewards(f["moved"], f["culprit"],
+                                                    self.run.progress)[:, me])
+                else:
+                    r = lcs_rewards(self.run.lcs_reward, self.credit, f["moved"], f["culprit"],
+                                    f["power"], f["ret"], self.run.progress)
+                    self.learner.update(r[:, me], int(f["moved"][0]))
                 if self.detector is not None:
                     decision = self.detector.push(bool(f["moved"][0] > 0))
                     if decision:
@@ -293,11 +325,14 @@ class LegAgent:
         if final:
             if self.algo == "q":
                 out.append(("qtable", {"leg": me, "steps": t}, self.learner.table[0]))
+            elif self.algo == "lcs":  # its prediction array per word, 0 where nothing matches
+                out.append(("qtable", {"leg": me, "steps": t},
+                            np.nan_to_num(self.learner.table(), nan=0.0)))
             return out
         if f["disabled"][0, me]:
             return out
         obs = self._observation(e, t, f)
-        if self.algo == "q":
+        if self.algo in ONLINE:
             frozen = self.detector is not None and self.detector.frozen
             act = self.learner.decide(obs, explore=not frozen)
         else:
