@@ -183,3 +183,28 @@ def test_graph_split_over_two_launchers_equals_in_process(tmp_path):
     assert "exit codes: {'leg_0': 0, 'leg_1': 0, 'leg_2': 0, 'leg_3': 0}" in legs.output()
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["history"] == in_process_ga(cfg).history
+
+
+def test_lcs_through_the_graph_equals_in_process(tmp_path):
+    """The online classifier systems run in the leg nodes, lock-step, exactly as in process
+    (same actions, hence the same trace, and the same final prediction arrays)."""
+    from gait_trainer.lcs_run import LCSRun
+    cfg = TrainConfig(algo="lcs", legs=4, seed=5, steps=300, seal_failure=0.05, lcs_stop=False)
+    with ros_domain() as dom:
+        r = launch(tmp_path, dom, "--algo", "lcs", "--seed", 5, "--steps", 300,
+                   "--seal-failure", 0.05)
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((tmp_path / "s.json").read_text())
+    ref = LCSRun(cfg)
+    while not ref.done():
+        ref.step()
+    assert ref.t == 300 and ref.trace.forward.sum() > 0
+    assert summary["curve_per_100"] == ref.trace.curve()
+    assert summary["net_curve_per_100"] == ref.net_curve()
+    assert summary["best_fitness_per_leg"] == ref.trace.last_episode_fitness()
+    bag = read_bag(tmp_path / "bag")
+    for i, learner in enumerate(ref.learners):
+        msg = bag[f"/climber/leg_{i}/qtable"][-1]
+        table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
+        np.testing.assert_array_equal(
+            table, np.nan_to_num(learner.table(), nan=0.0).astype(np.float32))

@@ -53,7 +53,7 @@ def test_the_prediction_converges_to_the_discounted_return():
     assert np.isnan(table[4]).all()   # never seen, nothing matches
 
 
-@pytest.mark.parametrize("group, same", [("group", True), ("independent", False)])
+@pytest.mark.parametrize("group, same", [("group", True), ("robot", True), ("independent", False)])
 def test_a_group_explores_together(group, same):
     """Legs 0 and 3 (a diagonal pair) share the exploration stream with explore_group=group:
     whatever they observe, they try the same action on the same steps; legs 0 and 1 do not."""
@@ -81,3 +81,22 @@ def test_the_progress_schedule_lowers_exploration_as_the_robot_walks():
     for _ in range(100):
         lcs.update(np.array([-0.5]), moved=-1)  # going backwards counts as no progress
     assert lcs.explore_probability() == pytest.approx(0.3)
+
+
+def test_robot_exploration_has_one_group_or_both_explore_on_the_robots_steps():
+    settings = dict(seed=7, legs=4, observe="compact", gamma=0.9, lcs_population=400,
+                    lcs_beta=0.2, lcs_eps0=0.01, lcs_theta_ga=25, lcs_mutation=0.0,
+                    lcs_p_hash=0.0, lcs_explore=0.5, lcs_explore_group="robot",
+                    lcs_explore_schedule="fixed", lcs_progress_window=100, lcs_p_init=0.0)
+    legs = [make_learner(settings, i) for i in (0, 1)]   # one leg of each pair
+    for lr in legs:                                      # greedy choice is action 0 everywhere
+        lr.decide(np.array([0]), explore=False)
+    both = one = 0
+    for _ in range(2000):
+        acts = [int(lr.decide(np.array([0]))[0]) for lr in legs]
+        explored = [a != 0 for a in acts]  # (an exploring leg may draw action 0 too)
+        both += all(explored)
+        one += explored[0] != explored[1]
+    # both explore on 0.5 / 3 of the steps, one alone on 2 x 0.5 / 3 (an exploring leg draws
+    # action 0 one time in 9): about 263 and 658 of 2000
+    assert 200 < both < 330 and 560 < one < 760

@@ -101,9 +101,11 @@ class TrainConfig:
     lcs_explore: float = option(0.3, "LCS: probability of an exploration step", low=0.0,
                                 high=1.0)
     lcs_explore_group: str = option("group", "LCS: each leg explores on its own (plain XCS: "
-                                    "independent), or the legs of a checkerboard group (diagonal "
+                                    "independent); the legs of a checkerboard group (diagonal "
                                     "pairs, tripods) explore together, the same action on the "
-                                    "same steps (group)", choices=("independent", "group"))
+                                    "same steps (group); or the robot decides when to explore "
+                                    "and whether one group or both do (robot)",
+                                    choices=("independent", "group", "robot"))
     lcs_explore_schedule: str = option("progress", "LCS: exploration probability fixed (plain "
                                        "XCS), or --lcs-explore x (1 - f)^2 with f the robot's "
                                        "recent net progress (averaged over about "

@@ -1,6 +1,6 @@
 """Start the whole graph as separate processes, the way ``ros2 launch`` would, and run a job.
 
-``python -m gait_trainer.launch [--algo ga|q] [--legs 4|6|8] [--seed S] ... [--bag DIR] [--json PATH]``
+``python -m gait_trainer.launch [--algo ga|q|lcs] [--legs 4|6|8] [--seed S] ... [--bag DIR] [--json PATH]``
 starts the simulator, one leg process per leg and the trainer; prefixes and forwards their output;
 when the trainer is done, stops every child with SIGINT, then SIGTERM, then SIGKILL after grace
 periods; and exits non-zero if any node failed (130 if interrupted). DDS discovery stays on this

@@ -26,8 +26,11 @@ stream. ``group`` (an option, not plain XCS) hands the legs of one checkerboard 
 pairs on 4 legs, the tripods on 6; see :func:`explore_groups`) a common random stream, so they
 explore on the same steps and try the same action. Every planted foot must make the same stroke,
 so a new step of a gait needs both legs of a pair to change together; legs that explore apart
-almost only see failures. Each leg still learns alone, from its own observation and reward; the
-common stream needs no message (it is derived from the run seed, like every stream).
+almost only see failures. ``robot`` also shares the decision *when* to explore across the whole
+robot: on an exploration step (probability ``explore``) one group, the other, or both explore
+(a third each, from a robot-wide stream), each group with its own common action, so the two
+pairs can also change together. Each leg still learns alone, from its own observation and
+reward; the common streams need no message (derived from the run seed, like every stream).
 """
 from __future__ import annotations
 
@@ -40,7 +43,9 @@ from climber_sim.actions import N_ACTIONS
 
 from .observation import OBS_BITS, obs_bits
 
-EXPLORE_GROUPS = ("independent", "group")
+EXPLORE_GROUPS = ("independent", "group", "robot")
+#: the stream index of the robot-wide exploration decisions (``explore_group="robot"``)
+ROBOT_STREAM = 8
 EXPLORE_SCHEDULES = ("fixed", "progress")
 
 
@@ -113,11 +118,13 @@ class LCSLearner:
     so the copies stay in step)."""
 
     def __init__(self, params: LCSParams, rng: np.random.Generator, obs_bits: int = OBS_BITS,
-                 explore_rng: np.random.Generator | None = None) -> None:
+                 explore_rng: np.random.Generator | None = None,
+                 robot_rng: np.random.Generator | None = None, group: int = 0) -> None:
         if obs_bits > 64:
             raise ValueError(f"observation words of {obs_bits} bits do not fit 64")
         self.params, self.rng, self.obs_bits = params, rng, obs_bits
         self.explore_rng = explore_rng if explore_rng is not None else rng
+        self.robot_rng, self.group = robot_rng, group
         cap = params.population + N_ACTIONS + 2
         self.care = np.zeros(cap, np.uint64)
         self.value = np.zeros(cap, np.uint64)
@@ -284,6 +291,10 @@ class LCSLearner:
         pa = self.prediction_array(m)
         # two draws from the exploration stream every step, whatever happens
         u, r = self.explore_rng.random(), int(self.explore_rng.integers(N_ACTIONS))
+        if self.robot_rng is not None:  # the robot decides, and which groups: 0, 1 or both
+            u, which = self.robot_rng.random(), int(self.robot_rng.integers(3))
+            if which != 2 and which != self.group:
+                u = 1.0
         if explore and u < self.explore_probability():
             a = r
         else:
@@ -347,6 +358,8 @@ def make_learner(settings: dict, leg: int) -> LCSLearner:
     g`` (the leg's group) or ``explore, 16 + i`` (its own) for the exploration decisions."""
     prm = LCSParams.from_settings(settings)
     seed, legs = int(settings["seed"]), int(settings["legs"])
-    index = explore_groups(legs)[leg] if prm.explore_group == "group" else 16 + leg
+    group = explore_groups(legs)[leg]
+    index = 16 + leg if prm.explore_group == "independent" else group
+    robot = seeding.rng(seed, "explore", ROBOT_STREAM) if prm.explore_group == "robot" else None
     return LCSLearner(prm, seeding.rng(seed, "leg", leg), obs_bits(str(settings["observe"])),
-                      seeding.rng(seed, "explore", index))
+                      seeding.rng(seed, "explore", index), robot, group)
