@@ -60,7 +60,7 @@ def test_a_group_explores_together(group, same):
     settings = dict(seed=4, legs=4, observe="compact", gamma=0.9, lcs_population=400,
                     lcs_beta=0.2, lcs_eps0=0.01, lcs_theta_ga=25, lcs_mutation=0.0,
                     lcs_p_hash=0.0, lcs_explore=1.0, lcs_explore_group=group,
-                    lcs_explore_schedule="fixed", lcs_progress_window=100, lcs_p_init=0.0)
+                    lcs_explore_schedule="fixed", lcs_progress_window=100, lcs_restart_after=0, lcs_p_init=0.0)
     assert explore_groups(4) == [0, 1, 1, 0] and explore_groups(6) == [0, 1, 1, 0, 0, 1]
     legs = [make_learner(settings, i) for i in range(4)]
     rng = np.random.default_rng(5)
@@ -87,7 +87,7 @@ def test_robot_exploration_has_one_group_or_both_explore_on_the_robots_steps():
     settings = dict(seed=7, legs=4, observe="compact", gamma=0.9, lcs_population=400,
                     lcs_beta=0.2, lcs_eps0=0.01, lcs_theta_ga=25, lcs_mutation=0.0,
                     lcs_p_hash=0.0, lcs_explore=0.5, lcs_explore_group="robot",
-                    lcs_explore_schedule="fixed", lcs_progress_window=100, lcs_p_init=0.0)
+                    lcs_explore_schedule="fixed", lcs_progress_window=100, lcs_restart_after=0, lcs_p_init=0.0)
     legs = [make_learner(settings, i) for i in (0, 1)]   # one leg of each pair
     for lr in legs:                                      # greedy choice is action 0 everywhere
         lr.decide(np.array([0]), explore=False)

@@ -113,6 +113,10 @@ class TrainConfig:
                                        choices=("fixed", "progress"))
     lcs_progress_window: int = option(100, "LCS: steps the progress average of the exploration "
                                       "schedule looks back over", low=1, high=1_000_000)
+    lcs_restart_after: int = option(15000, "LCS: a leg starts afresh (empty population) after "
+                                    "this many steps without the robot walking (its progress "
+                                    "average reaching 0.9); 0 = never (plain XCS)", low=0,
+                                    high=100_000_000)
     lcs_p_init: float = option(0.0, "LCS: initial prediction of a covering classifier",
                                low=-100.0, high=100.0)
     lcs_reward: str = option("fitness", "LCS: payoff per step: the Q-learners' reward (paper's "
@@ -160,7 +164,7 @@ PAPER = dict(message="action", observe="full", population=2000, generations=100,
              structure="per-leg", sharing="none", stroke_credit="any", progress="forward",
              matching="exact", alpha=0.2, gamma=0.9, temperature=0.1, hysteresis=1.0,
              q_init=0.0, lcs_explore_group="independent",
-             lcs_explore_schedule="fixed")
+             lcs_explore_schedule="fixed", lcs_restart_after=0)
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:

@@ -130,5 +130,7 @@ def summarize_lcs(trace: QTrace, net: np.ndarray, events: list[dict[str, Any]], 
 
 
 def summarize_lcs_run(run: LCSRun, wall: float) -> tuple[dict[str, Any], np.ndarray]:
-    return summarize_lcs(run.trace, run.net, run.events, wall,
-                         [len(lr.macro()) for lr in run.learners])
+    body, tail = summarize_lcs(run.trace, run.net, run.events, wall,
+                               [len(lr.macro()) for lr in run.learners])
+    body["restarts"] = [lr.restarts for lr in run.learners]
+    return body, tail

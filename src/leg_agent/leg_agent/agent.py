@@ -85,6 +85,8 @@ class LegRun:
                                        choices=EXPLORE_SCHEDULES)
     lcs_progress_window: int = option(100, "LCS: progress average window", low=1,
                                       high=1_000_000)
+    lcs_restart_after: int = option(15000, "LCS: restart after this many steps without "
+                                    "walking", low=0, high=100_000_000)
     lcs_p_init: float = option(0.0, "LCS: initial prediction", low=-100.0, high=100.0)
     lcs_reward: str = option("fitness", "LCS: payoff per step", choices=LCS_REWARDS)
     freeze: bool = option(False, "stop learning once a gait is detected")

@@ -47,6 +47,8 @@ EXPLORE_GROUPS = ("independent", "group", "robot")
 #: the stream index of the robot-wide exploration decisions (``explore_group="robot"``)
 ROBOT_STREAM = 8
 EXPLORE_SCHEDULES = ("fixed", "progress")
+#: the progress average (net forward moves per step) at which a leg takes the robot to walk
+WALKING = 0.9
 
 
 def explore_groups(n_legs: int) -> list[int]:
@@ -84,6 +86,9 @@ class LCSParams:
     #: flag, +1 forward / -1 backward, over about ``progress_window`` steps, clipped to [0, 1])
     explore_schedule: str = "fixed"
     progress_window: int = 100
+    #: start afresh (an empty population) after this many steps without walking (the progress
+    #: average never reached ``WALKING``) since the start or the last restart; 0 = never
+    restart_after: int = 0
     #: initial prediction of a covering classifier (0: plain XCS)
     p_init: float = 0.0
 
@@ -106,6 +111,7 @@ class LCSParams:
                    explore_group=str(settings["lcs_explore_group"]),
                    explore_schedule=str(settings["lcs_explore_schedule"]),
                    progress_window=int(settings["lcs_progress_window"]),
+                   restart_after=int(settings["lcs_restart_after"]),
                    p_init=float(settings["lcs_p_init"]))
 
 
@@ -140,6 +146,8 @@ class LCSLearner:
         self.learning = True
         #: recent net progress of the robot (see ``explore_schedule``)
         self.progress = 0.0
+        #: steps since the start or the last restart, whether the robot walked since, restarts
+        self.since_restart, self.walked, self.restarts = 0, False, 0
         self._full = np.uint64((1 << obs_bits) - 1) if obs_bits < 64 else np.uint64(2**64 - 1)
         self._last: tuple[np.ndarray, int] | None = None   # ([A]_-1 mask, its observation)
         self._reward: float | None = None
@@ -286,6 +294,11 @@ class LCSLearner:
     def decide(self, observation: np.ndarray, explore: bool = True) -> np.ndarray:
         """The action (as a (1,) array) for one observation word; completes the pending update."""
         s = int(np.asarray(observation).reshape(-1)[0])
+        prm = self.params
+        if prm.restart_after and self.since_restart >= prm.restart_after and not self.walked \
+                and self.learning:
+            self.restart()
+        self.since_restart += 1
         self._held = [self._last[0]] if self._last is not None else []
         m = self._cover(s)
         pa = self.prediction_array(m)
@@ -311,6 +324,13 @@ class LCSLearner:
         self.t += 1
         return np.array([a], dtype=np.int64)
 
+    def restart(self) -> None:
+        """Forget every classifier and start learning afresh (the streams go on)."""
+        self.num[:] = 0
+        self._last, self._reward, self._held = None, None, []
+        self.since_restart, self.walked = 0, False
+        self.restarts += 1
+
     def explore_probability(self) -> float:
         prm = self.params
         if prm.explore_schedule == "progress":
@@ -322,6 +342,7 @@ class LCSLearner:
         robot's movement flag in that step (-1, 0, +1; the exploration schedule's input)."""
         self._reward = float(np.asarray(reward, dtype=float).reshape(-1)[0])
         self.progress += (float(moved) - self.progress) / self.params.progress_window
+        self.walked = self.walked or self.progress >= WALKING
 
     def reset_episode(self) -> None:
         """Forget the pending transition (no bootstrap across an episode boundary)."""
