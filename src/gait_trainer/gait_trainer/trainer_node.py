@@ -401,8 +401,9 @@ class TrainerNode(runtime.ContractNode):
         live = [i for i in range(cfg.legs) if not any(
             ev.get("event") in ("leg_lost", "leg_disabled") and ev.get("leg") == i
             for ev in self.inbox.events)]
+        # (a classifier system's table over 16-bit words takes the leg seconds to compute)
         self.spin_until(lambda: all(i in self.inbox.qtables for i in live), "the legs' Q-tables",
-                        timeout=5.0)
+                        timeout=5.0 if cfg.algo == "q" else 60.0)
         if cfg.algo == "lcs":
             return summarize_lcs(self.trace, self.net, self.inbox.events, time.perf_counter() - t0)
         return summarize_q(self.trace, self.inbox.events, time.perf_counter() - t0)

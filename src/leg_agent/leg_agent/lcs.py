@@ -361,22 +361,28 @@ class LCSLearner:
 
     def table(self) -> np.ndarray:
         """(2**obs_bits, 9) prediction array of every observation word (NaN where no classifier
-        matches), the LCS's counterpart of a Q-table; only for short words."""
-        words = np.arange(2 ** self.obs_bits, dtype=np.uint64)
-        live = self.num > 0
-        m = (((words[:, None] ^ self.value[None]) & self.care[None]) == 0) & live[None]
-        a1 = np.eye(N_ACTIONS)[self.action]  # (cap, 9)
-        w = (m * self.fit[None]) @ a1
-        pw = (m * (self.fit * self.p)[None]) @ a1
-        has = m.astype(float) @ a1 > 0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(has, np.where(w > 0, pw / w, 0.0), np.nan)
+        matches), the LCS's counterpart of a Q-table; computed in chunks of words."""
+        if self.obs_bits > 20:
+            raise ValueError(f"a table over {self.obs_bits} observation bits is too large")
+        live = np.flatnonzero(self.num > 0)
+        care, value = self.care[live], self.value[live]
+        a1 = np.eye(N_ACTIONS)[self.action[live]]  # (live, 9)
+        fit, fp = self.fit[live], self.fit[live] * self.p[live]
+        out = np.empty((2 ** self.obs_bits, N_ACTIONS))
+        for lo in range(0, 2 ** self.obs_bits, 4096):
+            words = np.arange(lo, min(lo + 4096, 2 ** self.obs_bits), dtype=np.uint64)
+            m = (((words[:, None] ^ value[None]) & care[None]) == 0).astype(float)
+            w, pw, has = (m * fit) @ a1, (m * fp) @ a1, m @ a1 > 0
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[lo:lo + len(words)] = np.where(has, np.where(w > 0, pw / w, 0.0), np.nan)
+        return out
 
 
 def make_learner(settings: dict, leg: int) -> LCSLearner:
     """Leg ``leg``'s learner for run settings (a TrainConfig or a leg's LegRun, as a dict), on
-    the streams every process derives alike: ``leg, i`` for the leg's own draws, and ``explore,
-    g`` (the leg's group) or ``explore, 16 + i`` (its own) for the exploration decisions."""
+    the streams every process derives alike: ``leg, i`` for the leg's own draws; ``explore, g``
+    (the leg's group) or ``explore, 16 + i`` (its own) for the exploration decisions; and with
+    ``explore_group="robot"`` also ``explore, 8``, the robot's."""
     prm = LCSParams.from_settings(settings)
     seed, legs = int(settings["seed"]), int(settings["legs"])
     group = explore_groups(legs)[leg]
