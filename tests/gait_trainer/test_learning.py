@@ -43,7 +43,9 @@ def test_paper_preset_names_every_departure():
     departures = {k for k, v in PAPER.items() if getattr(defaults, k) != v}
     assert departures == {"message", "observe", "population", "generations", "stop_at",
                           "selection", "mutation_rate", "elite", "structure", "sharing",
-                          "stroke_credit", "progress"}
+                          "stroke_credit", "progress",
+                          # the LCS is not in the paper: --paper gives plain XCS's exploration
+                          "lcs_explore_group", "lcs_explore_schedule", "lcs_restart_after"}
 
 
 def test_rule_set_pointers_pick_the_named_leg():
