@@ -104,7 +104,16 @@ def test_q_run_matches_in_process():
     rng = random.Random(1)
     for legs, message, extra in [(4, "action", {}), (6, "state", {}),
                                  (4, "state", {"observe": "compact", "hysteresis": 0.2,
-                                               "q_init": 0.5, "progress": "net"})]:
+                                               "q_init": 0.5, "progress": "net"}),
+                                 # the walking options: robot view, distributed Q, shared
+                                 # exploration (team moves derived alike by every leg)
+                                 (8, "state", {"q_view": "robot", "q_update": "distributed",
+                                               "exploration": "shared", "epsilon": 0.4,
+                                               "alpha": 1.0, "team_epoch": 50}),
+                                 (6, "action", {"q_update": "distributed",
+                                                "exploration": "shared", "epsilon": 0.4,
+                                                "explore_when": "stalled", "team_epoch": 7}),
+                                 (4, "action", {"exploration": "epsilon", "epsilon": 0.3})]:
         cfg = TrainConfig(algo="q", legs=legs, seed=3, steps=600, message=message,
                           seal_failure=0.05, freeze=True, gait_window=5, gait_threshold=0.2,
                           disable_leg=2, at=300, **extra)

@@ -63,3 +63,74 @@ def test_hysteretic_update_lowers_values_at_the_smaller_rate():
         tables[name] = (learner.table[0, 1, down], learner.table[0, 2, up])
     assert tables["plain"] == (0.5, 2.0)
     assert tables["hysteretic"][0] == 0.9 and tables["hysteretic"][1] == 2.0
+
+
+def test_distributed_update_only_rises_and_the_policy_follows_a_strict_rise():
+    from leg_agent.qlearning import QLearner, QParams
+    q = QLearner(QParams(alpha=1.0, gamma=0.0, update="distributed", exploration="epsilon",
+                         epsilon=1.0), np.random.default_rng(0), obs_bits=1)
+    q.table[0, 0] = [0.0, 0.5, 0, 0, 0, 0, 0, 0, 0]
+    q._last, q._reward = (np.array([0]), np.array([1])), np.array([0.0])  # a failed try of 1
+    q.decide(np.array([1]))
+    assert q.table[0, 0, 1] == 0.5            # a teammate's misstep never lowers a value
+    assert q.policy[0, 0] == -1               # no rise, no new greedy action
+    q._last, q._reward = (np.array([0]), np.array([4])), np.array([0.7])
+    q.decide(np.array([1]))
+    assert q.table[0, 0, 4] == pytest.approx(0.7) and q.policy[0, 0] == 4
+    q._last, q._reward = (np.array([0]), np.array([1])), np.array([0.7])  # a tie: no switch
+    q.decide(np.array([1]))
+    assert q.policy[0, 0] == 4
+    assert q.decide(np.array([0]), explore=False)[0] == 4
+
+
+def test_epsilon_greedy_explores_at_the_rate():
+    q = QLearner(QParams(exploration="epsilon", epsilon=0.2), np.random.default_rng(1),
+                 obs_bits=1)
+    q.table[0, 0, 5] = 1.0
+    picks = np.array([q.decide(np.array([0]))[0] for _ in range(5000)])
+    assert 0.78 < (picks == 5).mean() < 0.86   # 0.8 greedy + 0.2 / 9 by chance
+
+
+def test_relative_moves_mean_the_same_kind_of_move_in_every_leg_state():
+    from climber_sim.actions import BACKWARD, DOWN, FORWARD, NONE, UP, pack
+    from leg_agent.qlearning import relative_action
+    obs = np.array([0b000, 0b010, 0b100, 0b110])      # down-back, up-back, down-front, up-front
+    switch = relative_action(np.full(4, 4), obs)       # toggle lift and swing
+    assert switch.tolist() == [pack(UP, FORWARD), pack(DOWN, FORWARD), pack(UP, BACKWARD),
+                               pack(DOWN, BACKWARD)]
+    keep = relative_action(np.full(4, 8), obs)         # command each piston where it is
+    assert keep.tolist() == [pack(DOWN, BACKWARD), pack(UP, BACKWARD), pack(DOWN, FORWARD),
+                             pack(UP, FORWARD)]
+    assert relative_action(np.zeros(4, int), obs).tolist() == [pack(NONE, NONE)] * 4
+    for o in obs:   # a bijection on the 9 actions in every state
+        assert sorted(relative_action(np.arange(9), np.full(9, o)).tolist()) == list(range(9))
+
+
+def test_shared_exploration_moves_are_derived_alike_and_split_the_legs_into_teams():
+    from leg_agent.team_explore import team_move, team_of
+    moves = np.array([[team_move(3, t, leg, 0.5, 50) for leg in range(6)] for t in range(400)])
+    again = np.array([[team_move(3, t, leg, 0.5, 50) for leg in range(6)] for t in range(400)])
+    assert np.array_equal(moves, again)
+    for t in range(400):
+        joined = moves[t][moves[t] >= 0]
+        assert len(set(joined.tolist())) <= 1     # everyone exploring makes the same move
+        if len(joined) and len(joined) < 6:       # one team only: exactly that team's legs
+            teams = {team_of(3, leg, t, 50) for leg in range(6) if moves[t, leg] >= 0}
+            assert len(teams) == 1
+    # a step explores with probability 0.5 (a one-team step with an empty team shows nothing)
+    assert 0.4 < (moves.max(axis=1) >= 0).mean() < 0.6
+    assert ((moves >= 0).sum(axis=1) == 6).mean() > 0.1    # both teams: every leg
+    assert all(team_move(3, t, 0, 0.5, 50, moved_forward=True, when="stalled") == -1
+               for t in range(50))
+    assert all(team_move(3, t, 0, 0.0, 50) == -1 for t in range(50))
+
+
+def test_robot_view_puts_own_bits_first_then_every_other_leg():
+    from leg_agent.robot_view import robot_view, robot_view_bits, robot_views
+    lift = np.array([[1, 0, 0, 1]], bool)
+    swing = np.array([[0, 1, 1, 0]], bool)
+    w = robot_view(np.array([1]), lift, swing, 2)[0]
+    # moved, own (leg 2: down, front), then legs 0, 1, 3 as (up, front) pairs
+    assert w == 0b1 | 0b10 << 1 | 0b01 << 3 | 0b10 << 5 | 0b01 << 7
+    assert robot_view_bits(4) == 9 and robot_view_bits(8) == 17
+    assert robot_views(np.array([1]), lift, swing)[0, 2] == w

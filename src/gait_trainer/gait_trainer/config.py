@@ -13,7 +13,9 @@ from climber_sim.rewards import PROGRESS
 from climber_sim.stability import RULES
 from leg_agent.classifier import MATCHING
 from leg_agent.observation import MESSAGE_KINDS, OBSERVATIONS
-from leg_agent.qlearning import QParams
+from leg_agent.qlearning import EXPLORATIONS, Q_UPDATES, QParams
+from leg_agent.robot_view import Q_VIEWS
+from leg_agent.team_explore import EXPLORE_WHEN
 
 from .episode import STROKE_CREDITS, EpisodeParams
 from .ga import SELECTIONS, SHARINGS, STRUCTURES, GAParams
@@ -81,6 +83,21 @@ class TrainConfig:
                                "(hysteretic Q-learning); 1 = plain Q-learning (paper)",
                                low=0.0, high=1.0)
     q_init: float = option(0.0, "initial Q-value (paper: 0)", low=-100.0, high=100.0)
+    q_update: str = option("plain", "Q update: plain Q-learning (paper), or distributed "
+                           "(Lauer & Riedmiller: values only rise, the greedy action changes "
+                           "only on a strict rise)", choices=Q_UPDATES)
+    exploration: str = option("boltzmann", "Q action choice while learning: Boltzmann (paper) "
+                              "or epsilon-greedy", choices=EXPLORATIONS)
+    epsilon: float = option(0.05, "epsilon-greedy: probability of a uniformly random action",
+                            low=0.0, high=1.0)
+    team_epoch: int = option(200, "shared exploration: steps between the legs' redraws of "
+                             "their exploration teams", low=1, high=100_000_000)
+    explore_when: str = option("always", "shared exploration: on every step, or only on steps "
+                               "after one that did not move the robot forward (stalled)",
+                               choices=EXPLORE_WHEN)
+    q_view: str = option("local", "what a Q-learner sees: the --observe word (paper: local), or "
+                         "moved + own and every other leg's up/front bits (robot)",
+                         choices=Q_VIEWS)
     freeze: bool = option(False, "stop learning (act greedily) once a gait is detected")
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction in the window that counts as a gait",
@@ -116,7 +133,7 @@ PAPER = dict(message="action", observe="full", population=2000, generations=100,
              selection="roulette", mutation_rate=0.001, crossover_rate=0.01, elite=0,
              structure="per-leg", sharing="none", stroke_credit="any", progress="forward",
              matching="exact", alpha=0.2, gamma=0.9, temperature=0.1, hysteresis=1.0,
-             q_init=0.0)
+             q_init=0.0, q_update="plain", exploration="boltzmann", q_view="local")
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:

@@ -17,6 +17,8 @@ from climber_sim.rewards import leg_rewards
 from leg_agent.agent import GaitDetector
 from leg_agent.observation import obs_bits
 from leg_agent.qlearning import QLearner
+from leg_agent.robot_view import robot_view_bits, robot_views
+from leg_agent.team_explore import team_move
 
 from .config import TrainConfig
 from .episode import leg_messages, leg_observation
@@ -28,11 +30,15 @@ class QTrace:
         self.steps, self.episode_steps = steps, episode_steps
         self.t = 0
         self.forward = np.zeros(steps, dtype=bool)
+        #: the movement flag of every step: +1 forward, 0 none, -1 backward
+        self.moved = np.zeros(steps, dtype=np.int8)
         self.planted = np.zeros((steps, legs), dtype=bool)
         self.strokes = np.zeros((steps, legs), dtype=bool)
 
-    def record(self, t: int, forward: bool, planted: np.ndarray, strokes: np.ndarray) -> None:
+    def record(self, t: int, forward: bool, planted: np.ndarray, strokes: np.ndarray,
+               moved: int | None = None) -> None:
         self.forward[t], self.planted[t], self.strokes[t] = forward, planted, strokes
+        self.moved[t] = int(forward) if moved is None else moved
         self.t = max(self.t, t + 1)
 
     def forward_per_100(self, end: int | None = None) -> float:
@@ -59,8 +65,8 @@ class QRun:
         self.cfg = cfg
         self.sim = cfg.sim_params()
         self.seals = seeding.SealDraws(cfg.seed)
-        self.learners = [QLearner(cfg.q_params(), seeding.rng(cfg.seed, "leg", i),
-                                  obs_bits(cfg.observe))
+        bits = robot_view_bits(cfg.legs) if cfg.q_view == "robot" else obs_bits(cfg.observe)
+        self.learners = [QLearner(cfg.q_params(), seeding.rng(cfg.seed, "leg", i), bits)
                          for i in range(cfg.legs)]
         self.state = initial(self.sim, 1)
         self.moved = np.zeros(1, dtype=np.int8)
@@ -75,12 +81,18 @@ class QRun:
         if cfg.disable_leg is not None and self.t == cfg.at:
             self.state = disable(self.state, cfg.disable_leg)
             self.events.append({"step": self.t, "event": "disable", "leg": cfg.disable_leg})
-        obs = leg_observation(self.moved, self.state, self.messages, cfg.observe)
+        if cfg.q_view == "robot":
+            obs = robot_views(self.moved, self.state.lift, self.state.swing)
+        else:
+            obs = leg_observation(self.moved, self.state, self.messages, cfg.observe)
         explore = not (self.detector and self.detector.frozen)
         actions = np.zeros((1, cfg.legs), dtype=np.int64)
         for i, learner in enumerate(self.learners):
             if not self.state.disabled[0, i]:
-                actions[:, i] = learner.decide(obs[:, i], explore=explore)
+                move = team_move(cfg.seed, self.t, i, cfg.epsilon, cfg.team_epoch,
+                                 bool(self.moved[0] > 0), cfg.explore_when) \
+                    if cfg.exploration == "shared" else None
+                actions[:, i] = learner.decide(obs[:, i], explore=explore, shared=move)
         u = self.seals.at(self.t, 1, cfg.legs) if self.sim.seal_failure > 0.0 else None
         self.state, out = transition(self.state, actions, self.sim, seal_u=u)
         rewards = leg_rewards(out.moved, out.culprit, cfg.progress)
@@ -90,7 +102,8 @@ class QRun:
         self.messages = leg_messages(cfg.message, actions, self.state)
         self.moved = out.moved
         fwd = bool(out.moved[0] > 0)
-        self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0])
+        self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0],
+                          int(out.moved[0]))
         if self.detector is not None:
             decision = self.detector.push(fwd)
             if decision:

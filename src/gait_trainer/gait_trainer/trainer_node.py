@@ -199,7 +199,7 @@ class TrainerNode(runtime.ContractNode):
         if self.trace is not None and t >= 1 and t - 1 < self.trace.steps:
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
-                              (f["power"] | f["ret"])[0])
+                              (f["power"] | f["ret"])[0], int(f["moved"][0]))
 
     def on_qtable(self, msg: Any, leg: int) -> None:
         try:

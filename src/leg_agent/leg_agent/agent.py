@@ -36,7 +36,9 @@ from climber_sim.rewards import PROGRESS, leg_rewards
 from .classifier import MATCHING, ClassifierController, genome_bits
 from .observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose, detector,
                           obs_bits, state_message)
-from .qlearning import QLearner, QParams
+from .qlearning import EXPLORATIONS, Q_UPDATES, QLearner, QParams
+from .robot_view import Q_VIEWS, robot_view, robot_view_bits
+from .team_explore import EXPLORE_WHEN, team_move
 
 
 @dataclass
@@ -65,6 +67,14 @@ class LegRun:
     hysteresis: float = option(1.0, "learning rate for Q-value decreases / alpha", low=0.0,
                                high=1.0)
     q_init: float = option(0.0, "initial Q-value", low=-100.0, high=100.0)
+    q_update: str = option("plain", "Q update", choices=Q_UPDATES)
+    exploration: str = option("boltzmann", "Q action choice while learning",
+                              choices=EXPLORATIONS)
+    epsilon: float = option(0.05, "exploration probability", low=0.0, high=1.0)
+    team_epoch: int = option(200, "steps between exploration team redraws", low=1,
+                             high=100_000_000)
+    explore_when: str = option("always", "when a step may explore", choices=EXPLORE_WHEN)
+    q_view: str = option("local", "what a Q-learner sees", choices=Q_VIEWS)
     freeze: bool = option(False, "stop learning once a gait is detected")
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction that counts as a gait", low=0.0,
@@ -157,9 +167,10 @@ class LegAgent:
                 self.population.pop(e, None)
         self.rules.clear()
         if self.algo == "q":
+            bits = robot_view_bits(self.legs) if spec.q_view == "robot" \
+                else obs_bits(self.observe)
             self.learner = QLearner(QParams.from_settings(dataclasses.asdict(spec)),
-                                    seeding.rng(spec.seed, "leg", self.leg),
-                                    obs_bits(self.observe))
+                                    seeding.rng(spec.seed, "leg", self.leg), bits)
             self.detector = GaitDetector(spec.gait_window, spec.gait_threshold) \
                 if spec.freeze else None
         else:
@@ -296,10 +307,17 @@ class LegAgent:
             return out
         if f["disabled"][0, me]:
             return out
-        obs = self._observation(e, t, f)
+        if self.algo == "q" and self.run.q_view == "robot":
+            obs = robot_view(f["moved"], f["lift"], f["swing"], me)
+        else:
+            obs = self._observation(e, t, f)
         if self.algo == "q":
             frozen = self.detector is not None and self.detector.frozen
-            act = self.learner.decide(obs, explore=not frozen)
+            run = self.run
+            move = team_move(run.seed, t, me, run.epsilon, run.team_epoch,
+                             bool(f["moved"][0] > 0), run.explore_when) \
+                if run.exploration == "shared" else None
+            act = self.learner.decide(obs, explore=not frozen, shared=move)
         else:
             if e not in self.rules:
                 self.rules[e] = ClassifierController(self.genomes[e], obs_bits(self.observe),
