@@ -49,11 +49,18 @@ def test_ga_through_the_graph_equals_in_process(tmp_path, legs):
     assert summary["bag"].endswith("bag")
 
 
-def test_q_learning_through_the_graph_equals_in_process(tmp_path):
-    cfg = TrainConfig(algo="q", legs=4, seed=5, steps=250, seal_failure=0.05)
+#: the walking options (docs/results/qlearn.md): robot view, distributed Q, shared exploration
+WALKING_Q = {"q_view": "robot", "q_update": "distributed", "exploration": "shared",
+             "epsilon": 0.3, "alpha": 1.0, "team_epoch": 50}
+
+
+@pytest.mark.parametrize("legs, extra", [(4, {}), (6, WALKING_Q)])
+def test_q_learning_through_the_graph_equals_in_process(tmp_path, legs, extra):
+    cfg = TrainConfig(algo="q", legs=legs, seed=5, steps=250, seal_failure=0.05, **extra)
+    flags = [x for k, v in extra.items() for x in (f"--{k.replace('_', '-')}", v)]
     with ros_domain() as dom:
-        r = launch(tmp_path, dom, "--algo", "q", "--seed", 5, "--steps", 250,
-                   "--seal-failure", 0.05)
+        r = launch(tmp_path, dom, "--algo", "q", "--legs", legs, "--seed", 5, "--steps", 250,
+                   "--seal-failure", 0.05, *flags)
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((tmp_path / "s.json").read_text())
     ref = QRun(cfg)

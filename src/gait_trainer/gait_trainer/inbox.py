@@ -18,6 +18,7 @@ import numpy as np
 from climber_msgs_py.codec import CONTENT, LEG_INDEX, LENGTH, OUT_OF_RANGE, CodecError
 from climber_sim.actions import N_ACTIONS
 from leg_agent.observation import obs_bits
+from leg_agent.robot_view import robot_view_bits
 
 #: the events the simulator publishes, each naming a leg
 SIM_EVENTS = ("leg_lost", "leg_disabled", "leg_rejoined")
@@ -33,9 +34,10 @@ class InboxCounters:
 
 
 class TrainerInbox:
-    def __init__(self, legs: int, q_steps: int = 0, run: int = 0, observe: str = "full") -> None:
+    def __init__(self, legs: int, q_steps: int = 0, run: int = 0, observe: str = "full",
+                 q_view: str = "local") -> None:
         #: observation words a Q-table has rows for
-        self.q_states = 2 ** obs_bits(observe)
+        self.q_states = 2 ** (robot_view_bits(legs) if q_view == "robot" else obs_bits(observe))
         #: this run's token (climber_msgs_py.layouts.run_token)
         self.run = run
         self.legs, self.q_steps = legs, q_steps

@@ -115,6 +115,20 @@ def study_run(cfg, disable_random: bool = False, after: int = 5000,
     return out
 
 
+def drift(cfg, freeze_step: int, window: int = 1000) -> dict[str, Any]:
+    """Net moves per 100 over the two ``window``-step spans after ``freeze_step``, for the run
+    with ``--freeze`` and the same run without it (identical up to the freeze)."""
+    out: dict[str, Any] = {"legs": cfg.legs, "seed": cfg.seed, "freeze_step": freeze_step}
+    for frozen in (True, False):
+        run = QRun(dataclasses.replace(cfg, freeze=frozen, steps=freeze_step + 2 * window + 1))
+        while not run.done():
+            run.step()
+        m, f = run.trace.moved, freeze_step
+        out["with_freeze" if frozen else "without_freeze"] = [
+            rate(m, f + 1, f + 1 + window), rate(m, f + 1 + window, f + 1 + 2 * window)]
+    return out
+
+
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     walked = [r for r in rows if r["walked"]]
     s: dict[str, Any] = {"runs": len(rows), "walked": len(walked),
@@ -148,6 +162,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--after", type=int, default=5000, help="steps to run after the disable")
     p.add_argument("--after-walk", type=int, default=None, metavar="N",
                    help="stop N steps after the walk (default: run the whole budget)")
+    p.add_argument("--drift", action="store_true",
+                   help="for each run that freezes, also run it without --freeze and compare "
+                   "the net moves per 100 in the 2 x 1000 steps after the freeze step")
     ns = p.parse_args(argv)
     ns.algo = "q"
     summaries = {}
@@ -162,6 +179,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             row = study_run(cfg, ns.disable_random, ns.after, ns.after_walk)
             rows.append(row)
             print(json.dumps(row), flush=True)
+            if ns.drift and "frozen_at" in row:
+                print(json.dumps({"drift": drift(cfg, row["frozen_at"])}), flush=True)
         summaries[legs] = summarize(rows)
         print(json.dumps({"summary": legs, **summaries[legs]}), flush=True)
     return 0

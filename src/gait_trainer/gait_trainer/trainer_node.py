@@ -101,7 +101,7 @@ class TrainerNode(runtime.ContractNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
         #: one inbox per shard (each awaits its own episode); ``inbox`` is shard 0's
         self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.algo == "q" else 0,
-                                     observe=self.cfg.observe)
+                                     observe=self.cfg.observe, q_view=self.cfg.q_view)
                         for _ in range(k_all)]
         self.inbox = self.inboxes[0]
         for k in range(k_all):
