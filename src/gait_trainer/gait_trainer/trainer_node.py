@@ -105,7 +105,7 @@ class TrainerNode(runtime.ContractNode):
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
         #: one inbox per shard (each awaits its own episode); ``inbox`` is shard 0's
         self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.algo in ONLINE else 0,
-                                     observe=self.cfg.observe)
+                                     observe=self.cfg.observe, q_view=self.cfg.q_view)
                         for _ in range(k_all)]
         self.inbox = self.inboxes[0]
         for k in range(k_all):
@@ -212,7 +212,7 @@ class TrainerNode(runtime.ContractNode):
         if self.trace is not None and t >= 1 and t - 1 < self.trace.steps:
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
-                              (f["power"] | f["ret"])[0])
+                              (f["power"] | f["ret"])[0], int(f["moved"][0]))
             self.net[t - 1] = f["moved"][0]
 
     def on_qtable(self, msg: Any, leg: int) -> None:

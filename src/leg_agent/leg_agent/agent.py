@@ -46,7 +46,9 @@ from .classifier import MATCHING, ClassifierController, genome_bits
 from .observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose, detector,
                           obs_bits, state_message)
 from .lcs import EXPLORE_GROUPS, EXPLORE_SCHEDULES, LCSLearner, make_learner
-from .qlearning import QLearner, QParams
+from .qlearning import EXPLORATIONS, Q_UPDATES, QLearner, QParams
+from .robot_view import Q_VIEWS, robot_view, robot_view_bits
+from .team_explore import EXPLORE_WHEN, team_move
 
 #: algorithms that learn online, one robot, lock-step (the rest evaluate GA rule sets)
 ONLINE = ("q", "lcs")
@@ -88,6 +90,14 @@ class LegRun:
     hysteresis: float = option(1.0, "learning rate for Q-value decreases / alpha", low=0.0,
                                high=1.0)
     q_init: float = option(0.0, "initial Q-value", low=-100.0, high=100.0)
+    q_update: str = option("plain", "Q update", choices=Q_UPDATES)
+    exploration: str = option("boltzmann", "Q action choice while learning",
+                              choices=EXPLORATIONS)
+    epsilon: float = option(0.05, "exploration probability", low=0.0, high=1.0)
+    team_epoch: int = option(200, "steps between exploration team redraws", low=1,
+                             high=100_000_000)
+    explore_when: str = option("always", "when a step may explore", choices=EXPLORE_WHEN)
+    q_view: str = option("local", "what a Q-learner sees", choices=Q_VIEWS)
     stroke_credit: str = option("cycle", "which strokes pay a leg (lcs fitness payoff)",
                                 choices=STROKE_CREDITS)
     lcs_population: int = option(2000, "LCS: most micro-classifiers per leg", low=10,
@@ -213,9 +223,10 @@ class LegAgent:
         self.rules.clear()
         if self.algo in ONLINE:
             if self.algo == "q":
+                bits = robot_view_bits(self.legs) if spec.q_view == "robot" \
+                    else obs_bits(self.observe)
                 self.learner = QLearner(QParams.from_settings(dataclasses.asdict(spec)),
-                                        seeding.rng(spec.seed, "leg", self.leg),
-                                        obs_bits(self.observe))
+                                        seeding.rng(spec.seed, "leg", self.leg), bits)
             else:
                 self.learner = make_learner(dataclasses.asdict(spec), self.leg)
                 self.credit = StrokeCounter(spec.stroke_credit, (1, self.legs))
@@ -388,8 +399,18 @@ class LegAgent:
                 out.append(("action", self._action_header(e, t),
                             np.zeros(words.shape[0], np.uint8)))
             return out
-        obs = self._observation(e, t, f)
-        if self.algo in ONLINE:
+        if self.algo == "q" and self.run.q_view == "robot":
+            obs = robot_view(f["moved"], f["lift"], f["swing"], me)
+        else:
+            obs = self._observation(e, t, f)
+        if self.algo == "q":
+            frozen = self.detector is not None and self.detector.frozen
+            run = self.run
+            move = team_move(run.seed, t, me, run.epsilon, run.team_epoch,
+                             bool(f["moved"][0] > 0), run.explore_when) \
+                if run.exploration == "shared" else None
+            act = self.learner.decide(obs, explore=not frozen, shared=move)
+        elif self.algo == "lcs":
             frozen = self.detector is not None and self.detector.frozen
             act = self.learner.decide(obs, explore=not frozen)
         else:
