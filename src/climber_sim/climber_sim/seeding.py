@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-STREAMS = {"ga": 0, "sim": 1, "leg": 2, "init": 3}
+STREAMS = {"ga": 0, "sim": 1, "leg": 2, "init": 3, "fault": 4}
 
 
 def rng(seed: int, stream: str, index: int = 0) -> np.random.Generator:

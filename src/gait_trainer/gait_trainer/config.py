@@ -19,6 +19,10 @@ from .episode import STROKE_CREDITS, EpisodeParams
 from .ga import SELECTIONS, SHARINGS, STRUCTURES, GAParams
 
 ALGOS = ("ga", "q")
+#: how the GA picks the leg to disable (--disable-pick)
+DISABLE_PICKS = ("given", "any", "middle")
+#: what the GA's stop test judges (--stop-test)
+STOP_TESTS = ("episode", "sealed")
 
 
 @dataclass
@@ -44,12 +48,25 @@ class TrainConfig:
                           "message bits)", choices=OBSERVATIONS)
     disable_leg: Optional[int] = option(None, "leg index to disable during the run", low=0, high=7)
     at: int = option(0, "when to disable it: generation (ga) or step (q)", low=0)
+    disable_pick: str = option("given", "GA: which leg to disable: the one --disable-leg names, or "
+                               "one drawn from the run seed among all legs (any) or the middle "
+                               "rows' legs (middle; 6 and 8 legs)", choices=DISABLE_PICKS)
+    disable_after_walk: bool = option(False, "GA: disable the leg once the best robot first walks "
+                                      "(the stop test passes), instead of at --at, and keep "
+                                      "evolving")
+    adapt_generations: int = option(0, "GA with --disable-after-walk: generations to evolve after "
+                                    "the leg is disabled (0 = until the robot walks again or the "
+                                    "budget ends)", low=0)
     # --- GA
     population: int = option(300, "robots per generation (paper: 2000)", low=2,
                              high=1_000_000)
     generations: int = option(2000, "generation budget", low=1, high=1_000_000)
     stop_at: int = option(18, "GA: stop once the best robot makes at least this many forward moves "
                           "in its episode (0 = spend the whole budget)", low=0, high=10_000)
+    stop_test: str = option("episode", "GA: what --stop-at judges: the best robot's own training "
+                            "episode, or that robot re-run once with every seal holding (sealed: "
+                            "a gait, not a lucky draw, when --seal-failure > 0)",
+                            choices=STOP_TESTS)
     episode_steps: int = option(20, "time steps per evaluation episode", low=1, high=10_000)
     selection: str = option("tournament", "parent selection (paper: roulette)", choices=SELECTIONS)
     tournament_size: int = option(3, "entrants per tournament", low=2, high=100)
@@ -90,6 +107,11 @@ class TrainConfig:
         if self.disable_leg is not None and self.disable_leg >= self.legs:
             raise ConfigError("disable_leg", f"{self.disable_leg} is out of range; "
                               f"allowed in [0, {self.legs - 1}] for {self.legs} legs")
+        if self.disable_pick == "given" and self.disable_after_walk and self.disable_leg is None:
+            raise ConfigError("disable_after_walk", "needs --disable-leg K or --disable-pick "
+                              "any|middle")
+        if self.disable_pick == "middle" and self.legs < 6:
+            raise ConfigError("disable_pick", f"middle needs 6 or 8 legs, not {self.legs}")
         if self.elite >= self.population:
             raise ConfigError("elite", f"{self.elite} must be smaller than the population "
                               f"({self.population})")

@@ -157,7 +157,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 check_output_file(flag, getattr(ns, flag))
     except ConfigError as exc:
         parser.error(str(exc))
-    if cfg.algo == "ga":
+    if cfg.algo == "ga" and cfg.disable_after_walk:
+        if ns.checkpoint:
+            parser.error("--checkpoint: not available with --disable-after-walk")
+        from .adapt import run_disable
+        run, disable, wall = run_disable(run)
+        body, _ = summarize_ga(run, wall)
+        body["disable"] = disable
+    elif cfg.algo == "ga":
         body, _ = run_ga(run, ns.quiet, ns.checkpoint, ns.checkpoint_every)
     else:
         body, _ = run_q(run, ns.quiet)
@@ -168,6 +175,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if ns.plot:
         from .plots import draw_summary
         summary["plots"] = [str(f) for f in draw_summary(summary, ns.plot)]
+        if "disable" in summary:
+            from .study_plots import disable_curve
+            summary["plots"] += [str(f) for f in disable_curve(
+                [summary["disable"]], f"{Path(ns.plot).with_suffix('')}-disable",
+                f"GA, {cfg.legs} legs, seed {cfg.seed}: leg {summary['disable']['leg']} lost")]
         if ns.json:
             Path(ns.json).write_text(json.dumps(summary, indent=1) + "\n")
     progress(f"{cfg.algo} legs={cfg.legs} seed={cfg.seed}: forward {summary['forward_moves']} "

@@ -21,6 +21,9 @@ from .config import TrainConfig
 from .episode import EpisodeResult, run_episode
 from .ga import breed, express, leg_stats, pointer_bits, random_population
 
+#: forward moves in a 20-step episode that count as walking when --stop-at is 0
+WALK_FORWARD = 18
+
 Evaluator = Callable[[np.ndarray, np.ndarray | None], EpisodeResult]
 
 
@@ -43,6 +46,11 @@ class GARun:
         self.best: dict[str, Any] | None = None
         self.best_genomes: np.ndarray | None = None
         self._evaluate = evaluate or self._evaluate_in_process
+        #: the leg to disable and the first generation evaluated without it (None: not yet)
+        self.fault_leg, self.fault_at = pick_fault(cfg)
+        #: --disable-after-walk: the generation whose best robot first walked, and that robot
+        self.walked_at: int | None = None
+        self.prefault_genomes: np.ndarray | None = None
 
     def _evaluate_in_process(self, population: np.ndarray,
                              disabled: np.ndarray | None) -> EpisodeResult:
@@ -55,12 +63,23 @@ class GARun:
 
     def disabled_mask(self) -> np.ndarray | None:
         """Legs disabled for the generation about to be evaluated."""
-        cfg = self.cfg
-        if cfg.disable_leg is None or self.generation < cfg.at:
+        if self.fault_leg is None or self.fault_at is None or self.generation < self.fault_at:
             return None
-        mask = np.zeros(cfg.legs, bool)
-        mask[cfg.disable_leg] = True
+        mask = np.zeros(self.cfg.legs, bool)
+        mask[self.fault_leg] = True
         return mask
+
+    def walk_threshold(self) -> int:
+        return self.cfg.stop_at or WALK_FORWARD
+
+    def candidate_walks(self, genomes: np.ndarray, forward: int) -> bool:
+        """The stop test on a generation's best robot (expressed rule sets) and its forward
+        moves: its own episode, or (``stop_test="sealed"``) a re-run with every seal holding."""
+        if self.cfg.stop_test == "sealed":
+            sim = dataclasses.replace(self.sim, seal_failure=0.0)
+            forward = int(run_episode(genomes[None], sim, self.ep, None,
+                                      self.disabled_mask()).forward[0])
+        return forward >= self.walk_threshold()
 
     def collaborator_robots(self) -> np.ndarray:
         """(N * P, N, B) robots: block ``n`` tries every member of leg ``n``'s population with the
@@ -79,7 +98,7 @@ class GARun:
 
     def step(self) -> dict[str, Any]:
         """Evaluate the current population, record its statistics, breed the next one."""
-        if self.cfg.disable_leg is not None and self.generation == self.cfg.at:
+        if self.fault_at is not None and self.generation == self.fault_at:
             self.best, self.best_genomes = None, None  # the task changed: judge anew
         if self.ga.structure == "per-leg-best":
             robots = express(self.collaborator_robots(), self.cfg.sharing)
@@ -102,6 +121,13 @@ class GARun:
                          "fitness_per_leg": res.fitness[j].tolist(),
                          "forward": int(res.forward[j])}
             self.best_genomes = robots[j].copy()
+        if self.cfg.stop_test != "episode" or self.cfg.disable_after_walk:
+            record["walks"] = self.candidate_walks(robots[j], int(res.forward[j]))
+        if self.cfg.disable_after_walk and self.fault_at is None and record["walks"]:
+            self.walked_at, self.fault_at = self.generation, self.generation + 1
+            self.prefault_genomes = robots[j].copy()
+        if self.fault_at is not None and self.generation == self.fault_at:
+            record["disabled_leg"] = self.fault_leg
         self.history.append(record)
         if self.ga.structure == "per-leg-best":
             best = fitness.argmax(axis=0)
@@ -118,18 +144,29 @@ class GARun:
 
     def done(self) -> bool:
         """The generation budget is spent, or (``stop_at``) the best robot walks well enough."""
-        if self.cfg.stop_at and self.history and \
-                self.history[-1]["best_forward"] >= self.cfg.stop_at:
+        cfg, last = self.cfg, (self.history[-1] if self.history else None)
+        if self.generation >= cfg.generations:
             return True
-        return self.generation >= self.cfg.generations
+        if cfg.disable_after_walk:  # walk, lose the leg, then adapt
+            if self.fault_at is None or self.generation <= self.fault_at:
+                return False
+            if cfg.adapt_generations:
+                return self.generation >= self.fault_at + cfg.adapt_generations
+            return bool(last["walks"])
+        if cfg.stop_at and last is not None:
+            return bool(last["walks"]) if "walks" in last else last["best_forward"] >= cfg.stop_at
+        return False
 
     # --- checkpoints
     def save(self, path: str | Path) -> Path:
         arrays = {"population": self.population, "collaborators": self.collaborators}
         if self.best_genomes is not None:
             arrays["best_genomes"] = self.best_genomes
+        if self.prefault_genomes is not None:
+            arrays["prefault_genomes"] = self.prefault_genomes
         meta = {"config": dataclasses.asdict(self.cfg), "generation": self.generation,
                 "improved_at": self.improved_at, "restarts": self.restarts,
+                "fault": [self.fault_leg, self.fault_at, self.walked_at],
                 "rng": self.rng.bit_generator.state,
                 "history": self.history, "best": self.best}
         return checkpoint.save(path, arrays, meta)
@@ -151,6 +188,9 @@ class GARun:
         run.improved_at, run.restarts = int(meta["improved_at"]), int(meta["restarts"])
         run.best_genomes = arrays.get("best_genomes")
         run.collaborators = arrays.get("collaborators", run.collaborators)
+        if "fault" in meta:
+            run.fault_leg, run.fault_at, run.walked_at = meta["fault"]
+        run.prefault_genomes = arrays.get("prefault_genomes")
         return run
 
 
@@ -168,3 +208,17 @@ def resumed_config(path: str, given: TrainConfig) -> tuple[TrainConfig, dict[str
                           f"{given.legs} legs")
     cfg = dataclasses.replace(saved, generations=max(saved.generations, given.generations))
     return cfg, {"checkpoint": str(path), "generation": int(meta["generation"])}
+
+
+def pick_fault(cfg: TrainConfig) -> tuple[int | None, int | None]:
+    """(leg to disable, first generation without it) from the configuration; the generation is
+    None with ``disable_after_walk`` (set once the robot walks). A random pick draws from the run
+    seed's own ``fault`` stream, so it depends on the seed alone."""
+    if cfg.disable_pick == "given":
+        leg = cfg.disable_leg
+    else:
+        legs = range(cfg.legs) if cfg.disable_pick == "any" else range(2, cfg.legs - 2)
+        leg = int(seeding.rng(cfg.seed, "fault").choice(list(legs)))
+    if leg is None:
+        return None, None
+    return leg, (None if cfg.disable_after_walk else cfg.at)
