@@ -123,6 +123,12 @@ class GARun:
             self.best_genomes = robots[j].copy()
         if self.cfg.stop_test != "episode" or self.cfg.disable_after_walk:
             record["walks"] = self.candidate_walks(robots[j], int(res.forward[j]))
+        if self.cfg.stop_test == "sealed" and record["walks"]:
+            # under noisy seals the result is the robot that passed the test, not the best draw
+            self.best = {"generation": self.generation, "total": float(total[j]),
+                         "fitness_per_leg": res.fitness[j].tolist(),
+                         "forward": int(res.forward[j])}
+            self.best_genomes = robots[j].copy()
         if self.cfg.disable_after_walk and self.fault_at is None and record["walks"]:
             self.walked_at, self.fault_at = self.generation, self.generation + 1
             self.prefault_genomes = robots[j].copy()

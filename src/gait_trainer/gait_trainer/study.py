@@ -156,7 +156,7 @@ def table(rows: list[dict[str, Any]]) -> str:
     """The per-seed table, plain text."""
     head = ["seed", "walked", "gait", "gen to walk", "evals to walk", "wall s", "forward"]
     extra_seal = list(rows[0]["seal_eval"]) if rows and "seal_eval" in rows[0] else []
-    head += [f"fwd@{p}" for p in extra_seal]
+    head += (["walks sealed"] if extra_seal else []) + [f"fwd/100@{p}" for p in extra_seal]
     dis = rows and "disable" in rows[0]
     if dis:
         head += ["leg", "before/100", "after/100", "end/100", "recovery gen", "recovery evals"]
@@ -164,7 +164,8 @@ def table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         line = [r["seed"], "yes" if r["walked"] else "NO", r["gait"], r["walk_generation"],
                 r["walk_evaluations"], r["wall_s"], r["forward_moves"]]
-        line += [r["seal_eval"][p]["mean"] for p in extra_seal]
+        line += ([("yes" if r["walked_sealed"] else "NO")] if extra_seal else []) + \
+            [r["seal_eval"][p]["mean"] for p in extra_seal]
         if dis:
             d = r["disable"]
             line += [d["leg"], d.get("before_per_100"), d.get("just_after_per_100"),
@@ -183,8 +184,8 @@ def summary_text(s: dict[str, Any]) -> str:
            f"to walk (seeds that walked): generations median {_fmt(g[0])} max {_fmt(g[1])}; "
            f"evaluations median {_fmt(e[0])} max {_fmt(e[1])}"]
     if "seal_eval_mean_forward" in s:
-        out.append(f"walks with seals holding: {s['walked_sealed']} of {s['runs']}; mean forward "
-                   "moves per episode over the draws (mean of seeds): " + ", ".join(
+        out.append(f"walks with seals holding: {s['walked_sealed']} of {s['runs']}; forward moves "
+                   "per 100 steps (in episodes of the run's length, mean over draws and seeds): " + ", ".join(
                        f"p={p}: {v:.2f}" for p, v in s["seal_eval_mean_forward"].items()))
     if "disable" in s:
         d = s["disable"]
