@@ -66,22 +66,22 @@ def test_random_leg_is_a_pure_function_of_the_seed():
 
 
 def test_disabled_after_walking_the_ga_adapts_on_eight_legs():
-    # 8 legs, geometric support rule, seed 1 (a seed of the development study): the robot walks,
-    # loses a leg drawn from the seed, then re-learns a walking gait without it
-    cfg = TrainConfig(legs=8, seed=1, stability="geometric", disable_after_walk=True,
+    # 8 legs, geometric support rule, seed 5 (a seed of the development study: walks at
+    # generation 43, loses R2, walks again 18 generations later)
+    cfg = TrainConfig(legs=8, seed=5, stability="geometric", disable_after_walk=True,
                       disable_pick="any", generations=400)
     run, d, _ = run_disable(GARun(cfg))
     assert run.fault_at == run.walked_at + 1 and d["leg"] == run.fault_leg
     assert not any(r["walks"] for r in run.history[:run.walked_at]) and run.history[run.walked_at]["walks"]
     assert d["before_per_100"] >= 90 and d["just_after_per_100"] < 50
-    assert d["recovered"] and d["end_per_100"] >= 90
+    assert d["leg"] == 3 and d["recovered"] and d["end_per_100"] >= 90
     assert run.history[run.fault_at]["disabled_leg"] == run.fault_leg
     assert d["recovery_generations"] == len(run.history) - run.fault_at  # stopped on recovery
     assert len(d["curve_per_100"]) == len(run.history)
 
 
 def test_a_disable_run_resumes_to_the_uninterrupted_result(tmp_path):
-    cfg = TrainConfig(legs=8, seed=1, stability="geometric", disable_after_walk=True,
+    cfg = TrainConfig(legs=8, seed=5, stability="geometric", disable_after_walk=True,
                       disable_pick="middle", adapt_generations=10, generations=400)
     whole = run_to_end(cfg)
     assert whole.fault_at is not None
