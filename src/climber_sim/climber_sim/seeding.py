@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-STREAMS = {"ga": 0, "sim": 1, "leg": 2, "init": 3, "explore": 4}
+#: stream keys. "explore" (the LCS legs' exploration, online runs only) and "fault" (the GA's
+#: choice of a leg to disable, GA runs only) were added on two branches with the same key 4; no
+#: run uses both, and both sets of recorded results (docs/results) were drawn with key 4, so
+#: they keep it
+STREAMS = {"ga": 0, "sim": 1, "leg": 2, "init": 3, "explore": 4, "fault": 4}
 
 
 def rng(seed: int, stream: str, index: int = 0) -> np.random.Generator:
