@@ -109,7 +109,9 @@ def _median_max(values: list[float]) -> tuple[float | None, float | None]:
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Success rate and budget to walk over the seeds (budgets of the seeds that walked)."""
+    """Success rate and budget to walk over the seeds (budgets of the runs whose history has a
+    walking best robot: under failing seals that robot's noisy episode, or the one that passed
+    the sealed stop test, may differ from the final ``walked``)."""
     ok = [r for r in rows if r["walked"]]
     gens = [r["walk_generation"] for r in rows if r["walk_generation"] is not None]
     evals = [r["walk_evaluations"] for r in rows if r["walk_evaluations"] is not None]
@@ -181,7 +183,8 @@ def summary_text(s: dict[str, Any]) -> str:
     out = [f"walked {s['walked']} of {s['runs']} ({100 * s['success_rate']:.0f} %); "
            f"failed seeds {s['failed_seeds'] or 'none'}",
            f"gaits: {s['gaits']}",
-           f"to walk (seeds that walked): generations median {_fmt(g[0])} max {_fmt(g[1])}; "
+           f"to the first walking best robot (runs that had one; with failing seals the stop "
+           f"test's, see --stop-test): generations median {_fmt(g[0])} max {_fmt(g[1])}; "
            f"evaluations median {_fmt(e[0])} max {_fmt(e[1])}"]
     if "seal_eval_mean_forward" in s:
         out.append(f"walks with seals holding: {s['walked_sealed']} of {s['runs']}; forward moves "
