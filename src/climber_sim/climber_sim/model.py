@@ -113,25 +113,27 @@ def disable(state: RobotState, legs: np.ndarray | list[int] | int) -> RobotState
 
 def transition(state: RobotState, actions: np.ndarray, params: SimParams,
                rng: np.random.Generator | None = None, *,
-               seal_u: np.ndarray | None = None) -> tuple[RobotState, StepOutcome]:
+               seal_u: np.ndarray | None = None,
+               check: bool = True) -> tuple[RobotState, StepOutcome]:
     """Step every robot once with ``actions`` (P, N) in 0..8; return the new state and outcome.
 
     When ``params.seal_failure > 0`` a lowered foot seals if its uniform draw is at least the
     failure probability. The draws are ``seal_u`` (P, N) when given (see
     :class:`climber_sim.seeding.SealDraws`, what the runs use), else one ``rng.random((P, N))``
-    per step, so the randomness never depends on what the legs did.
+    per step, so the randomness never depends on what the legs did. ``check=False`` skips the
+    range check of ``actions`` (for callers whose actions come from rule sets, always 0..8).
     """
     actions = np.asarray(actions)
     if actions.shape != state.lift.shape:
         raise ValueError(f"actions must have shape {state.lift.shape}, got {actions.shape}")
-    if actions.size and (actions.min() < 0 or actions.max() > 8):
+    if check and actions.size and (actions.min() < 0 or actions.max() > 8):
         raise ValueError("actions must be in 0..8")
     # Each robot's legs as bits of one integer per robot (leg i is bit i), so the robot-level
     # rules are a few bitwise operations on (P,) arrays.
     n = state.lift.shape[1]
     bit = _leg_bits(n)
     full = np.uint8((1 << n) - 1)
-    cmd = _COMMAND_BITS[actions] @ bit  # (P,) uint32: up | down << 8 | front << 16 | back << 24
+    cmd = np.take(_COMMAND_BITS, actions) @ bit  # (P,) uint32: up | down << 8 | front << 16 | back << 24
     up, down = (cmd & 0xFF).astype(np.uint8), ((cmd >> 8) & 0xFF).astype(np.uint8)
     front, back = ((cmd >> 16) & 0xFF).astype(np.uint8), (cmd >> 24).astype(np.uint8)
     lift, swing = _pack_legs(state.lift, bit), _pack_legs(state.swing, bit)

@@ -87,11 +87,14 @@ def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
     trace_p, trace_a, trace_m = [state.contact.copy()], [], []
     if sim.seal_failure > 0.0 and seals is None:
         raise ValueError("seal draws are required when seal_failure > 0")
+    any_disabled = bool(state.disabled.any())  # fixed for the episode
     for t in range(ep.steps):
-        actions = np.where(state.disabled, 0, rules.act(leg_observation(moved, state, messages,
-                                                                          ep.observe)))
+        actions = rules.act(leg_observation(moved, state, messages, ep.observe))
+        if any_disabled:
+            actions = np.where(state.disabled, 0, actions)
         u = seals.at(t, p, n) if sim.seal_failure > 0.0 else None
-        state, out = transition(state, actions, sim, seal_u=u)
+        # rule sets act in 0..8 by construction
+        state, out = transition(state, actions, sim, seal_u=u, check=False)
         messages = leg_messages(ep.message, actions, state)
         moved = out.moved
         forward += out.moved > 0

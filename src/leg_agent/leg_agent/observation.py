@@ -54,7 +54,8 @@ def detector(moved: np.ndarray, lift: np.ndarray, swing: np.ndarray,
     """(..., N) detector words from the movement flag (...,) and the legs' (..., N) states."""
     fwd = (np.asarray(moved) > 0).view(np.uint8)[..., None]
     word = fwd | _bits(lift) << 1 | _bits(swing) << 2 | _bits(contact) << 3
-    return np.broadcast_to(word, np.broadcast_shapes(fwd.shape, np.shape(lift))).copy()
+    shape = np.broadcast_shapes(fwd.shape, np.shape(lift))
+    return word if word.shape == shape else np.broadcast_to(word, shape).copy()
 
 
 def _action_messages() -> np.ndarray:
@@ -98,21 +99,23 @@ def gather_slots(messages: np.ndarray, n_legs: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=None)
-def _slot_layout(observe: str) -> tuple[np.uint32, np.uint32, tuple[np.uint32, ...]]:
-    obs_bits(observe)  # validates
+def _slot_layout(observe: str) -> tuple[type, int, int, tuple[int, ...]]:
+    bits = obs_bits(observe)  # validates
     if observe == "compact":
         d_bits, m_bits = COMPACT_DETECTOR_BITS, COMPACT_MESSAGE_BITS
     else:
         d_bits, m_bits = DETECTOR_BITS, MESSAGE_BITS
-    shifts = tuple(np.uint32(d_bits + m_bits * k) for k in range(len(NEIGHBOUR_SLOTS)))
-    return np.uint32((1 << d_bits) - 1), np.uint32((1 << m_bits) - 1), shifts
+    dtype = np.uint16 if bits <= 16 else np.uint32
+    shifts = tuple(d_bits + m_bits * k for k in range(len(NEIGHBOUR_SLOTS)))
+    return dtype, (1 << d_bits) - 1, (1 << m_bits) - 1, shifts
 
 
 def compose(det: np.ndarray, slots: np.ndarray, observe: str = "full") -> np.ndarray:
-    """Observation words from detector words (...) and slot messages (..., 3)."""
-    d_mask, m_mask, shifts = _slot_layout(observe)
-    slots = np.asarray(slots).astype(np.uint32, copy=False) & m_mask
-    obs = np.asarray(det).astype(np.uint32, copy=False) & d_mask
+    """Observation words (the smallest unsigned type that holds them: uint16 for both forms)
+    from detector words (...) and slot messages (..., 3)."""
+    dtype, d_mask, m_mask, shifts = _slot_layout(observe)
+    slots = np.asarray(slots).astype(dtype, copy=False) & dtype(m_mask)
+    obs = np.asarray(det).astype(dtype, copy=False) & dtype(d_mask)
     for k in range(slots.shape[-1]):
-        obs |= slots[..., k] << shifts[k]
+        obs |= slots[..., k] << dtype(shifts[k])
     return obs
