@@ -2,7 +2,7 @@
 
 The loop, rewards, gait detector (``freeze``) and disabled-leg schedule are :class:`QRun`'s; only
 the learners differ (:class:`leg_agent.lcs.LCSLearner`). The run also keeps the net progress of
-every step (forward minus backward moves), from which it judges walking: at least
+every step (forward minus backward moves, ``QTrace.moved``), from which it judges walking: at least
 ``WALK_NET_PER_100`` net forward moves over the last 100 steps.
 """
 from __future__ import annotations
@@ -51,7 +51,6 @@ class LCSRun(QRun):
     def __init__(self, cfg: TrainConfig) -> None:
         super().__init__(cfg)
         self.learners = lcs_learners(cfg)
-        self.net = np.zeros(cfg.steps, dtype=np.int8)
         self.credit = StrokeCounter(cfg.stroke_credit, (1, cfg.legs))
 
     def step(self) -> None:
@@ -77,8 +76,8 @@ class LCSRun(QRun):
         self.messages = leg_messages(cfg.message, actions, self.state)
         self.moved = out.moved
         fwd = bool(out.moved[0] > 0)
-        self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0])
-        self.net[self.t] = out.moved[0]
+        self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0],
+                          int(out.moved[0]))
         if self.detector is not None:
             decision = self.detector.push(fwd)
             if decision:
@@ -94,23 +93,27 @@ class LCSRun(QRun):
 
     def net_per_100(self, end: int | None = None) -> int:
         end = self.t if end is None else end
-        return int(self.net[max(0, end - WINDOW):end].sum())
+        return int(self.trace.moved[max(0, end - WINDOW):end].sum())
 
     def net_curve(self) -> list[int]:
-        k = self.t // WINDOW
-        return self.net[:k * WINDOW].reshape(k, WINDOW).sum(axis=1).astype(int).tolist()
+        return net_curve(self.trace.moved[:self.t])
 
 
-def summarize_lcs(trace: QTrace, net: np.ndarray, events: list[dict[str, Any]], wall: float,
+def net_curve(net: np.ndarray) -> list[int]:
+    """Net forward moves in each whole ``WINDOW`` of steps."""
+    k = len(net) // WINDOW
+    return net[:k * WINDOW].reshape(k, WINDOW).sum(axis=1).astype(int).tolist()
+
+
+def summarize_lcs(trace: QTrace, events: list[dict[str, Any]], wall: float,
                   classifiers: list[int] | None = None) -> tuple[dict[str, Any], np.ndarray]:
-    """The summary fields of a finished LCS run (its trace and net moves per step), and its last
-    episode's stance trace."""
+    """The summary fields of a finished LCS run (from its trace, net moves per step included),
+    and its last episode's stance trace."""
     lo = max(0, trace.t - trace.episode_steps)
     tail = trace.planted[lo:trace.t]
-    net = np.asarray(net[:trace.t])
+    net = trace.moved[:trace.t]
     walk = first_walk(net)
     net100 = int(net[max(0, trace.t - WINDOW):].sum())
-    k = trace.t // WINDOW
     out = {
         "best_fitness_per_leg": trace.last_episode_fitness(),
         "forward_moves": trace.forward_per_100(),
@@ -121,7 +124,7 @@ def summarize_lcs(trace: QTrace, net: np.ndarray, events: list[dict[str, Any]], 
         "gait": name_gait(tail, net[lo:]),
         "gait_pattern": stance_pattern(tail),
         "steps": trace.t, "wall_s": wall, "curve_per_100": trace.curve(),
-        "net_curve_per_100": net[:k * WINDOW].reshape(k, WINDOW).sum(axis=1).astype(int).tolist(),
+        "net_curve_per_100": net_curve(net),
         "events": events,
     }
     if classifiers is not None:
@@ -130,7 +133,7 @@ def summarize_lcs(trace: QTrace, net: np.ndarray, events: list[dict[str, Any]], 
 
 
 def summarize_lcs_run(run: LCSRun, wall: float) -> tuple[dict[str, Any], np.ndarray]:
-    body, tail = summarize_lcs(run.trace, run.net, run.events, wall,
+    body, tail = summarize_lcs(run.trace, run.events, wall,
                                [len(lr.macro()) for lr in run.learners])
     body["restarts"] = [lr.restarts for lr in run.learners]
     return body, tail

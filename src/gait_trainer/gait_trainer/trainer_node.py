@@ -213,7 +213,6 @@ class TrainerNode(runtime.ContractNode):
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
                               (f["power"] | f["ret"])[0], int(f["moved"][0]))
-            self.net[t - 1] = f["moved"][0]
 
     def on_qtable(self, msg: Any, leg: int) -> None:
         try:
@@ -389,7 +388,6 @@ class TrainerNode(runtime.ContractNode):
     def run_q(self) -> tuple[dict[str, Any], np.ndarray]:
         cfg = self.cfg
         self.trace = QTrace(cfg.steps, cfg.legs, cfg.episode_steps)
-        self.net = np.zeros(cfg.steps, dtype=np.int8)
         t0 = time.perf_counter()
         self.episode = 1
         self.inbox.expect(1, 1, cfg.steps)
@@ -424,7 +422,7 @@ class TrainerNode(runtime.ContractNode):
                                name(topics.REWARD): cfg.steps,
                                **{name(topics.leg_action(i)): cfg.steps for i in live}}
         if cfg.algo == "lcs":
-            return summarize_lcs(self.trace, self.net, self.inbox.events, time.perf_counter() - t0)
+            return summarize_lcs(self.trace, self.inbox.events, time.perf_counter() - t0)
         return summarize_q(self.trace, self.inbox.events, time.perf_counter() - t0)
 
     def run(self) -> None:
