@@ -20,6 +20,7 @@ from climber_sim import seeding
 from leg_agent.classifier import decode_rules
 from leg_agent.observation import obs_bits
 
+from . import plots
 from .config import TrainConfig, add_train_arguments, train_config_from_args
 from .episode import run_episode
 from .ga_run import GARun
@@ -149,11 +150,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             run = {"ga": GARun, "q": QRun, "lcs": LCSRun}[cfg.algo](cfg)
     except ConfigError as exc:
         parser.error(str(exc))
-    if ns.plot:
-        try:
-            import matplotlib  # noqa: F401  (fail before a long run, not after it)
-        except ImportError:
-            parser.error("--plot: matplotlib is not installed (pip install matplotlib)")
+    if ns.plot and (problem := plots.missing_matplotlib()):
+        parser.error(problem)
     try:
         for flag in ("json", "plot", "checkpoint"):
             if getattr(ns, flag):

@@ -41,6 +41,7 @@ from climber_msgs_py.config import (ConfigError, add_arguments, check_output_fil
                                     check_writable_dir, from_args, option)
 from climber_msgs_py.ros_params import as_ros_args
 
+from . import plots
 from .bagfile import check_replaceable
 
 from .config import TrainConfig, add_train_arguments, train_config_from_args
@@ -369,11 +370,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_outputs(bag, ns.overwrite, json_path, ns.plot, default_bag=not ns.bag)
         except ConfigError as exc:
             parser.error(str(exc))
-    if ns.plot and with_trainer:
-        try:
-            import matplotlib  # noqa: F401
-        except ImportError:
-            parser.error("--plot: matplotlib is not installed")
+    if ns.plot and with_trainer and (problem := plots.missing_matplotlib()):
+        parser.error(problem)
 
     env = discovery_env({**os.environ, "PYTHONUNBUFFERED": "1"}, lc)
     server_cmd = None

@@ -10,6 +10,16 @@ import numpy as np
 from climber_sim.geometry import leg_names
 
 
+def missing_matplotlib() -> str | None:
+    """The usage error for ``--plot`` when matplotlib cannot be imported (checked before a long
+    run, not after it), else None."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return "--plot: matplotlib is not installed (pip install matplotlib)"
+    return None
+
+
 def _pyplot():
     import matplotlib
     matplotlib.use("Agg")

@@ -23,6 +23,7 @@ import numpy as np
 
 from climber_msgs_py.config import ConfigError, check_output_file
 
+from . import plots
 from .adapt import forward_rate, run_disable
 from .config import TrainConfig, add_train_arguments, train_config_from_args
 from .experiment import run_ga, summarize_ga
@@ -245,11 +246,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 check_output_file(flag, getattr(ns, flag))
     except ConfigError as exc:
         parser.error(str(exc))
-    if ns.plot:
-        try:
-            import matplotlib  # noqa: F401
-        except ImportError:
-            parser.error("--plot: matplotlib is not installed (pip install matplotlib)")
+    if ns.plot and (problem := plots.missing_matplotlib()):
+        parser.error(problem)
     cfgs = [dataclasses.replace(base, seed=s) for s in seeds]
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
