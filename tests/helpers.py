@@ -106,6 +106,20 @@ class Proc:
         return self.p.returncode
 
 
+def start_sim_and_legs(env, tmp, ns, leg_timeout, legs=4):
+    """rostest style: a simulator and its leg nodes under namespace ``ns``, each its own
+    process, started by the test and waited for until ready; returns (sim, [legs])."""
+    ros = ["--ros-args", "-r", f"__ns:={ns}"]
+    sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros, "-p", f"legs:={legs}",
+                       "-p", f"leg_timeout:={leg_timeout}"], env, tmp)
+    nodes = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
+                              "-p", f"legs:={legs}", "-p", f"leg:={i}"], env, tmp)
+             for i in range(legs)]
+    for p in [sim, *nodes]:
+        p.wait_for("ready")
+    return sim, nodes
+
+
 def read_bag(path):
     """{topic: [decoded messages]} of a bag, read with the independent rosbags reader."""
     from rosbags.highlevel import AnyReader

@@ -8,7 +8,7 @@ from climber_msgs_py import topics
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
-from helpers import Proc, read_bag, ros_domain, ros_env, run_cli
+from helpers import Proc, read_bag, ros_domain, ros_env, run_cli, start_sim_and_legs
 
 pytestmark = pytest.mark.graph
 
@@ -92,13 +92,7 @@ def test_killed_leg_is_detected_and_the_run_goes_on(tmp_path):
     with ros_domain() as dom:
         env = ros_env(dom)
         ros = ["--ros-args", "-r", "__ns:=/t"]
-        sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros, "-p", "legs:=4",
-                           "-p", "leg_timeout:=2.5"], env, tmp_path)
-        legs = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
-                                 "-p", "legs:=4", "-p", f"leg:={i}"], env, tmp_path)
-                for i in range(4)]
-        for p in [sim, *legs]:
-            p.wait_for("ready")
+        sim, legs = start_sim_and_legs(env, tmp_path, "/t", leg_timeout=2.5)
         trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "population:=20",
                                    "-p", "generations:=40", "-p", f"bag:={tmp_path / 'bag'}",
                                    "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)

@@ -14,7 +14,7 @@ from gait_trainer.launch import select_parts
 from gait_trainer.shards import LegHealth, plan, robot_order
 from climber_sim import seeding
 from helpers import (Proc, generation_fitness, in_process_ga_robots, read_bag, ros_domain, ros_env,
-                     run_cli)
+                     run_cli, start_sim_and_legs)
 
 #: a configuration whose vacuum-seal draws change the run's history when a shard gets the wrong
 #: robot indices (checked below), so equality really tests the split: the paper's settings, under
@@ -153,13 +153,7 @@ def test_every_leg_lost_stops_the_trainer_with_a_clear_error(tmp_path):
     with ros_domain() as dom:
         env = ros_env(dom)
         ros = ["--ros-args", "-r", "__ns:=/z"]
-        sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros, "-p", "legs:=4",
-                           "-p", "leg_timeout:=1.5"], env, tmp_path)
-        legs = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
-                                 "-p", "legs:=4", "-p", f"leg:={i}"], env, tmp_path)
-                for i in range(4)]
-        for p in [sim, *legs]:
-            p.wait_for("ready")
+        sim, legs = start_sim_and_legs(env, tmp_path, "/z", leg_timeout=1.5)
         trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "population:=20",
                                    "-p", "generations:=100", "-p", "stop_at:=0",
                                    "-p", f"bag:={tmp_path / 'bag'}"],
