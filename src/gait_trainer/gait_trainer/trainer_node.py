@@ -438,7 +438,11 @@ class TrainerNode(runtime.ContractNode):
             body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()  # q, lcs
         except NodeFailure:
             if self.recorder is not None and self.context.ok():
-                self.recorder.drain(self.executor_.spin_once)  # e.g. the event that ended it
+                # the event that ended the run reached the inbox in a spin that may have left
+                # the recorder's copy of it untaken, and the graph may have been quiet for
+                # longer than the drain waits: take what has arrived, then drain
+                self.take_pending(self.executor_.spin_once)
+                self.recorder.drain(self.executor_.spin_once)
             raise
         # the final counts, not only those of the last 1 s tick, and with every message that
         # has arrived by now (a spin that ended the run leaves the rest of its wait set untaken)
