@@ -14,6 +14,7 @@ process (with a bag, as the default job does) and reads three things:
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -23,7 +24,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -289,19 +290,22 @@ def _window(msgs: Control, topic: str) -> tuple[int, int] | None:
     return (min(times), max(times)) if len(times) >= 2 else None
 
 
-def bench_graph(sz: Sizes, domain_id: int, keep: str | None) -> dict[str, Any]:
-    if keep:  # a fresh folder per run: never a stale bag or summary from an earlier one
-        ctx: Any = None
-        workdir = Path(keep).resolve() / time.strftime("run_%Y%m%d_%H%M%S")
+@contextlib.contextmanager
+def workdir_for(keep: str | None, name: str, temp_prefix: str) -> Iterator[Path]:
+    """Where a graph benchmark's runs write: a fresh folder ``keep/<name>_<time>`` that stays
+    (never a stale bag or summary from an earlier run), or a temporary one removed after."""
+    if keep:
+        workdir = Path(keep).resolve() / time.strftime(f"{name}_%Y%m%d_%H%M%S")
         workdir.mkdir(parents=True)
-    else:
-        ctx = tempfile.TemporaryDirectory(prefix="climber-bench-")
-        workdir = Path(ctx.name)
-    try:
+        yield workdir
+        return
+    with tempfile.TemporaryDirectory(prefix=temp_prefix) as tmp:
+        yield Path(tmp)
+
+
+def bench_graph(sz: Sizes, domain_id: int, keep: str | None) -> dict[str, Any]:
+    with workdir_for(keep, "run", "climber-bench-") as workdir:
         return _bench_graph(sz, domain_id, workdir)
-    finally:
-        if ctx is not None:
-            ctx.cleanup()
 
 
 def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import json
 import re
-import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -145,18 +143,9 @@ def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
 
 def bench_soak(steps: int, legs: int, domain_id: int, keep: str | None,
                timeout: float | None = None) -> dict[str, Any]:
-    if keep:
-        ctx: Any = None
-        workdir = Path(keep).resolve() / time.strftime("soak_%Y%m%d_%H%M%S")
-        workdir.mkdir(parents=True)
-    else:
-        ctx = tempfile.TemporaryDirectory(prefix="climber-soak-")
-        workdir = Path(ctx.name)
-    try:
+    from .bench_graph import workdir_for
+    with workdir_for(keep, "soak", "climber-soak-") as workdir:
         return _bench_soak(steps, legs, domain_id, workdir, timeout)
-    finally:
-        if ctx is not None:
-            ctx.cleanup()
 
 
 def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
