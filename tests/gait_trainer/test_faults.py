@@ -323,7 +323,11 @@ def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(
         again.wait_for("ready", timeout=60)
         sims[1].wait_for("'leg_rejoined', 'leg': 2", timeout=60)
         gen = checkpoint.load(ckpt)[1]["generation"]
-        wait_for_checkpoint(ckpt, gen + 3, trainer)
+        # the trainer's recorder discovers the new leg process on its own, which can lag behind
+        # the simulator: 20-robot generations take about 0.1 s, and one CI run stopped 3
+        # generations after the rejoin with none of the new sender's actions in the bag yet;
+        # 10 generations leave the recorder time to match it
+        wait_for_checkpoint(ckpt, gen + 10, trainer)
         assert trainer.stop() == 0, trainer.output()[-3000:]
         rest = [*sims, *(p for key, p in agents.items() if key != (1, 2)), again]
         codes = {p.name: p.stop() for p in rest}
