@@ -1,5 +1,6 @@
 """A misbehaving publisher for the graph test: ``python bad_probe.py LEGS ALGO REPEAT TIMEOUT
---ros-args -r __ns:=/ns``.
+MESSAGE --ros-args -r __ns:=/ns`` (MESSAGE: the run's message list, ``action`` or ``state``; the
+legs subscribe to their neighbours' actions only for ``action``).
 
 Once the run is under way (it has heard a ``state``) and every subscriber of each topic is
 matched, it publishes ``REPEAT`` copies of each malformed message below on every topic the
@@ -144,7 +145,7 @@ QOS = {topics.RUN_CONFIG: qos.LATCHED, topics.EPISODE: qos.LATCHED}
 
 def main() -> None:
     legs, algo = int(sys.argv[1]), sys.argv[2]
-    repeat, timeout = int(sys.argv[3]), float(sys.argv[4])
+    repeat, timeout, message = int(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
     rclpy.init(args=sys.argv)
     node = Node("bad_probe")
     plan = catalogue(legs, algo)
@@ -164,7 +165,8 @@ def main() -> None:
     need = {topics.RUN_CONFIG: 1 + legs, topics.EPISODE: 1,
             topics.STATE: legs + (algo == "q"), topics.FITNESS: 1, topics.EVENTS: 1}
     for k in range(legs):
-        need[topics.leg_action(k)] = 1 + int(sum((nb[j] == k).any() for j in range(legs)))
+        need[topics.leg_action(k)] = 1 + int(sum((nb[j] == k).any() for j in range(legs))) * (
+            message == "action")
         need[topics.leg_genomes(k)] = 1
         if algo == "q":
             need[topics.leg_qtable(k)] = 1

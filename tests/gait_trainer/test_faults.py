@@ -244,16 +244,19 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     """A probe publishes on leg 2's action topic during a run (from episode 2 on): actions for the
     current step from another sender, of another run and naming another leg, exact copies of the
     leg's own actions and old steps of its sender with other values. The run still equals the
-    in-process one; the simulator counts each kind and reports the second sender once."""
+    in-process one; the simulator counts each kind and reports the second sender once. The
+    paper's message list (``--message action``), so that leg 2's neighbours listen to it too."""
     from pathlib import Path
-    cfg = TrainConfig(legs=4, seed=9, population=30, generations=25, seal_failure=0.05)
+    cfg = TrainConfig(legs=4, seed=9, population=30, generations=25, seal_failure=0.05,
+                      message="action")
     probe_py = Path(__file__).resolve().parents[1] / "action_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
                                  "--population", "30", "--generations", "25",
-                                 "--seal-failure", "0.05", "--bag", tmp_path / "bag",
-                                 "--json", tmp_path / "s.json"], env, tmp_path)
+                                 "--seal-failure", "0.05", "--message", "action",
+                                 "--bag", tmp_path / "bag", "--json", tmp_path / "s.json"],
+                      env, tmp_path)
         probe = Proc("probe", [probe_py, "/p", "2"], env, tmp_path)
         probe.wait_for("probe ready", timeout=60)
         code = launch.p.wait(300)

@@ -241,3 +241,29 @@ def test_lcs_through_the_graph_equals_in_process(tmp_path):
         table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
         np.testing.assert_array_equal(
             table, np.nan_to_num(learner.table(), nan=0.0).astype(np.float32))
+
+
+@pytest.mark.parametrize("legs", [4, 6])
+def test_legs_listen_to_neighbour_actions_only_when_their_message_list_holds_them(tmp_path, legs):
+    """With ``message: state`` (the default) a leg's message list comes from the state topic, so
+    only the simulator subscribes to a leg's actions; with the paper's ``message: action`` every
+    leg that has it in a slot subscribes too, and a later state run drops them again."""
+    from pathlib import Path
+    from climber_sim.geometry import neighbours
+    listeners = [int((neighbours(legs) == i).sum()) for i in range(legs)]
+    assert min(listeners) >= 1
+    probe_py = Path(__file__).resolve().parents[1] / "config_probe.py"
+    with ros_domain() as dom:
+        env = ros_env(dom)
+        sim, nodes = start_sim_and_legs(env, tmp_path, "/m", 5.0, legs=legs)
+        probe = Proc("probe", [probe_py, "/m", legs, "state", "action", "state"], env, tmp_path)
+        code = probe.p.wait(120)
+        out = probe.output()
+        codes = [p.stop() for p in [probe, sim, *nodes]]
+    assert code == 0, out
+    rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    assert [r["message"] for r in rows] == ["state", "action", "state"], out
+    assert rows[0]["subscribers"] == [1] * legs, out          # the simulator alone
+    assert rows[1]["subscribers"] == [1 + k for k in listeners], out
+    assert rows[2]["subscribers"] == [1] * legs, out
+    assert codes[1:] == [0] * (legs + 1)

@@ -16,15 +16,16 @@ pytestmark = pytest.mark.graph
 LEGS, REPEAT = 4, 3
 
 
-def subscribed(legs, algo):
-    """Node name -> the topics it subscribes to."""
+def subscribed(legs, algo, message):
+    """Node name -> the topics it subscribes to (a leg hears its neighbours' actions only for a
+    message list of actions)."""
     out = {"climber_sim": ["run_config", "episode"] + [f"leg_{k}/action" for k in range(legs)],
            "gait_trainer": ["fitness", "events"]}
     if algo == "q":
         out["gait_trainer"] += ["state"] + [f"leg_{k}/qtable" for k in range(legs)]
     for j in range(legs):
         out[f"leg_{j}"] = ["run_config", f"leg_{j}/genomes", "state"] + [
-            f"leg_{k}/action" for k in neighbours(legs)[j] if k != NO_LEG]
+            f"leg_{k}/action" for k in neighbours(legs)[j] if k != NO_LEG and message == "action"]
     return out
 
 
@@ -32,9 +33,10 @@ def json_lines(text):
     return [json.loads(line) for line in text.splitlines() if line.startswith("{")]
 
 
-@pytest.mark.parametrize("algo", ["ga", "q"])
-def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo):
-    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=20, steps=300)
+@pytest.mark.parametrize("algo, message", [("ga", "action"), ("q", "state")])
+def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
+    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=20, steps=300,
+                      message=message)
     ref = GARun(cfg) if algo == "ga" else QRun(cfg)
     while not ref.done():
         ref.step()
@@ -46,7 +48,8 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo):
         legs = [Proc(f"leg_{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
                                   "-p", f"legs:={LEGS}", "-p", f"leg:={i}"], env, tmp_path)
                 for i in range(LEGS)]
-        probe = Proc("probe", [ROOT / "tests" / "bad_probe.py", LEGS, algo, REPEAT, 90, *ros],
+        probe = Proc("probe", [ROOT / "tests" / "bad_probe.py", LEGS, algo, REPEAT, 90, message,
+                               *ros],
                      env, tmp_path)
         for p in [sim, *legs, probe]:
             p.wait_for("ready")
@@ -55,6 +58,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo):
                                         "-p", f"seed:={cfg.seed}", "-p", f"steps:={cfg.steps}",
                                         "-p", f"population:={cfg.population}",
                                         "-p", f"generations:={cfg.generations}",
+                                        "-p", f"message:={message}",
                                         "-p", "record:=false",
                                         "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
         probe.wait_for('"sent"', timeout=60)
@@ -80,7 +84,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo):
     sent = {(t, k): n for t, k, n in report["sent"]}
     diags = next(x["diagnostics"] for x in lines if "diagnostics" in x)
     assert sent and all(n == REPEAT or n == 2 * REPEAT for n in sent.values())
-    for name, node_topics in subscribed(LEGS, algo).items():
+    for name, node_topics in subscribed(LEGS, algo, message).items():
         proc = {p.name: p for p in [sim, *legs, trainer]}[name]
         log = proc.output()
         if name == "gait_trainer":

@@ -9,6 +9,11 @@ A leg takes rule sets (subscribes to ``leg_i/genomes``, which is what the traine
 once it hears every neighbour it listens to, or after ``neighbour_wait`` s: on one host the legs
 find each other at once, across hosts discovery takes longer, and a leg that misses its
 neighbours' first actions would otherwise stall and be taken for lost.
+
+A leg keeps its neighbour subscriptions only for a run whose message list carries actions
+(``message: action``); with ``message: state`` (the default) its message list comes from the state
+topic and it drops them, which halves the deliveries of a lock-step. Its actions still go out on
+``leg_i/action`` for the simulator, the recorder and any leg that listens.
 """
 from __future__ import annotations
 
@@ -61,12 +66,12 @@ class LegNode(runtime.ContractNode):
                                  qos.inbox(qos.LATCHED))
         self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
                                  qos.inbox(qos.LOCKSTEP))
-        self.neighbour_subs = {
-            k: self.create_subscription(S(layouts.ACTION.msg_type), topics.leg_action(k),
-                                        lambda msg, k=k: self.on_neighbour(msg, k),
-                                        qos.inbox(qos.LOCKSTEP))
-            for k in sorted(set(self.agent.slots.tolist()) - {NO_LEG})}
+        self.neighbour_subs: dict[int, Any] = {}
+        self.listen_to_neighbours(True)  # discovery starts now; a run may not need them
+        #: a run configuration not yet announced on ``configured`` (waiting for its neighbours)
+        self.unannounced: tuple[str, float] | None = None
         self.create_timer(1.0, self.on_diagnostics)
+        self.create_timer(0.05, self.announce)
         self.genomes_sub = None
         self.started = time.monotonic()
         self.ready_timer = self.create_timer(0.05, self.on_ready_check)
@@ -90,6 +95,44 @@ class LegNode(runtime.ContractNode):
                                       f"taking rule sets anyway")
         self.get_logger().info(f"leg {leg} ({leg_name(leg)}) of {n} ready; neighbours "
                                f"{[int(k) for k in self.agent.slots if k != NO_LEG]}")
+
+    def listen_to_neighbours(self, on: bool) -> bool:
+        """Subscribe to the neighbours' action topics (``on``) or drop those subscriptions.
+
+        A leg reads its neighbours' actions only when its message list carries actions
+        (``message: action``, the paper's); with ``message: state`` it reads them from the state
+        topic, and each subscription left would cost a delivery per neighbour and step for
+        nothing. True if subscriptions were made now (they still have to be matched)."""
+        if not on:
+            for sub in self.neighbour_subs.values():
+                self.destroy_subscription(sub)
+            self.neighbour_subs.clear()
+            return False
+        if self.neighbour_subs:
+            return False
+        S = codec.msg_class(layouts.ACTION.msg_type)
+        self.neighbour_subs = {
+            k: self.create_subscription(S, topics.leg_action(k),
+                                        lambda msg, k=k: self.on_neighbour(msg, k),
+                                        qos.inbox(qos.LOCKSTEP))
+            for k in sorted(set(self.agent.slots.tolist()) - {NO_LEG})}
+        return True
+
+    def announce(self) -> None:
+        """Say on ``configured`` that this leg has the run, once every neighbour it listens to
+        is matched (or ``neighbour_wait`` s have passed): the trainer starts no episode before,
+        so no neighbour's first action is missed."""
+        if self.unannounced is None:
+            return
+        run_id, since = self.unannounced
+        unheard = [k for k, sub in self.neighbour_subs.items() if sub.get_publisher_count() < 1]
+        if unheard and time.monotonic() - since < self.cfg.neighbour_wait:
+            return
+        if unheard:
+            self.get_logger().warning(f"neighbours {unheard} not heard after "
+                                      f"{self.cfg.neighbour_wait:.0f}s; configured anyway")
+        self.unannounced = None
+        self.pub_configured.publish(codec.encode_json({"run_id": run_id, "leg": self.cfg.leg}))
 
     def send(self, outs: list[tuple]) -> None:
         for kind, head, data in outs:
@@ -117,9 +160,11 @@ class LegNode(runtime.ContractNode):
         def work() -> list[tuple]:
             if not self.agent.configure(codec.decode_json(msg)):
                 return []  # the same run again
-            self.get_logger().info(f"run {self.agent.run.run_id}: {self.agent.algo}")
-            self.pub_configured.publish(codec.encode_json({"run_id": self.agent.run.run_id,
-                                                           "leg": self.cfg.leg}))
+            self.get_logger().info(f"run {self.agent.run.run_id}: {self.agent.algo}, "
+                                   f"message list of {self.agent.message}s")
+            self.listen_to_neighbours(self.agent.message == "action")
+            self.unannounced = (self.agent.run.run_id, time.monotonic())
+            self.announce()
             return self.agent.try_act()
         self.receive(topics.RUN_CONFIG, work)
 
