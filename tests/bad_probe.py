@@ -52,6 +52,18 @@ def edited(layout, header, data, *, labels=None, offset=None, body=None, stride=
     return msg
 
 
+def padding_set(header, genomes):
+    """Packed rule sets whose last byte has an unused bit set (``genomes`` not a multiple of 8
+    bits long): out of range, though every byte is a valid uint8."""
+    bits = genomes.shape[1]
+    assert bits % 8, "needs a length that leaves a bit unused"
+    msg = codec.encode(layouts.GENOMES, header, genomes)
+    raw = bytearray(msg.data)
+    raw[layouts.GENOMES.header_elems + (bits + 7) // 8 - 1] |= 0x80
+    msg.data = bytes(raw)
+    return msg
+
+
 def text(s):
     return codec.msg_class("std_msgs/msg/String")(data=s)
 
@@ -92,7 +104,7 @@ def catalogue(legs, algo="ga"):
         gh = {"episode": 1, "generation": 0, "leg": k}
         out += [
             (topics.leg_genomes(k), LENGTH, codec.encode(layouts.GENOMES, gh, g[:, :-1])),
-            (topics.leg_genomes(k), OUT_OF_RANGE, edited(layouts.GENOMES, gh, g, body=g + 2)),
+            (topics.leg_genomes(k), OUT_OF_RANGE, padding_set(gh, g[:, :-1])),
             (topics.leg_genomes(k), LEG_INDEX, codec.encode(layouts.GENOMES,
                                                             {**gh, "leg": (k + 1) % legs}, g)),
         ]

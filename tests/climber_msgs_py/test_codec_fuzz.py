@@ -38,6 +38,8 @@ def valid_message_parts(draw, lay):
     header = {k: draw(st.integers(0, header_limit(lay) - 1)) for k in lay.header}
     shape = tuple(draw(st.integers(0, 5)) for _ in lay.dims)
     data = draw(hnp.arrays(lay.dtype, shape, elements=valid_values(lay)))
+    if lay.packed:  # the header's bit count is the data's last dimension
+        header["bits"] = shape[-1]
     return header, data
 
 
@@ -186,6 +188,11 @@ def mutated(draw, lay):
                                                                                 math.inf,
                                                                                 -math.inf]))
         kind = codec.NOT_FINITE
+    elif lay.packed:  # bits packed to bytes: only an unused bit of a last byte is out of range
+        bits = body.shape[-1]
+        assume(body.size and bits % 8)
+        data[off + (bits + 7) // 8 - 1] |= 0x80
+        kind = codec.OUT_OF_RANGE
     else:  # a value outside the layout's bounds
         assume(lay.high is not None and body.size)
         i = off + draw(st.integers(0, body.size - 1))
@@ -235,7 +242,9 @@ def test_encode_refuses_what_it_cannot_carry_exactly(name, data):
         check_error(exc, lay.name)
         return
     head, got = codec.decode(lay, msg)  # what encode accepts, decode accepts
-    assert head == {k: int(header[k]) for k in lay.header}
+    # a packed layout's bit count may be left out: it is the data's last dimension
+    assert head == {k: int(header[k]) if k in header else np.asarray(body).shape[-1]
+                    for k in lay.header}
     np.testing.assert_array_equal(got, np.asarray(body).astype(lay.dtype))
 
 
@@ -294,4 +303,38 @@ def test_huge_dimension_sizes_do_not_overflow():
     msg.layout.dim = d
     with pytest.raises(CodecError) as err:
         codec.decode(lay, msg)
+    assert err.value.kind == codec.LENGTH
+
+
+def test_genomes_go_eight_bits_to_a_byte_and_unused_bits_must_be_zero():
+    """The rule sets of 2000 robots of 216 bits are 54 000 bytes on the wire, not 432 000; a
+    length that is not a whole number of bytes keeps its padding at 0."""
+    from rclpy.serialization import serialize_message
+    lay = layouts.GENOMES
+    rng = np.random.default_rng(3)
+    g = rng.integers(0, 2, (2000, 216)).astype(np.uint8)
+    msg = codec.encode(lay, {"episode": 4, "generation": 2, "leg": 1}, g)
+    assert 54_000 < len(serialize_message(msg)) < 54_200
+    head, got = codec.decode(lay, msg)
+    assert head == {"episode": 4, "generation": 2, "leg": 1, "bits": 216}
+    np.testing.assert_array_equal(got, g)
+    odd = rng.integers(0, 2, (3, 13)).astype(np.uint8)  # two bytes a row, 3 bits unused
+    msg = codec.encode(lay, {"episode": 1, "generation": 0, "leg": 0}, odd)
+    assert len(msg.data) == lay.header_elems + 3 * 2
+    np.testing.assert_array_equal(codec.decode(lay, msg)[1], odd)
+    raw = bytearray(msg.data)
+    raw[lay.header_elems + 1] |= 0x20  # bit 13 of robot 0: past the end of its genome
+    msg.data = bytes(raw)
+    with pytest.raises(CodecError, match="unused bits") as err:
+        codec.decode(lay, msg)
+    assert err.value.kind == codec.OUT_OF_RANGE
+    with pytest.raises(CodecError, match="header says 12 bits") as err:
+        codec.encode(lay, {"episode": 1, "generation": 0, "leg": 0, "bits": 12}, odd)
+    assert err.value.kind == codec.LENGTH
+    wrong = codec.encode(lay, {"episode": 1, "generation": 0, "leg": 0}, odd)
+    raw = bytearray(wrong.data)
+    raw[12:16] = (17).to_bytes(4, "little")  # the bits field: 17 bits need 3 bytes a row
+    wrong.data = bytes(raw)
+    with pytest.raises(CodecError, match="cannot hold 17 bits") as err:
+        codec.decode(lay, wrong)
     assert err.value.kind == codec.LENGTH

@@ -124,9 +124,35 @@ def _body(layout: Layout, data: Any) -> np.ndarray:
     return out
 
 
+def _pack(layout: Layout, header: dict[str, int], a: np.ndarray
+          ) -> tuple[dict[str, int], np.ndarray]:
+    """A packed layout's header (with ``bits``) and its 0/1 data eight bits to a byte."""
+    bits = int(a.shape[-1])
+    if header.get("bits", bits) != bits:
+        raise CodecError(f"{layout.name}: header says {header['bits']} bits, the data has "
+                         f"{bits}", LENGTH)
+    return {**header, "bits": bits}, np.packbits(a, axis=-1, bitorder="little")
+
+
+def _unpack(layout: Layout, head: dict[str, int], body: np.ndarray) -> np.ndarray:
+    """The 0/1 data of a packed layout's bytes; its byte count and unused bits checked."""
+    bits = head["bits"]
+    if body.shape[-1] != -(-bits // 8):
+        raise CodecError(f"{layout.name}: {body.shape[-1]} bytes per row cannot hold {bits} "
+                         f"bits (expected {-(-bits // 8)})", LENGTH)
+    out = np.unpackbits(body, axis=-1, bitorder="little")
+    if out.shape[-1] > bits and out[..., bits:].any():
+        raise CodecError(f"{layout.name}: the unused bits after bit {bits} of a row must be 0",
+                         OUT_OF_RANGE)
+    return out[..., :bits]
+
+
 def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
-    """A ``*MultiArray`` message of ``layout`` carrying ``header`` and ``data``."""
+    """A ``*MultiArray`` message of ``layout`` carrying ``header`` and ``data`` (for a packed
+    layout, ``bits`` may be left out of the header: it is the data's last dimension)."""
     a = _body(layout, data)
+    if layout.packed:
+        header, a = _pack(layout, header, a)
     head = _header_elems(layout, header)
     cls = msg_class(layout.msg_type)
     dim_cls = msg_class("std_msgs/msg/MultiArrayDimension")
@@ -191,12 +217,14 @@ def decode(layout: Layout, msg: Any) -> tuple[dict[str, int], np.ndarray]:
             raise CodecError(f"{name}: stride of {d.label!r} is {d.stride}, expected {stride}",
                              LAYOUT)
         stride = stride // size if size else 0
-    hv = _decode_header(layout, raw[:off])
+    head = dict(zip(layout.header, _decode_header(layout, raw[:off])))
     body = raw[off:].reshape(sizes)
+    if layout.packed:
+        return head, _unpack(layout, head, body)
     if layout.dtype in _FLOATS and not np.all(np.isfinite(body)):
         raise CodecError(f"{name}: data holds NaN or infinite values", NOT_FINITE)
     _check_bounds(layout, body)
-    return dict(zip(layout.header, hv)), body.copy()
+    return head, body.copy()
 
 
 def _finite_float(text: str) -> float:

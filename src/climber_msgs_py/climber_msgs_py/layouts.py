@@ -33,6 +33,9 @@ class Layout:
     #: inclusive bounds of the data values (None = any value of ``dtype``; floats must be finite)
     low: int | None = None
     high: int | None = None
+    #: 0/1 data sent eight to a byte along the last axis (least significant bit first), the
+    #: header's last field ``bits`` giving its length: the codec packs and unpacks it
+    packed: bool = False
 
     @property
     def header_elems(self) -> int:
@@ -63,9 +66,10 @@ REWARD = Layout("reward", F64, ("episode", "step", "run"), ("robot", "leg"), np.
 #: simulator -> trainer: per robot, N leg fitness columns then the forward-move count
 FITNESS = Layout("fitness", F32, ("episode", "generation", "run"), ("robot", "column"),
                  np.float32)
-#: trainer -> leg: one genome (bits) per robot
-GENOMES = Layout("genomes", U8, ("episode", "generation", "leg"), ("robot", "bit"), np.uint8,
-                 0, 1)
+#: trainer -> leg: one genome per robot, ``bits`` long, packed eight bits to a byte (first bit
+#: in the least significant bit of the first byte; the last byte's unused bits are 0)
+GENOMES = Layout("genomes", U8, ("episode", "generation", "leg", "bits"), ("robot", "byte"),
+                 np.uint8, 0, 1, packed=True)
 #: trainer: per leg min, mean, max fitness of a generation
 GA_STATS = Layout("ga_stats", F32, ("generation", "nevals"), ("leg", "stat"), np.float32)
 #: leg: its Q-table
