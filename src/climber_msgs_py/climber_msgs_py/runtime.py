@@ -171,8 +171,9 @@ class ContractNode(Node):
 
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., None],
                             *args: Any, **kwargs: Any) -> Any:
-        # rclpy passes the message info too when the callback cannot take the message alone
-        # (the recorder's); the counting wrapper follows the same rule
+        # rclpy passes the message info too when the callback cannot take the message alone;
+        # the counting wrapper follows the same rule (the Jazzy EventsExecutor fails on such a
+        # callback: a node that needs the info takes messages itself, see gait_trainer.recorder)
         try:
             inspect.signature(callback).bind(object())
             with_info = False

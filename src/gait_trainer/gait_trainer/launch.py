@@ -57,8 +57,7 @@ class LaunchConfig:
                                 low=0.01, high=3600.0)
     plant: str = option("model", "what the simulator node drives", choices=("model", "bridge"))
     eval_batch: int = option(0, "robots per episode (0 = whole population)", low=0)
-    executor: str = option("events", "rclpy executor of the simulator and legs (the trainer "
-                           "keeps the single-threaded one: the events executor fails there)",
+    executor: str = option("events", "rclpy executor of every node",
                            choices=("single", "events"))
     sigint_grace: float = option(5.0, "seconds between SIGINT and SIGTERM at shutdown",
                                  low=0.0, high=600.0)
@@ -486,6 +485,7 @@ def _trainer_args(ns: argparse.Namespace, cfg: TrainConfig, lc: LaunchConfig,
     args = ["--ros-args", "-r", f"__ns:={lc.namespace}", *as_ros_args(cfg),
             "-p", f"record:={'false' if bag is None else 'true'}",
             "-p", f"eval_batch:={lc.eval_batch}", "-p", f"compression:={ns.compression}",
+            "-p", f"executor:={lc.executor}",
             "-p", f"max_bag_size:={ns.max_bag_size}",
             "-p", f"max_bag_duration:={float(ns.max_bag_duration)}"]
     if lc.shards > 1:

@@ -5,14 +5,21 @@ time is the receive time and the publish time the source timestamp, as rosbag2 r
 subscription has the contract's reliability and durability but a deep queue (``RECORD_DEPTH``): the
 recorder shares its process with the trainer and may fall many steps behind the lock-step, and a
 shallow queue would then drop messages.
+
+The subscriptions belong to a node of their own (``<host node>_recorder``, in the host's context,
+so on its DDS participant) that no executor spins: a timer of the host node takes whatever has
+arrived on each of them (``poll``), with its message info. Taking directly costs a fraction of an
+executor's dispatch per message (a recorded lock-step has five or more messages a step), and it
+lets the host use the EventsExecutor, whose Jazzy build fails (``SystemError: null argument to
+internal routine``) on a callback that takes the message info, which the timestamps need.
 """
 from __future__ import annotations
 
-import functools
 import time
 from pathlib import Path
 from typing import Any, Iterable
 
+import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from climber_msgs_py import codec, qos as contract_qos
@@ -27,12 +34,18 @@ class Recorder:
     def __init__(self, node: Any, path: str | Path, topics: Iterable[TopicInfo], *,
                  overwrite: bool = False, compression: str = "none", chunk_size: int = 768 * 1024,
                  split_bytes: int = 0, split_seconds: float = 0.0,
-                 flush_period: float = 1.0) -> None:
+                 flush_period: float = 1.0, poll_period: float = 0.005) -> None:
         self.node = node
         self.writer = BagWriter(path, overwrite=overwrite, compression=compression,
                                 chunk_size=chunk_size, split_bytes=split_bytes,
                                 split_seconds=split_seconds)
-        self._subs = []
+        # its own node, without the process's remapping arguments: it subscribes to the host's
+        # resolved (remapped) names, and a "__node" remap would give it the host's name
+        self._node = rclpy.create_node(f"{node.get_name()}_recorder",
+                                       namespace=node.get_namespace(), context=node.context,
+                                       use_global_arguments=False,
+                                       start_parameter_services=False)
+        self._subs: list[tuple[str, Any]] = []
         self._by_name: dict[str, Any] = {}
         for t in topics:
             offered = contract_qos.PROFILES[t.qos]
@@ -40,20 +53,34 @@ class Recorder:
                                  reliability=offered.reliability, durability=offered.durability)
             name = node.resolve_topic_name(t.name)
             self.writer.add_topic(name, t.type, qos_yaml(offered))
-            sub = node.create_subscription(codec.msg_class(t.type), t.name,
-                                           functools.partial(self._on, name), profile, raw=True)
-            self._subs.append(sub)
+            sub = self._node.create_subscription(codec.msg_class(t.type), name, _never, profile,
+                                                 raw=True)
+            self._subs.append((name, sub))
             self._by_name[t.name] = sub
-        self._timer = node.create_timer(flush_period, self.writer.flush)
+        self._timers = [node.create_timer(flush_period, self.writer.flush),
+                        node.create_timer(poll_period, self.poll)]
         #: monotonic time of the last lock-step or latched message recorded (see ``drain``)
         self.last_control = time.monotonic()
         self._control = {node.resolve_topic_name(t.name) for t in topics if t.qos != "sensor"}
         #: messages recorded per topic (resolved name)
         self.counts: dict[str, int] = {}
 
-    def _on(self, name: str, data: bytes, info: Any) -> None:
+    def poll(self) -> int:
+        """Take and write every message that has arrived; how many there were."""
         if self.writer is None:
-            return
+            return 0
+        n = 0
+        for name, sub in self._subs:
+            with sub.handle:
+                while True:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    self._write(name, *got)
+                    n += 1
+        return n
+
+    def _write(self, name: str, data: bytes, info: Any) -> None:
         now = self.node.get_clock().now().nanoseconds
         recv = int(info.get("received_timestamp") or now)
         src = int(info.get("source_timestamp") or recv)
@@ -85,6 +112,7 @@ class Recorder:
         while time.monotonic() < end and (time.monotonic() - self.last_control < quiet
                                           or self.missing(expect)):
             spin_once(timeout_sec=0.05)
+            self.poll()
         return self.missing(expect)
 
     @property
@@ -94,8 +122,14 @@ class Recorder:
     def close(self) -> Path | None:
         if self.writer is None:
             return None
-        for s in self._subs:
-            self.node.destroy_subscription(s)
-        self.node.destroy_timer(self._timer)
+        self.poll()
+        for t in self._timers:
+            self.node.destroy_timer(t)
+        self._node.destroy_node()
         w, self.writer = self.writer, None
         return w.close()
+
+
+def _never(_msg: Any) -> None:
+    """The callback of a subscription no executor spins (``Recorder.poll`` takes its messages)."""
+    raise AssertionError("a recorder subscription was spun by an executor")

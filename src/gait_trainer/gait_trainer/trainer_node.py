@@ -67,6 +67,7 @@ class TrainerNodeConfig:
     checkpoint_every: int = option(1, "GA: generations between checkpoints", low=1)
     resume: str = option("", "GA: continue the run saved in this checkpoint; its settings are "
                          "used, and generations only if larger ('' = a new run)")
+    executor: str = option("events", "rclpy executor", choices=("single", "events"))
     shards: int = option(1, "GA: simulator + leg groups to split each generation among, under "
                          "<namespace>/shard_0 .. (1 = the unsharded graph in <namespace>)",
                          low=1, high=64)
@@ -153,9 +154,9 @@ class TrainerNode(runtime.ContractNode):
             if self.resumed is not None:
                 meta["resumed_from"] = json.dumps(self.resumed)
             self.recorder.writer.add_metadata("climber_run", meta)
-        # single-threaded: the Jazzy EventsExecutor raised "SystemError: null argument to
-        # internal routine" in spin_once here (seen in the lock-step benchmark)
-        self.executor_ = runtime.make_executor("single")
+        # the recorder takes its messages itself (see gait_trainer.recorder): no callback here
+        # takes the message info, on which the Jazzy EventsExecutor fails
+        self.executor_ = runtime.make_executor(self.node_cfg.executor)
         self.executor_.add_node(self)
         self.run_id = uuid.uuid4().hex[:12]
         self.token = layouts.run_token(self.run_id)
