@@ -344,6 +344,10 @@ def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
     if msgs:
         ga["from_bag"] = generation_times(msgs)
         ga["from_bag"]["steps"] = step_times(msgs)
+        gen = ga["from_bag"].get("generation")
+        if gen:  # one stalled step (a reliable repair on a loaded machine) moves the mean only
+            ga["ratio_median_generation_to_in_process"] = (
+                gen["median_ms"] / 1e3 / ga["in_process_s_per_generation"])
     out["ga"] = ga
     out["shards"] = bench_shards(sz, domain_id, workdir, in_proc.history)
     # (b) lock-step rate of one robot (Q-learning: one long episode) and (c) memory
@@ -464,8 +468,11 @@ def format_graph(g: dict[str, Any]) -> list[str]:
     if fb.get("generation"):
         add(f"    from the bag: generation median {fb['generation']['median_ms']:.0f} ms, of "
             f"which episode {fb['episode']['median_ms']:.0f} ms, trainer and transport "
-            f"{fb['trainer_and_transport']['median_ms']:.0f} ms; lock-step round trip median "
-            f"{fb['steps']['step']['median_ms']:.1f} ms, p99 {fb['steps']['step']['p99_ms']:.1f}")
+            f"{fb['trainer_and_transport']['median_ms']:.0f} ms "
+            f"({ga['ratio_median_generation_to_in_process']:.1f}x in process); slowest "
+            f"generation {fb['generation']['max_ms']:.0f} ms; lock-step round trip median "
+            f"{fb['steps']['step']['median_ms']:.1f} ms, p99 {fb['steps']['step']['p99_ms']:.1f}, "
+            f"max {fb['steps']['step']['max_ms']:.0f}")
     add("    processes (peak RSS MiB / CPU per generation): " + _procs_line(ga["processes"]))
     lines += format_shards(g.get("shards") or {})
     for q in g["lockstep"]:
