@@ -267,3 +267,34 @@ def test_legs_listen_to_neighbour_actions_only_when_their_message_list_holds_the
     assert rows[1]["subscribers"] == [1 + k for k in listeners], out
     assert rows[2]["subscribers"] == [1] * legs, out
     assert codes[1:] == [0] * (legs + 1)
+
+
+def test_a_leg_lost_after_walking_through_the_graph_equals_in_process(tmp_path):
+    """--disable-after-walk through the launched graph (8 legs, geometric support, seed 5 of the
+    study: walks at generation 43, then loses a middle leg): the trainer sends the disabled
+    mask from the generation after the walk on, the simulator holds that leg up, and the run's
+    history and its disable measurement equal the in-process run's."""
+    from climber_msgs_py.layouts import DISABLED
+    from gait_trainer.adapt import run_disable
+    from helpers import read_contract
+    opts = dict(legs=8, seed=5, stability="geometric", disable_after_walk=True,
+                disable_pick="middle", adapt_generations=5, generations=400)
+    run, ref, _ = run_disable(GARun(TrainConfig(**opts)))
+    with ros_domain() as dom:
+        r = launch(tmp_path, dom, "--legs", 8, "--seed", 5, "--stability", "geometric",
+                   "--disable-after-walk", "true", "--disable-pick", "middle",
+                   "--adapt-generations", 5, "--generations", 400, timeout=400)
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["history"] == run.history
+    assert summary["disable"] == ref
+    assert ref["leg"] in (2, 3, 4, 5) and ref["disabled_at"] == ref["walked_at"] + 1
+    assert ref["before_per_100"] >= 90 and len(ref["curve_per_100"]) == len(run.history)
+    bag = read_contract(tmp_path / "bag", {"episode", "state"})
+    masks = [(h["generation"], a.tolist()) for h, a in bag["/climber/episode"]]
+    lost = [1 if i == ref["leg"] else 0 for i in range(8)]
+    assert all(m == (lost if g >= ref["disabled_at"] else [0] * 8) for g, m in masks), masks
+    gen_of = {h["episode"]: h["generation"] for h, _ in bag["/climber/episode"]}
+    for h, words in bag["/climber/state"]:
+        held = (words[:, ref["leg"]] & DISABLED) != 0
+        assert held.all() if gen_of[h["episode"]] >= ref["disabled_at"] else not held.any()

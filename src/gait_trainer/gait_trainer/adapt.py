@@ -40,14 +40,17 @@ def forward_rate(genomes: np.ndarray, cfg: TrainConfig, *, seal_failure: float |
     return {"mean": float(f.mean()), "min": float(f.min()), "max": float(f.max()), "draws": k}
 
 
-def disable_summary(run: GARun, curve: list[float], draws: int = 1) -> dict[str, Any]:
+def disable_summary(run: GARun, curve: list[float], draws: int = 1,
+                    curve_from: int = 0) -> dict[str, Any]:
     """What a finished ``--disable-after-walk`` run measured: the forward rate of the walking
     controller before and just after the leg is lost, of the best controller at the end, and the
     recovery time (generations and evaluations with the leg disabled until the best robot
-    walks again)."""
+    walks again). ``curve`` holds one value per generation from ``curve_from`` on (a resumed
+    run has only its own)."""
     cfg = run.cfg
     out: dict[str, Any] = {"leg": run.fault_leg, "walked_at": run.walked_at,
-                           "disabled_at": run.fault_at, "curve_per_100": curve}
+                           "disabled_at": run.fault_at, "curve_per_100": curve,
+                           "curve_from_generation": curve_from}
     if run.fault_at is None:
         return {**out, "recovered": False, "recovery_generations": None,
                 "recovery_evaluations": None}
@@ -69,6 +72,12 @@ def disable_summary(run: GARun, curve: list[float], draws: int = 1) -> dict[str,
     return out
 
 
+def curve_point(run: GARun, mask: np.ndarray | None) -> float:
+    """The disable curve's value for the generation just run with ``mask`` (the run's
+    ``disabled_mask()`` before its step): the best controller's forward moves per 100 steps."""
+    return forward_rate(run.best_genomes, run.cfg, disabled=mask, draw_index=CURVE_DRAWS)["mean"]
+
+
 def run_disable(run: GARun, progress=None) -> tuple[GARun, dict[str, Any], float]:
     """Run a ``--disable-after-walk`` GA to its end, measuring after every generation the best
     controller's forward moves per 100 steps (the best since the leg was lost, once it is)."""
@@ -77,8 +86,7 @@ def run_disable(run: GARun, progress=None) -> tuple[GARun, dict[str, Any], float
     while not run.done():
         mask = run.disabled_mask()
         rec = run.step()
-        curve.append(forward_rate(run.best_genomes, run.cfg, disabled=mask,
-                                  draw_index=CURVE_DRAWS)["mean"])
+        curve.append(curve_point(run, mask))
         if progress is not None:
             progress(rec, curve[-1])
     wall = time.perf_counter() - t0

@@ -176,11 +176,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if ns.plot:
         from .plots import draw_summary
         summary["plots"] = [str(f) for f in draw_summary(summary, ns.plot)]
-        if "disable" in summary:
-            from .study_plots import disable_curve
-            summary["plots"] += [str(f) for f in disable_curve(
-                [summary["disable"]], f"{Path(ns.plot).with_suffix('')}-disable",
-                f"GA, {cfg.legs} legs, seed {cfg.seed}: leg {summary['disable']['leg']} lost")]
         if ns.json:
             Path(ns.json).write_text(json.dumps(summary, indent=1) + "\n")
     progress(f"{cfg.algo} legs={cfg.legs} seed={cfg.seed}: forward {summary['forward_moves']} "

@@ -102,8 +102,9 @@ def pattern_array(pattern: dict[str, str]) -> np.ndarray:
 
 
 def draw_summary(summary: dict[str, Any], path: str | Path) -> list[Path]:
-    """The pictures of one run summary: learning curve (GA) or forward rate (Q) at PATH, and the
-    gait diagram of the best controller at PATH-gait."""
+    """The pictures of one run summary: learning curve (GA) or forward rate (Q) at PATH, the
+    gait diagram of the best controller at PATH-gait, and for a ``--disable-after-walk`` run the
+    forward rate around the loss at PATH-disable."""
     label = f"{summary['legs']} legs, seed {summary['seed']}"
     if summary["algo"] == "ga":
         files = ga_learning_curve([summary["history"]], path, f"GA, {label}")
@@ -112,5 +113,10 @@ def draw_summary(summary: dict[str, Any], path: str | Path) -> list[Path]:
                                    events=summary.get("events", []),
                                    title=f"Q-learning, {label}")
     base = files[0].with_suffix("")
-    return files + gait_diagram(pattern_array(summary["gait_pattern"]), f"{base}-gait",
-                                f"gait: {summary['gait']}")
+    files += gait_diagram(pattern_array(summary["gait_pattern"]), f"{base}-gait",
+                          f"gait: {summary['gait']}")
+    if "disable" in summary:
+        from .study_plots import disable_curve
+        files += disable_curve([summary["disable"]], f"{base}-disable",
+                               f"GA, {label}: leg {summary['disable']['leg']} lost")
+    return files

@@ -57,12 +57,16 @@ def disable_curve(runs: Sequence[dict[str, Any]], path: str | Path, title: str =
     plt = _pyplot()
     runs = [r for r in runs if r.get("disabled_at") is not None]
     fig, ax = plt.subplots(figsize=(7, 4))
+
+    def at(r: dict[str, Any]) -> int:  # the loss's index in the run's curve
+        return r["disabled_at"] - r.get("curve_from_generation", 0)
+    runs = [r for r in runs if at(r) >= 0]
     if runs:
-        before = max(r["disabled_at"] for r in runs)
-        after = max(len(r["curve_per_100"]) - r["disabled_at"] for r in runs)
+        before = max(at(r) for r in runs)
+        after = max(len(r["curve_per_100"]) - at(r) for r in runs)
         rows = []
         for r in runs:
-            c, d = list(r["curve_per_100"]), r["disabled_at"]
+            c, d = list(r["curve_per_100"]), at(r)
             row = [np.nan] * (before - d) + c + [c[-1]] * (after - (len(c) - d))
             rows.append(row)
         ys = np.array(rows, dtype=float)

@@ -31,6 +31,7 @@ from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
 
+from . import adapt
 from .config import TrainConfig
 from .episode import EpisodeResult
 from .experiment import ga_progress_line, summarize_ga, summarize_q
@@ -373,9 +374,14 @@ class TrainerNode(runtime.ContractNode):
         ckpt, save_every = self.checkpoint_path(), self.node_cfg.checkpoint_every
         t0 = time.perf_counter()
         every = max(1, cfg.generations // 20)
+        curve: list[float] = []  # --disable-after-walk: the forward rate per generation
+        curve_from = ga.generation
         while not ga.done():
             self.generation = ga.generation
+            mask = ga.disabled_mask()
             rec = ga.step()
+            if cfg.disable_after_walk:
+                curve.append(adapt.curve_point(ga, mask))
             # the checkpoint before anything goes out: a stop request shuts rclpy down, and
             # the next publish fails, but the finished generation is kept
             if ckpt is not None and (ga.generation % save_every == 0 or ga.done()):
@@ -384,7 +390,10 @@ class TrainerNode(runtime.ContractNode):
             if rec["gen"] % every == 0 or ga.done():
                 self.get_logger().info(ga_progress_line(rec, cfg))
         self.ga_run = ga
-        return summarize_ga(ga, time.perf_counter() - t0)
+        body, planted = summarize_ga(ga, time.perf_counter() - t0)
+        if cfg.disable_after_walk:  # what `experiment --disable-after-walk` reports
+            body["disable"] = adapt.disable_summary(ga, curve, curve_from=curve_from)
+        return body, planted
 
     def run_q(self) -> tuple[dict[str, Any], np.ndarray]:
         cfg = self.cfg
