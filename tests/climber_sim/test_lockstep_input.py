@@ -67,6 +67,9 @@ BAD_RUNS = [
     ({"alpha": 2.0}, "alpha 2.0 is out of range"),
     ({"temperature": 0.0}, "temperature 0.0 is out of range"),
     ({"freeze": "yes"}, "freeze expected true or false"),
+    ({"team_split": "sticky"}, "team_split 'sticky' is not allowed"),
+    ({"team_patience": 0}, "team_patience 0 is out of range"),
+    ({"team_moves": "any"}, "team_moves 'any' is not allowed"),
     ({"gait_window": 0}, "gait_window 0 is out of range; allowed in [1, 10000]"),
 ]
 

@@ -134,3 +134,50 @@ def test_robot_view_puts_own_bits_first_then_every_other_leg():
     assert w == 0b1 | 0b10 << 1 | 0b01 << 3 | 0b10 << 5 | 0b01 << 7
     assert robot_view_bits(4) == 9 and robot_view_bits(8) == 17
     assert robot_views(np.array([1]), lift, swing)[0, 2] == w
+
+
+def test_random_split_memory_draws_a_fresh_split_every_epoch():
+    from leg_agent.team_explore import SplitMemory
+    mem = SplitMemory(10, "random")
+    draws = []
+    for t in range(50):
+        draws.append(mem.draw(t))
+        mem.push(t, 1)                             # progress changes nothing for "random"
+    assert draws == [t // 10 for t in range(50)]
+
+
+def test_win_stay_keeps_a_split_while_it_pays_and_redraws_after_none():
+    from leg_agent.team_explore import SplitMemory
+    # net moves per epoch of 10 steps: 0, +1, +2, 0, 0 (two forward, two back), -1, 0
+    moved = [[0] * 10, [1] + [0] * 9, [1, 1] + [0] * 8, [0] * 10, [1, -1, 1, -1] + [0] * 6,
+             [-1] + [0] * 9, [0] * 10]
+    for patience, want in [(1, [0, 1, 1, 1, 4, 5, 6]), (2, [0, 1, 1, 1, 1, 5, 6])]:
+        mem = SplitMemory(10, "win-stay", patience)
+        draws = []
+        for e, epoch in enumerate(moved):
+            for k, m in enumerate(epoch):
+                draws.append(mem.draw(10 * e + k))
+                mem.push(10 * e + k, m)
+        assert draws[::10] == want, patience
+        assert all(draws[i] == draws[i - i % 10] for i in range(len(draws)))  # within an epoch
+
+
+def test_team_split_follows_the_drawn_epoch_and_mixed_moves_reach_every_action():
+    from leg_agent.team_explore import team_move, team_of
+    assert [team_of(3, leg, 999, 50, draw=2) for leg in range(8)] == \
+        [team_of(3, leg, 100, 50) for leg in range(8)]
+    relative = {team_move(3, t, 0, 1.0, 50) for t in range(3000)}
+    mixed = {team_move(3, t, 0, 1.0, 50, moves="mixed") for t in range(3000)}
+    assert relative == set(range(-1, 9)) and mixed == set(range(-1, 18))
+    # the default (relative, fresh split) is the old behaviour, draw for draw
+    assert [team_move(3, t, 2, 0.4, 50) for t in range(500)] == \
+        [team_move(3, t, 2, 0.4, 50, draw=t // 50, moves="relative") for t in range(500)]
+
+
+def test_an_absolute_team_move_is_the_same_action_in_every_leg_state():
+    q = QLearner(QParams(update="distributed", exploration="shared"), np.random.default_rng(0),
+                 obs_bits=3, batch=4)
+    words = np.array([0b000, 0b010, 0b100, 0b110])  # down/back, up/back, down/front, up/front
+    np.testing.assert_array_equal(q.decide(words, shared=9 + 5), [5, 5, 5, 5])
+    assert len(set(q.decide(words, shared=4).tolist())) > 1   # relative: depends on the state
+

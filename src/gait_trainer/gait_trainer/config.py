@@ -16,7 +16,7 @@ from leg_agent.observation import MESSAGE_KINDS, OBSERVATIONS
 from leg_agent.lcs import LCSParams
 from leg_agent.qlearning import EXPLORATIONS, Q_UPDATES, QParams
 from leg_agent.robot_view import Q_VIEWS
-from leg_agent.team_explore import EXPLORE_WHEN
+from leg_agent.team_explore import EXPLORE_WHEN, TEAM_MOVES, TEAM_SPLITS
 
 from .episode import STROKE_CREDITS, EpisodeParams
 from .ga import SELECTIONS, SHARINGS, STRUCTURES, GAParams
@@ -111,6 +111,19 @@ class TrainConfig:
                             low=0.0, high=1.0)
     team_epoch: int = option(200, "shared exploration: steps between the legs' redraws of "
                              "their exploration teams", low=1, high=100_000_000)
+    team_split: str = option("random", "shared exploration: a fresh random split of the legs "
+                             "into two teams every --team-epoch steps (random), or keep the "
+                             "last split while the robot makes net forward progress under it "
+                             "and redraw after an epoch without (win-stay: a learned split)",
+                             choices=TEAM_SPLITS)
+    team_patience: int = option(1, "shared exploration with --team-split win-stay: the split "
+                                "is kept while the net forward moves over its last this many "
+                                "epochs are positive", low=1, high=1_000_000)
+    team_moves: str = option("relative", "shared exploration: a team makes one of the 9 "
+                             "relative moves (e.g. switch stance), or one of those or one of "
+                             "the 9 actions, the same for every leg of the team (mixed: an "
+                             "absolute move brings legs of one team that are out of step "
+                             "into the same state)", choices=tuple(TEAM_MOVES))
     explore_when: str = option("always", "shared exploration: on every step, or only on steps "
                                "after one that did not move the robot forward (stalled)",
                                choices=EXPLORE_WHEN)

@@ -18,7 +18,7 @@ from leg_agent.agent import GaitDetector
 from leg_agent.observation import obs_bits
 from leg_agent.qlearning import QLearner
 from leg_agent.robot_view import robot_view_bits, robot_views
-from leg_agent.team_explore import team_move
+from leg_agent.team_explore import SplitMemory, team_move
 
 from .config import TrainConfig
 from .episode import leg_messages, leg_observation
@@ -74,6 +74,7 @@ class QRun:
         self.t = 0
         self.trace = QTrace(cfg.steps, cfg.legs, cfg.episode_steps)
         self.detector = GaitDetector(cfg.gait_window, cfg.gait_threshold) if cfg.freeze else None
+        self.splits = SplitMemory(cfg.team_epoch, cfg.team_split, cfg.team_patience)
         self.events: list[dict[str, Any]] = []
 
     def step(self) -> None:
@@ -87,10 +88,12 @@ class QRun:
             obs = leg_observation(self.moved, self.state, self.messages, cfg.observe)
         explore = not (self.detector and self.detector.frozen)
         actions = np.zeros((1, cfg.legs), dtype=np.int64)
+        draw = self.splits.draw(self.t)
         for i, learner in enumerate(self.learners):
             if not self.state.disabled[0, i]:
                 move = team_move(cfg.seed, self.t, i, cfg.epsilon, cfg.team_epoch,
-                                 bool(self.moved[0] > 0), cfg.explore_when) \
+                                 bool(self.moved[0] > 0), cfg.explore_when, draw,
+                                 cfg.team_moves) \
                     if cfg.exploration == "shared" else None
                 actions[:, i] = learner.decide(obs[:, i], explore=explore, shared=move)
         u = self.seals.at(self.t, 1, cfg.legs) if self.sim.seal_failure > 0.0 else None
@@ -101,6 +104,7 @@ class QRun:
                 learner.update(rewards[:, i])
         self.messages = leg_messages(cfg.message, actions, self.state)
         self.moved = out.moved
+        self.splits.push(self.t, int(out.moved[0]))
         fwd = bool(out.moved[0] > 0)
         self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0],
                           int(out.moved[0]))

@@ -48,7 +48,7 @@ from .observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose, 
 from .lcs import EXPLORE_GROUPS, EXPLORE_SCHEDULES, LCSLearner, make_learner
 from .qlearning import EXPLORATIONS, Q_UPDATES, QLearner, QParams
 from .robot_view import Q_VIEWS, robot_view, robot_view_bits
-from .team_explore import EXPLORE_WHEN, team_move
+from .team_explore import EXPLORE_WHEN, TEAM_MOVES, TEAM_SPLITS, SplitMemory, team_move
 
 #: algorithms that learn online, one robot, lock-step (the rest evaluate GA rule sets)
 ONLINE = ("q", "lcs")
@@ -96,6 +96,12 @@ class LegRun:
     epsilon: float = option(0.05, "exploration probability", low=0.0, high=1.0)
     team_epoch: int = option(200, "steps between exploration team redraws", low=1,
                              high=100_000_000)
+    team_split: str = option("random", "which split of the legs the teams use",
+                             choices=TEAM_SPLITS)
+    team_patience: int = option(1, "epochs a kept split may go on without progress", low=1,
+                                high=1_000_000)
+    team_moves: str = option("relative", "what a team exploration step draws from",
+                             choices=tuple(TEAM_MOVES))
     explore_when: str = option("always", "when a step may explore", choices=EXPLORE_WHEN)
     q_view: str = option("local", "what a Q-learner sees", choices=Q_VIEWS)
     stroke_credit: str = option("cycle", "which strokes pay a leg (lcs fitness payoff)",
@@ -182,6 +188,8 @@ class LegAgent:
         self.learner: QLearner | LCSLearner | None = None
         self.credit: StrokeCounter | None = None
         self.detector: GaitDetector | None = None
+        #: shared exploration's split draws, learned from the moved flags (Q-learning)
+        self.splits: SplitMemory | None = None
         self.genomes: dict[int, np.ndarray] = {}
         self.rules: dict[int, ClassifierController] = {}
         self.states: dict[tuple[int, int], tuple[int, np.ndarray, int | None]] = {}
@@ -227,6 +235,7 @@ class LegAgent:
                     else obs_bits(self.observe)
                 self.learner = QLearner(QParams.from_settings(dataclasses.asdict(spec)),
                                         seeding.rng(spec.seed, "leg", self.leg), bits)
+                self.splits = SplitMemory(spec.team_epoch, spec.team_split, spec.team_patience)
             else:
                 self.learner = make_learner(dataclasses.asdict(spec), self.leg)
                 self.credit = StrokeCounter(spec.stroke_credit, (1, self.legs))
@@ -373,6 +382,7 @@ class LegAgent:
                 if self.algo == "q":
                     self.learner.update(leg_rewards(f["moved"], f["culprit"],
                                                     self.run.progress)[:, me])
+                    self.splits.push(t - 1, int(f["moved"][0]))
                 else:
                     r = lcs_rewards(self.run.lcs_reward, self.credit, f["moved"], f["culprit"],
                                     f["power"], f["ret"], self.run.progress)
@@ -407,7 +417,8 @@ class LegAgent:
             frozen = self.detector is not None and self.detector.frozen
             run = self.run
             move = team_move(run.seed, t, me, run.epsilon, run.team_epoch,
-                             bool(f["moved"][0] > 0), run.explore_when) \
+                             bool(f["moved"][0] > 0), run.explore_when,
+                             self.splits.draw(t), run.team_moves) \
                 if run.exploration == "shared" else None
             act = self.learner.decide(obs, explore=not frozen, shared=move)
         elif self.algo == "lcs":

@@ -102,9 +102,9 @@ class QLearner:
                shared: np.ndarray | None = None) -> np.ndarray:
         """Actions for observation words (batch,); completes the pending update first.
 
-        ``shared`` is this leg's relative move of a team exploration step, or -1 when it acts
-        on its own (:func:`leg_agent.team_explore.team_move`); ``"shared"`` exploration needs
-        it."""
+        ``shared`` is this leg's move of a team exploration step (0..8 relative, 9..17 the
+        action ``shared - 9``), or -1 when it acts on its own
+        (:func:`leg_agent.team_explore.team_move`); ``"shared"`` exploration needs it."""
         s = np.asarray(observation, dtype=np.int64).reshape(-1)
         if self._last is not None and self._reward is not None and self.learning:
             ps, pa = self._last
@@ -138,7 +138,8 @@ class QLearner:
             if shared is None:
                 raise ValueError("shared exploration needs the leg's team move")
             move = np.broadcast_to(np.asarray(shared, dtype=np.int64), s.shape)
-            a = np.where(move >= 0, relative_action(np.maximum(move, 0), s), greedy) \
+            a = np.where(move >= 9, move - 9,
+                         np.where(move >= 0, relative_action(np.clip(move, 0, 8), s), greedy)) \
                 if np.any(move >= 0) else greedy
         elif explore:
             z = (qs - qs.max(axis=1, keepdims=True)) / self.params.temperature
