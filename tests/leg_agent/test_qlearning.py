@@ -181,3 +181,12 @@ def test_an_absolute_team_move_is_the_same_action_in_every_leg_state():
     np.testing.assert_array_equal(q.decide(words, shared=9 + 5), [5, 5, 5, 5])
     assert len(set(q.decide(words, shared=4).tolist())) > 1   # relative: depends on the state
 
+
+def test_forget_scales_the_values_but_keeps_the_greedy_policy():
+    q = QLearner(QParams(alpha=1.0, update="distributed"), np.random.default_rng(0), obs_bits=2)
+    q.table[0, 0, 3], q.policy[0, 0] = 2.0, 3
+    q.forget(0.5)
+    assert q.table[0, 0, 3] == 1.0 and q.policy[0, 0] == 3
+    q.forget(0.0)
+    assert not q.table.any()
+    assert q.decide(np.array([0]), explore=False)[0] == 3      # still the learned action

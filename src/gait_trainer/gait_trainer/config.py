@@ -173,6 +173,10 @@ class TrainConfig:
     lcs_stop: bool = option(True, "LCS: end the run once it walks (net forward moves over the "
                             "last 100 steps reach 90)")
     freeze: bool = option(False, "stop learning (act greedily) once a gait is detected")
+    resume_forget: float = option(1.0, "Q-learning with --freeze: when the detector resumes "
+                                  "learning (the gait was lost), scale every Q-value by this "
+                                  "(1 = keep them; with distributed Q a lower value lets new "
+                                  "actions take over from the lost gait's)", low=0.0, high=1.0)
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction in the window that counts as a gait",
                                    low=0.0, high=1.0)

@@ -113,6 +113,8 @@ class QRun:
             if decision:
                 for learner in self.learners:
                     learner.learning = decision == "resume"
+                    if decision == "resume":
+                        learner.forget(cfg.resume_forget)
                 self.events.append({"step": self.t, "event": decision})
         self.t += 1
 

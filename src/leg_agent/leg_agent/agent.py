@@ -124,6 +124,7 @@ class LegRun:
     lcs_p_init: float = option(0.0, "LCS: initial prediction", low=-100.0, high=100.0)
     lcs_reward: str = option("fitness", "LCS: payoff per step", choices=LCS_REWARDS)
     freeze: bool = option(False, "stop learning once a gait is detected")
+    resume_forget: float = option(1.0, "Q-values kept on a resume", low=0.0, high=1.0)
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction that counts as a gait", low=0.0,
                                    high=1.0)
@@ -391,6 +392,8 @@ class LegAgent:
                     decision = self.detector.push(bool(f["moved"][0] > 0))
                     if decision:
                         self.learner.learning = decision == "resume"
+                        if decision == "resume" and self.algo == "q":
+                            self.learner.forget(self.run.resume_forget)
                         self.events.append(f"{decision} at step {t - 1}")
             elif t > 0 or self.last != (-1, -1):
                 self.learner.reset_episode()

@@ -152,6 +152,14 @@ class QLearner:
         self._last = (s, a)
         return a
 
+    def forget(self, keep: float) -> None:
+        """Scale every Q-value by ``keep`` (0..1), keeping the greedy policy. With distributed
+        Q-learning values never fall, so after the robot changes (a leg lost) the actions of the
+        old gait keep values no new action can beat; scaled down, a new action that pays
+        strictly raises a state's best value again and takes over."""
+        if keep != 1.0:
+            self.table *= keep
+
     def update(self, reward: np.ndarray) -> None:
         """The reward for the last decision; applied once the next observation is seen."""
         self._reward = np.asarray(reward, dtype=float).reshape(-1)
