@@ -114,6 +114,17 @@ def test_q_run_matches_in_process():
                                  (6, "action", {"q_update": "distributed",
                                                 "exploration": "shared", "epsilon": 0.4,
                                                 "explore_when": "stalled", "team_epoch": 7}),
+                                 # a learned team split (kept while it pays, judged from
+                                 # the moved flags every leg sees) and absolute team moves
+                                 (8, "state", {"q_view": "robot", "q_update": "distributed",
+                                               "exploration": "shared", "epsilon": 0.4,
+                                               "alpha": 1.0, "team_epoch": 20,
+                                               "team_split": "win-stay", "team_patience": 2,
+                                               "team_moves": "mixed", "resume_forget": 0.0}),
+                                 (6, "action", {"q_update": "distributed",
+                                                "exploration": "shared", "epsilon": 0.5,
+                                                "team_epoch": 9, "team_split": "win-stay",
+                                                "team_moves": "mixed"}),
                                  (4, "action", {"exploration": "epsilon", "epsilon": 0.3})]:
         cfg = TrainConfig(algo="q", legs=legs, seed=3, steps=600, message=message,
                           seal_failure=0.05, freeze=True, gait_window=5, gait_threshold=0.2,
@@ -121,11 +132,17 @@ def test_q_run_matches_in_process():
         ref = QRun(cfg)
         while not ref.done():
             ref.step()
+        if extra.get("team_split") == "win-stay":
+            assert ref.splits.kept > 0      # the case exercises keeping a split
+        if "resume_forget" in extra:        # ... and forgetting Q-values on a resume
+            assert any(e["event"] == "resume" for e in ref.events)
         server, agents = make(cfg)
         outs = server.start_episode(1, 0, 1, cfg.steps, np.zeros(legs, bool))
         deliver(server, agents, outs, rng)
         for a, learner in zip(agents, ref.learners):
             np.testing.assert_array_equal(a.learner.table, learner.table)
+            if a.splits is not None:
+                assert (a.splits.drawn, a.splits.kept) == (ref.splits.drawn, ref.splits.kept)
         assert server.counters.steps == cfg.steps
 
 

@@ -55,7 +55,12 @@ WALKING_Q = {"q_view": "robot", "q_update": "distributed", "exploration": "share
              "epsilon": 0.3, "alpha": 1.0, "team_epoch": 50}
 
 
-@pytest.mark.parametrize("legs, extra", [(4, {}), (6, WALKING_Q)])
+#: and the learned team split with mixed team moves (docs/results/qlearn.md, "Q-walk")
+LEARNED_SPLIT_Q = {**WALKING_Q, "epsilon": 0.4, "team_epoch": 20, "team_split": "win-stay",
+                   "team_patience": 2, "team_moves": "mixed", "resume_forget": 0.0}
+
+
+@pytest.mark.parametrize("legs, extra", [(4, {}), (6, WALKING_Q), (8, LEARNED_SPLIT_Q)])
 def test_q_learning_through_the_graph_equals_in_process(tmp_path, legs, extra):
     cfg = TrainConfig(algo="q", legs=legs, seed=5, steps=250, seal_failure=0.05, **extra)
     flags = [x for k, v in extra.items() for x in (f"--{k.replace('_', '-')}", v)]
