@@ -1,6 +1,7 @@
 """Regression guards for the Q-learning results (docs/results/qlearn.md): fixed seeds, small
 budgets. Issue 5, item 2: the walking options find a gait; the paper's settings do not."""
 import argparse
+import dataclasses
 
 import numpy as np
 import pytest
@@ -14,6 +15,13 @@ WALKING = dict(algo="q", q_view="robot", q_update="distributed", exploration="sh
                epsilon=0.2, alpha=1.0, freeze=True)
 
 
+#: the learned-split configuration "Q-walk" (qlearn.md): WALKING with --epsilon 0.4
+#: --team-epoch 100 --team-split win-stay --team-patience 3 --team-moves mixed
+#: --resume-forget 0
+LEARNED_SPLIT = dict(WALKING, epsilon=0.4, team_epoch=100, team_split="win-stay",
+                     team_patience=3, team_moves="mixed", resume_forget=0.0)
+
+
 @pytest.mark.parametrize("legs, seed, budget", [(4, 1, 1000), (8, 1, 1500)])
 def test_walking_q_configuration_finds_a_gait_and_keeps_it_frozen(legs, seed, budget):
     # seeds from the 10-seed study (4 legs seed 1 walks by step 600, 8 legs seed 1 by 1200)
@@ -23,6 +31,29 @@ def test_walking_q_configuration_finds_a_gait_and_keeps_it_frozen(legs, seed, bu
     assert row["steps_to_walk"] <= budget
     assert any(e["event"] == "freeze" for e in row["events"])
     assert row["net_per_100_after_freeze"] >= WALK_NET   # frozen and greedy: no drift
+
+
+def test_learned_team_split_walks_on_8_legs_and_a_fresh_split_each_epoch_does_not():
+    # 8 legs seed 18 of the 20-seed study walks by step 1300 (frozen at 1176); the same run
+    # with --team-split random (every other option alike) has not moved by then
+    row = study_run(TrainConfig(legs=8, seed=18, steps=1500, **LEARNED_SPLIT), after_walk=300)
+    assert row["walked"] and row["steps_to_walk"] <= 1500, row
+    assert row["net_per_100_after_freeze"] >= WALK_NET
+    random_split = study_run(TrainConfig(legs=8, seed=18, steps=1500,
+                                         **dict(LEARNED_SPLIT, team_split="random")))
+    assert not random_split["walked"], random_split
+
+
+def test_forgetting_on_resume_lets_8_legs_recover_from_a_lost_middle_leg():
+    # seed 2 of the disable study: walks at 3600, R2 (a middle leg) is disabled, recovers
+    # 2800 steps later with --resume-forget 0; keeping the values (1) it never does
+    cfg = TrainConfig(legs=8, seed=2, steps=4000, **LEARNED_SPLIT)
+    row = study_run(cfg, disable_random=True, after=3000)
+    assert row["disabled_leg"] == 3 and row["disabled_at"] == 3600, row
+    assert row["recovery_steps"] is not None and row["recovery_steps"] <= 3000, row
+    keep = study_run(dataclasses.replace(cfg, resume_forget=1.0), disable_random=True,
+                     after=3000)
+    assert keep["disabled_at"] == 3600 and keep["recovery_steps"] is None, keep
 
 
 def test_paper_q_settings_stand_still_on_the_same_budget():

@@ -13,9 +13,10 @@ moves per 100 and goes nowhere. ``steps_to_walk`` is the end of the first such b
 
 ``--disable-random`` (the paper's robustness test): once the run walks, a leg chosen by the run
 seed (its own stream) is disabled; the run goes on for ``--after`` more steps and the study
-reports the net forward moves per 100 over the 500 steps before, the first 100 and 500 steps
-after, and the last 500, and the recovery time: steps from the disable to the end of the first
-block of 100 steps after it with at least ``WALK_NET`` net moves (None if it never recovers).
+reports the net forward moves per 100 over the 500 and the 100 steps before, the first 100 and
+500 steps after, and the last 500, and the recovery time: steps from the disable to the end of
+the first block of 100 steps after it with at least ``WALK_NET`` net moves (None if it never
+recovers).
 """
 from __future__ import annotations
 
@@ -108,7 +109,8 @@ def study_run(cfg, disable_random: bool = False, after: int = 5000,
     if leg is not None:
         d = walked_at
         out.update({"disabled_leg": leg, "disabled_at": d,
-                    "net_before": rate(m, d - 500, d), "net_first_100": rate(m, d, d + 100),
+                    "net_before": rate(m, d - 500, d), "net_before_100": rate(m, d - 100, d),
+                    "net_first_100": rate(m, d, d + 100),
                     "net_first_500": rate(m, d, d + 500), "net_last_500": rate(m, t - 500, t)})
         rec = first_walk(m, t, d)
         out["recovery_steps"] = None if rec is None else rec - d
@@ -139,6 +141,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
                          "median_net_per_100_last_500": float(np.median(
                              [r["net_per_100_last_500"] for r in rows]))}
     for key in ("net_per_100_after_walk", "net_per_100_after_freeze", "net_before",
+                "net_before_100",
                 "net_first_100", "net_first_500", "net_last_500"):
         vals = [r[key] for r in rows if key in r]
         if vals:
