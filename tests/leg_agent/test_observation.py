@@ -1,8 +1,9 @@
 import numpy as np
+import pytest
 
 from climber_sim.actions import pack
 from climber_sim.geometry import neighbours
-from leg_agent.observation import action_message, compose, detector, gather_slots
+from leg_agent.observation import action_message, compose, detector, gather_slots, observe_all
 
 
 def test_neighbour_slots():
@@ -42,3 +43,22 @@ def test_unknown_observation_form_is_named():
     from leg_agent.observation import obs_bits
     with pytest.raises(ValueError, match="observe must be one of"):
         obs_bits("tiny")
+
+
+@pytest.mark.parametrize("observe", ["full", "compact"])
+@pytest.mark.parametrize("legs", [4, 6, 8])
+def test_every_legs_observation_at_once_equals_gathering_its_slots(observe, legs):
+    """observe_all (a table lookup on 4 legs) gives what compose(gather_slots(...)) gives, for
+    every message value in every slot."""
+    rng = np.random.default_rng(legs)
+    det = rng.integers(0, 16, (3000, legs)).astype(np.uint8)
+    msg = rng.integers(0, 16, (3000, legs)).astype(np.uint8)
+    if legs == 4:  # every robot-wide message key once, too
+        keys = np.arange(1 << 16)
+        msg = np.concatenate([msg, np.stack([(keys >> 4 * j) & 15 for j in range(4)], -1)
+                              .astype(np.uint8)])
+        det = np.concatenate([det, rng.integers(0, 16, (keys.size, 4)).astype(np.uint8)])
+    got = observe_all(det, msg, observe)
+    want = compose(det, gather_slots(msg, legs), observe)
+    assert got.dtype == want.dtype and got.shape == want.shape
+    np.testing.assert_array_equal(got, want)

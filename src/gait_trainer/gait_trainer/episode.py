@@ -14,8 +14,8 @@ from climber_sim.model import RobotState, SimParams, initial, transition
 from climber_sim.seeding import SealDraws
 from climber_sim.rewards import STROKE_CREDITS, StrokeCounter, ga_step_reward
 from leg_agent.classifier import RuleSets
-from leg_agent.observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose,
-                                   detector, gather_slots, obs_bits, state_message)
+from leg_agent.observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, detector,
+                                   obs_bits, observe_all, state_message)
 
 
 
@@ -57,7 +57,7 @@ def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray,
     process and through the graph)."""
     det = detector(moved, state.lift, state.swing, state.contact)
     heard = np.where(state.disabled, 0, messages) if state.disabled.any() else messages
-    return compose(det, gather_slots(heard, state.lift.shape[1]), observe)
+    return observe_all(det, heard, observe)
 
 
 @dataclass

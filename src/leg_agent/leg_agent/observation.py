@@ -119,3 +119,34 @@ def compose(det: np.ndarray, slots: np.ndarray, observe: str = "full") -> np.nda
     for k in range(slots.shape[-1]):
         obs |= slots[..., k] << dtype(shifts[k])
     return obs
+
+
+@functools.lru_cache(maxsize=None)
+def _slot_table(observe: str) -> np.ndarray:
+    """(65536,) uint64: for each key of a 4-leg robot's messages (leg j's 4-bit message in bits
+    4j..4j+3), the message parts of its four legs' observation words, as four uint16 (leg 0
+    first, little-endian)."""
+    dtype, _, _, _ = _slot_layout(observe)
+    assert np.dtype(dtype).itemsize == 2, "observation words of 16 bits"
+    keys = np.arange(1 << 16, dtype=np.uint32)
+    msgs = np.stack([(keys >> (MESSAGE_BITS * j)) & 0xF for j in range(4)], axis=-1)
+    words = compose(np.zeros(keys.shape + (4,), dtype), gather_slots(msgs, 4), observe)
+    out = np.ascontiguousarray(words.astype("<u2")).view("<u8")[:, 0].copy()
+    out.setflags(write=False)
+    return out
+
+
+def observe_all(det: np.ndarray, messages: np.ndarray, observe: str = "full") -> np.ndarray:
+    """(P, N) observation words of every leg from its detector word (P, N) and all legs'
+    posted 4-bit messages (P, N): ``compose(det, gather_slots(messages, N), observe)``. On 4 legs
+    the message part of the four words is one lookup in a table of every robot-wide message
+    key, a few operations instead of a gather and a shift per slot (the default GA's
+    observation step, every step of every episode)."""
+    m = np.asarray(messages)
+    if m.ndim != 2 or m.shape[1] != 4 or m.dtype != np.uint8:
+        return compose(det, gather_slots(m, m.shape[-1]), observe)
+    dtype, d_mask, _, _ = _slot_layout(observe)
+    m = m & np.uint8(0xF)
+    key = np.ascontiguousarray(m[:, 0::2] | (m[:, 1::2] << np.uint8(4))).view("<u2")[:, 0]
+    words = np.take(_slot_table(observe), key).view("<u2").reshape(-1, 4)
+    return words | (np.asarray(det).astype(dtype, copy=False) & dtype(d_mask))
