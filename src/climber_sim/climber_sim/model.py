@@ -133,9 +133,7 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
     n = state.lift.shape[1]
     bit = _leg_bits(n)
     full = np.uint8((1 << n) - 1)
-    cmd = np.take(_COMMAND_BITS, actions) @ bit  # (P,) uint32: up | down << 8 | front << 16 | back << 24
-    up, down = (cmd & 0xFF).astype(np.uint8), ((cmd >> 8) & 0xFF).astype(np.uint8)
-    front, back = ((cmd >> 16) & 0xFF).astype(np.uint8), (cmd >> 24).astype(np.uint8)
+    up, down, front, back = _commands(actions, bit)
     lift, swing = _pack_legs(state.lift, bit), _pack_legs(state.swing, bit)
     contact, dis = _pack_legs(state.contact, bit), _pack_legs(state.disabled, bit)
     live = ~dis & full
@@ -213,9 +211,46 @@ def _leg_table(n: int) -> np.ndarray:
     return table
 
 
+def _commands(actions: np.ndarray, bit: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(P,) uint8 leg masks of the commands up, down, front, back in (P, N) actions 0..8."""
+    if len(bit) == 4 and actions.ndim == 2:
+        # one lookup per robot: the four actions as a 16-bit key (leg j in bits 4j..4j+3)
+        a = actions.astype(np.uint8, copy=False)
+        key = np.ascontiguousarray(a[:, 0::2] | (a[:, 1::2] << np.uint8(4))).view("<u2")[:, 0]
+        cmd = np.take(_command_table4(), key).view(np.uint8).reshape(-1, 4)
+        return cmd[:, 0], cmd[:, 1], cmd[:, 2], cmd[:, 3]
+    cmd = np.take(_COMMAND_BITS, actions) @ bit  # (P,) uint32: up | down << 8 | front << 16 | back << 24
+    return ((cmd & 0xFF).astype(np.uint8), ((cmd >> 8) & 0xFF).astype(np.uint8),
+            ((cmd >> 16) & 0xFF).astype(np.uint8), (cmd >> 24).astype(np.uint8))
+
+
+@functools.lru_cache(maxsize=None)
+def _command_table4() -> np.ndarray:
+    """(65536,) little-endian uint32 per key of a 4-leg robot's actions (leg j's in bits
+    4j..4j+3): the leg masks up | down << 8 | front << 16 | back << 24 (keys holding a value
+    above 8 never occur; they read as 0)."""
+    keys = np.arange(1 << 16)
+    acts = np.stack([(keys >> (4 * j)) & 0xF for j in range(4)], axis=-1)
+    cmd = np.take(np.append(_COMMAND_BITS, np.zeros(7, np.uint32)), acts) @ _leg_bits(4)
+    table = cmd.astype("<u4")
+    table.setflags(write=False)
+    return table
+
+
+#: multipliers that gather N bytes of 0/1 (leg j in byte j, little-endian) into bits
+#: ``SHIFT + j`` of one product: every other partial product lands below SHIFT or past the word
+_GATHER = {4: (np.uint32(0x01020408), np.uint32(24), "<u4"),
+           8: (np.uint64(0x0102040810204080), np.uint64(56), "<u8")}
+
+
 def _pack_legs(legs: np.ndarray, bit: np.ndarray) -> np.ndarray:
     """(P,) uint8 masks of (P, N) booleans."""
-    return np.ascontiguousarray(legs, dtype=bool).view(np.uint8) @ bit
+    b = np.ascontiguousarray(legs, dtype=bool)
+    gather = _GATHER.get(len(bit)) if b.ndim == 2 else None
+    if gather is None:
+        return b.view(np.uint8) @ bit
+    mul, shift, word = gather
+    return ((b.view(word)[:, 0] * mul) >> shift).astype(np.uint8)
 
 
 def _unpack_legs(mask: np.ndarray, bit: np.ndarray) -> np.ndarray:
