@@ -164,3 +164,18 @@ def test_counter_seal_draws_do_not_depend_on_batching_or_order():
     u = counter_uniform(1, np.arange(20000))
     counts = np.histogram(u, bins=10, range=(0, 1))[0]
     assert np.all(np.abs(counts - 2000) < 200)
+
+
+@pytest.mark.parametrize("legs", [4, 6, 8])
+def test_leg_masks_and_commands_pack_every_combination_exactly(legs):
+    """The packing shortcuts of ``transition`` (a multiply for 4 and 8 legs, a table of command
+    masks for 4) agree with the plain weighted sum on every leg mask and random actions."""
+    from climber_sim.model import _COMMAND_BITS, _commands, _leg_bits, _pack_legs
+    bit = _leg_bits(legs)
+    every = ((np.arange(1 << legs)[:, None] >> np.arange(legs)) & 1).astype(bool)
+    np.testing.assert_array_equal(_pack_legs(every, bit), np.arange(1 << legs))
+    acts = np.random.default_rng(legs).integers(0, 9, (5000, legs))
+    plain = np.take(_COMMAND_BITS, acts) @ bit
+    for k, got in enumerate(_commands(acts, bit)):
+        np.testing.assert_array_equal(got, (plain >> (8 * k)) & 0xFF)
+        assert got.dtype == np.uint8
