@@ -156,6 +156,9 @@ def test_quick_bench_reports_every_section(tmp_path):
         names = set(q["processes"])
         assert {"sim", "trainer"} | {f"leg_{i}" for i in range(q["legs"])} <= names
         assert all(p["VmHWM_kB"] > 0 for p in q["processes"].values())
+    w = g["walking"]  # the default job through the graph, seed 5
+    assert [r["seed"] for r in w["rows"]] == [5] and w["rows"][0]["returncode"] == 0
+    assert w["rows"][0]["walked"] is True and w["walked"] == 1
     assert (tmp_path / "b.png").is_file() and (tmp_path / "b.svg").is_file()
     assert "[throughput]" in r.stdout and "[graph]" in r.stdout
 

@@ -219,7 +219,8 @@ def _commands(actions: np.ndarray, bit: np.ndarray) -> tuple[np.ndarray, ...]:
         key = np.ascontiguousarray(a[:, 0::2] | (a[:, 1::2] << np.uint8(4))).view("<u2")[:, 0]
         cmd = np.take(_command_table4(), key).view(np.uint8).reshape(-1, 4)
         return cmd[:, 0], cmd[:, 1], cmd[:, 2], cmd[:, 3]
-    cmd = np.take(_COMMAND_BITS, actions) @ bit  # (P,) uint32: up | down << 8 | front << 16 | back << 24
+    # (P,) uint32: up | down << 8 | front << 16 | back << 24
+    cmd = np.take(_COMMAND_BITS, actions) @ bit
     return ((cmd & 0xFF).astype(np.uint8), ((cmd >> 8) & 0xFF).astype(np.uint8),
             ((cmd >> 16) & 0xFF).astype(np.uint8), (cmd >> 24).astype(np.uint8))
 

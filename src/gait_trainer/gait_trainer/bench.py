@@ -65,13 +65,17 @@ class Sizes:
     #: sharded runs (``--shards K``) of the graph GA run; none in --quick (tests/test_shards
     #: covers their correctness, and K=4 starts 21 processes)
     graph_shards: tuple[int, ...] = (1, 2, 4)
+    #: seeds of the default job (``launch --seed S``) timed to a walking gait through the graph,
+    #: beside the in-process ``walking`` section's runs of the same seeds
+    graph_walking_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
 
 
 FULL = Sizes()
 QUICK = Sizes(throughput_population=300, throughput_reps=2, scaling_populations=(100, 1000),
               scaling_legs=(4,), scaling_generations=2, walking_seeds=(1,),
               walking_generations=3, graph_ga_population=50, graph_ga_generations=2,
-              graph_q_steps=100, graph_timeout=120.0, graph_shards=())
+              graph_q_steps=100, graph_timeout=120.0, graph_shards=(),
+              graph_walking_seeds=(5,))  # seed 5 walks after 69 generations
 
 
 # --- measuring
@@ -414,7 +418,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rep["graph"] = {"skipped": True}
     else:
         from .bench_graph import bench_graph
-        section("graph", lambda: bench_graph(sz, ns.domain_id, ns.keep))
+        section("graph", lambda: bench_graph(sz, ns.domain_id, ns.keep,
+                                             rep["walking"]["runs"]))
     rep["host"]["loadavg_end"] = list(os.getloadavg())
     rep["total_s"] = time.perf_counter() - t0
     if ns.json:

@@ -18,6 +18,7 @@ import contextlib
 import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -303,9 +304,54 @@ def workdir_for(keep: str | None, name: str, temp_prefix: str) -> Iterator[Path]
         yield Path(tmp)
 
 
-def bench_graph(sz: Sizes, domain_id: int, keep: str | None) -> dict[str, Any]:
+def bench_graph(sz: Sizes, domain_id: int, keep: str | None,
+                in_process_walking: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     with workdir_for(keep, "run", "climber-bench-") as workdir:
-        return _bench_graph(sz, domain_id, workdir)
+        out = _bench_graph(sz, domain_id, workdir)
+        out["walking"] = bench_graph_walking(sz, domain_id, workdir, in_process_walking or [])
+        return out
+
+
+def bench_graph_walking(sz: Sizes, domain_id: int, workdir: Path,
+                        in_process: list[dict[str, Any]]) -> dict[str, Any]:
+    """Time to a walking gait through the graph: the default job (``launch --seed S``, a bag
+    recorded) per seed, beside the in-process runs of the same seeds (``bench_walking``)."""
+    out: dict[str, Any] = {"what": "python -m gait_trainer.launch --seed S (the default job: "
+                                   "the default GA, stop at the first walking best robot, a "
+                                   "bag); training seconds from the summary, end to end from "
+                                   "the launcher's start to its exit", "rows": []}
+    if not sz.graph_walking_seeds:
+        out["skipped"] = "not in --quick"
+        return out
+    ref = {r["seed"]: r for r in in_process}
+    for seed in sz.graph_walking_seeds:
+        run = run_launch(["--seed", seed], workdir, f"walk{seed}", domain_id, sz.graph_timeout)
+        row: dict[str, Any] = {"seed": seed, "returncode": run["returncode"],
+                               "end_to_end_s": run["process_wall_s"]}
+        if "summary" in run:
+            s = run["summary"]
+            row.update(walked=s["walked"], generations=s["generations"],
+                       evaluations=s["evaluations"], training_s=s["wall_s"])
+            r = ref.get(seed)
+            if r is not None and r["walked"]:
+                # the in-process run stops at the walking generation, the launcher after it
+                row["same_generation_as_in_process"] = s["generations"] == r["generation"] + 1
+                row["in_process_s"] = r["seconds"]
+                row["ratio_to_in_process"] = s["wall_s"] / r["seconds"]
+        else:
+            row["log_tail"] = run.get("log_tail")
+        out["rows"].append(row)
+    ok = [r for r in out["rows"] if r.get("walked")]
+    out["walked"] = len(ok)
+    if len(ok) * 2 > len(out["rows"]):
+        inf = float("inf")
+        for key in ("training_s", "end_to_end_s", "in_process_s"):
+            if not all(key in r for r in ok):  # e.g. no in-process run of these seeds
+                continue
+            vals = sorted(r.get(key, inf) if r.get("walked") else inf for r in out["rows"])
+            m = statistics.median(vals)
+            out[f"median_{key}"] = None if m == inf else m
+    return out
 
 
 def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
@@ -490,6 +536,34 @@ def format_graph(g: dict[str, Any]) -> list[str]:
             f"{st.get('median_ms', float('nan')):.1f} ms, p99 {st.get('p99_ms', float('nan')):.1f}"
             f" ms (legs' part median {legs_part.get('median_ms', float('nan')):.1f} ms)")
         add("    processes (peak RSS MiB / CPU per step): " + _procs_line(q["processes"]))
+    lines += format_graph_walking(g.get("walking") or {})
+    return lines
+
+
+def format_graph_walking(w: dict[str, Any]) -> list[str]:
+    if not w:
+        return []
+    if w.get("skipped"):
+        return [f"  time to walk through the graph: skipped ({w['skipped']})"]
+    lines = ["  time to walk through the graph (the default job, `launch --seed S`, with a bag):"]
+    for r in w["rows"]:
+        if "walked" not in r:
+            lines.append(f"    seed {r['seed']}: FAILED (exit {r['returncode']}): "
+                         f"{_last_line(r.get('log_tail'))}")
+            continue
+        extra = ""
+        if "ratio_to_in_process" in r:
+            extra = (f"; in process {r['in_process_s']:.1f} s ({r['ratio_to_in_process']:.0f}x), "
+                     f"same generation: {r['same_generation_as_in_process']}")
+        lines.append(f"    seed {r['seed']}: walked={r['walked']} after {r['generations']} "
+                     f"generations, {r['training_s']:.1f} s of training, "
+                     f"{r['end_to_end_s']:.1f} s end to end{extra}")
+    if w.get("median_training_s") is not None:
+        ref = w.get("median_in_process_s")
+        lines.append(f"    walked {w['walked']} of {len(w['rows'])}; median "
+                     f"{w['median_training_s']:.1f} s of training, "
+                     f"{w['median_end_to_end_s']:.1f} s end to end"
+                     + (f"; in process {ref:.1f} s" if ref is not None else ""))
     return lines
 
 
