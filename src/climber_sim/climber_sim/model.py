@@ -13,6 +13,12 @@ Within one step (see docs/model.md):
    be dragged and the step fails (``DRAGGED``). A raised foot moving back-to-front is a return
    stroke.
 4. A failed step leaves the whole robot in its previous state; all outputs are ignored.
+
+That is ``veto="step"`` (the default). ``veto="leg"`` judges each leg's output on its own
+(docs/model.md, "Per-leg veto"): a raise that would leave the planted set unstable is ignored
+(legs taken in index order; that leg is the culprit), and when the planted feet's strokes
+conflict (opposed or dragged) only the planted feet's swing outputs are ignored and the body
+stays; every other output applies.
 """
 from __future__ import annotations
 
@@ -29,6 +35,9 @@ from .stability import RULES, stability_table
 OK, UNSTABLE, OPPOSED, DRAGGED = 0, 1, 2, 3
 FAILURE_NAMES = ("ok", "unstable", "opposed", "dragged")
 MOVED_BACKWARD, NOT_MOVED, MOVED_FORWARD = -1, 0, 1
+#: what a failed rule ignores: the whole robot's step (the paper's section 3.2 wording) or only
+#: the offending legs' outputs (a reading of section 4's "individually their action")
+VETOES = ("step", "leg")
 
 
 @dataclass(frozen=True)
@@ -41,9 +50,13 @@ class SimParams:
     seal_failure: float = 0.0
     #: distance the body moves per successful power stroke, in metres
     stroke_m: float = 0.05
+    #: what a failed rule ignores, one of :data:`VETOES`
+    veto: str = "step"
 
     def __post_init__(self) -> None:
         check_legs(self.legs)
+        if self.veto not in VETOES:
+            raise ValueError(f"veto must be one of {VETOES}, got {self.veto!r}")
         if self.stability not in RULES:
             raise ValueError(f"stability must be one of {RULES}, got {self.stability!r}")
         if not 0.0 <= self.seal_failure <= 1.0:
@@ -81,6 +94,7 @@ class StepOutcome:
     power: np.ndarray     # (P, N) bool, leg made a power stroke in a successful step
     ret: np.ndarray       # (P, N) bool, leg made a return stroke in a successful step
     culprit: np.ndarray   # (P, N) bool, leg raised its foot in a step that was unstable
+    #                       (veto="leg": its raise was ignored as destabilising)
 
 
 def initial(params: SimParams, population: int = 1,
@@ -139,8 +153,6 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
     live = ~dis & full
 
     # 1. lift phase
-    new_lift = ((lift | (up & live)) & ~(down & live)) | dis
-    lowered = lift & ~new_lift
     if params.seal_failure > 0.0:
         if seal_u is None:
             if rng is None:
@@ -150,6 +162,11 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
         seals = _pack_legs(np.asarray(seal_u) >= params.seal_failure, bit)
     else:
         seals = full
+    if params.veto == "leg":
+        return _transition_leg(state, params, bit, full, up, down, front, back, lift, swing,
+                               contact, dis, live, seals)
+    new_lift = ((lift | (up & live)) & ~(down & live)) | dis
+    lowered = lift & ~new_lift
     new_contact = ~new_lift & ((lowered & seals) | (~lowered & contact)) & full
 
     # 2. stability of the planted set
@@ -182,6 +199,62 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
         moved=moved, failure=failure, power=_unpack_legs(power & keep, bit),
         ret=_unpack_legs(new_lift & to_front & keep, bit),
         culprit=_unpack_legs(unstable & live & up & ~lift, bit))
+    return new_state, outcome
+
+
+def _transition_leg(state: RobotState, params: SimParams, bit: np.ndarray, full: np.uint8,
+                    up: np.ndarray, down: np.ndarray, front: np.ndarray, back: np.ndarray,
+                    lift: np.ndarray, swing: np.ndarray, contact: np.ndarray, dis: np.ndarray,
+                    live: np.ndarray, seals: np.ndarray) -> tuple[RobotState, StepOutcome]:
+    """``transition`` with the per-leg veto; every argument is a (P,) leg mask as there.
+
+    Every stability rule is monotone (a superset of a stable set is stable), so lowering a foot
+    never destabilises and only raises are judged."""
+    n = len(bit)
+    table = stability_table(n, params.stability)
+    # 1a. lowers always apply; the support before any raise must be stable, else (only possible
+    # after a leg was disabled) the whole step fails as with veto="step"
+    lowered = lift & down & live
+    contact0 = ((lowered & seals) | (~lowered & contact)) & full
+    base = np.take(table, contact0)
+    # 1b. raises, greedily in leg order: a raise is kept if the planted set stays stable with
+    # the raises kept so far; otherwise it is ignored and that leg is the culprit
+    wants = ~lift & up & live & full
+    planted = contact0.copy()
+    for b in bit:
+        cand = planted & ~b
+        keep = ((wants & b) != 0) & np.take(table, cand)
+        planted = np.where(keep, cand, planted)
+    vetoed = wants & planted  # still planted: the raise was ignored
+    raised = wants & ~planted  # kept raises, and raises of down feet that never sealed
+    new_lift = (lift & ~lowered) | raised | dis
+    # 2. swing phase: planted strokes apply only when every planted foot makes the same one
+    to_front = live & front & ~swing
+    to_back = live & back & swing
+    power = planted & to_back
+    reverse = planted & to_front
+    any_power, any_reverse = power != 0, reverse != 0
+    opposed = any_power & any_reverse
+    dragged = (any_power & ((planted & ~to_back) != 0)) | (any_reverse & ((planted & ~to_front) != 0))
+    conflict = np.where(opposed | dragged, full, np.uint8(0))
+    swung = (to_front | to_back) & ~(planted & conflict)
+    moved = np.where(base & (conflict == 0),
+                     any_power.astype(np.int8) - any_reverse.astype(np.int8), 0).astype(np.int8)
+    failure = np.where(~base | (vetoed != 0), UNSTABLE,
+                       np.where(opposed, OPPOSED, np.where(dragged, DRAGGED, OK))).astype(np.int8)
+    ok = np.where(base, full, np.uint8(0))
+    new_state = RobotState(
+        lift=_unpack_legs((new_lift & ok) | (lift & ~ok), bit),
+        swing=_unpack_legs(swing ^ (swung & ok), bit),
+        contact=_unpack_legs((planted & ok) | (contact & ~ok), bit),
+        disabled=state.disabled,
+        distance=state.distance + moved * params.stroke_m)
+    moving = np.where(moved != 0, full, np.uint8(0))
+    culprit = np.where(base, vetoed, live & up & ~lift)
+    outcome = StepOutcome(
+        moved=moved, failure=failure, power=_unpack_legs(power & moving, bit),
+        ret=_unpack_legs(new_lift & to_front & ok, bit),
+        culprit=_unpack_legs(culprit, bit))
     return new_state, outcome
 
 
