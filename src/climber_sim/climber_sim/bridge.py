@@ -63,6 +63,9 @@ class BridgePlant:
     def __init__(self, params: SimParams, driver: RobotDriver) -> None:
         if driver.legs != params.legs:
             raise ValueError(f"driver has {driver.legs} legs, the run has {params.legs}")
+        if params.veto != "step":
+            # the interlock undoes a failed step whole; a per-leg veto is not implemented here
+            raise ValueError(f"a hardware bridge supports veto 'step' only, not {params.veto!r}")
         self.params = dataclasses.replace(params, seal_failure=0.0)  # the wall decides seals
         self.driver = driver
         self._disabled = np.zeros(params.legs, bool)

@@ -40,7 +40,7 @@ from climber_msgs_py.config import ConfigError, from_mapping, option
 from climber_msgs_py.layouts import pack_state_words, run_token
 
 from .geometry import LEG_COUNTS
-from .model import RobotState, SimParams, StepOutcome
+from .model import VETOES, RobotState, SimParams, StepOutcome
 from .plant import Plant
 from .rewards import (LCS_REWARDS, PROGRESS, STROKE_CREDITS, StrokeCounter, ga_step_reward,
                       lcs_rewards, leg_rewards)
@@ -66,6 +66,7 @@ class SimRun:
     stability: str = option("paper", "stability rule", choices=RULES)
     seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0,
                                  high=1.0)
+    veto: str = option("step", "what a failed rule ignores", choices=VETOES)
     stroke_credit: str = option("cycle", "which strokes pay a leg", choices=STROKE_CREDITS)
     progress: str = option("net", "what a move is worth", choices=PROGRESS)
     lcs_reward: str = option("fitness", "LCS: payoff per step", choices=LCS_REWARDS)
@@ -78,7 +79,8 @@ class SimRun:
                               f"[0, {self.legs - 1}] for {self.legs} legs")
 
     def sim_params(self) -> SimParams:
-        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure)
+        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure,
+                         veto=self.veto)
 
 
 def parse_run(run: Mapping[str, Any] | SimRun, legs: int) -> SimRun:

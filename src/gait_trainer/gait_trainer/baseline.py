@@ -209,6 +209,8 @@ def evaluate_population(population: Sequence[Sequence[Sequence[int]]], sim: obje
     both implementations see the same vacuum failures.
     """
     from climber_sim.seeding import counter_uniform
+    if sim.veto != "step":
+        raise ValueError("the baseline implements only the step veto")
     n_robots = len(population)
     draws: list | None = None
     if sim.seal_failure > 0:

@@ -8,7 +8,7 @@ from typing import Optional
 
 from climber_msgs_py.config import ConfigError, add_arguments, from_args, option
 from climber_sim.geometry import LEG_COUNTS
-from climber_sim.model import SimParams
+from climber_sim.model import VETOES, SimParams
 from climber_sim.rewards import PROGRESS
 from climber_sim.stability import RULES
 from leg_agent.classifier import MATCHING
@@ -44,6 +44,10 @@ class TrainConfig:
     # --- the robot model
     stability: str = option("paper", "stability rule", choices=RULES)
     seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0, high=1.0)
+    veto: str = option("step", "what a failed rule ignores: the whole robot's step (step, the "
+                       "paper's section 3.2) or only the offending legs' outputs (leg: a raise "
+                       "that would destabilise, the planted feet's swings when their strokes "
+                       "conflict; docs/model.md)", choices=VETOES)
     message: str = option("state", "what a leg posts on its neighbours' message list (paper "
                           "reading: action)",
                           choices=MESSAGE_KINDS)
@@ -195,7 +199,8 @@ class TrainConfig:
                               f"({self.population})")
 
     def sim_params(self) -> SimParams:
-        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure)
+        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure,
+                         veto=self.veto)
 
     def episode_params(self) -> EpisodeParams:
         return EpisodeParams(steps=self.episode_steps, message=self.message,
