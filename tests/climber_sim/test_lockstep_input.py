@@ -58,6 +58,7 @@ BAD_RUNS = [
     ({"seal_failure": 1.5}, "seal_failure 1.5 is out of range; allowed in [0.0, 1.0]"),
     ({"seal_failure": float("nan")}, "seal_failure nan is not finite"),
     ({"stability": "wobbly"}, "stability 'wobbly' is not allowed"),
+    ({"veto": "robot"}, "veto 'robot' is not allowed"),
     ({"stroke_credit": "all"}, "stroke_credit 'all' is not allowed"),
     ({"progress": "up"}, "progress 'up' is not allowed"),
     ({"disable_leg": 4}, "disable_leg 4 is out of range; allowed in [0, 3]"),

@@ -199,3 +199,15 @@ def test_the_step_veto_is_the_old_model_bit_for_bit():
     assert _step_digest() == STEP_DIGEST
     assert _step_digest(veto="step") == STEP_DIGEST
     assert _step_digest(veto="leg") != STEP_DIGEST
+
+
+def test_the_simulators_run_settings_carry_the_veto():
+    from climber_sim.lockstep import parse_run
+    assert parse_run({"legs": 6, "seed": 1, "veto": "leg"}, 6).sim_params().veto == "leg"
+    assert parse_run({"legs": 6, "seed": 1}, 6).sim_params().veto == "step"
+
+
+def test_the_bridge_refuses_the_leg_veto():
+    from climber_sim.bridge import BridgePlant, ModelledDriver
+    with pytest.raises(ValueError, match="veto"):
+        BridgePlant(LEG4, ModelledDriver(4))

@@ -1,4 +1,5 @@
 """Integration tests on the real graph: separate rclpy processes over Fast DDS, isolated domains."""
+import dataclasses
 import json
 
 import numpy as np
@@ -60,7 +61,8 @@ LEARNED_SPLIT_Q = {**WALKING_Q, "epsilon": 0.4, "team_epoch": 20, "team_split": 
                    "team_patience": 2, "team_moves": "mixed", "resume_forget": 0.0}
 
 
-@pytest.mark.parametrize("legs, extra", [(4, {}), (6, WALKING_Q), (8, LEARNED_SPLIT_Q)])
+@pytest.mark.parametrize("legs, extra", [(4, {}), (6, WALKING_Q), (8, LEARNED_SPLIT_Q),
+                                         (4, {"veto": "leg"})])
 def test_q_learning_through_the_graph_equals_in_process(tmp_path, legs, extra):
     cfg = TrainConfig(algo="q", legs=legs, seed=5, steps=250, seal_failure=0.05, **extra)
     flags = [x for k, v in extra.items() for x in (f"--{k.replace('_', '-')}", v)]
@@ -79,6 +81,13 @@ def test_q_learning_through_the_graph_equals_in_process(tmp_path, legs, extra):
         msg = bag[f"/climber/leg_{i}/qtable"][-1]
         table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
         np.testing.assert_array_equal(table, learner.table[0].astype(np.float32))
+    if extra.get("veto") == "leg":
+        # the simulator node used the per-leg veto: the step veto learns other tables
+        step = QRun(dataclasses.replace(cfg, veto="step"))
+        while not step.done():
+            step.step()
+        assert any(not np.array_equal(a.table, b.table)
+                   for a, b in zip(step.learners, ref.learners))
 
 
 def test_bridge_runs_the_same_legs_and_trainer(tmp_path):
