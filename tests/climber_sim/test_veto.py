@@ -172,7 +172,7 @@ def test_leg_veto_never_leaves_an_unstable_support_and_matches_step_when_nothing
 
 
 #: sha256 of :func:`_step_digest` computed with the model before the veto option existed
-#: (main at 0f1219e), so ``veto="step"`` is the old model bit for bit
+#: (main at 0f1219e, and again at 45bf2b0), so ``veto="step"`` is the old model bit for bit
 STEP_DIGEST = "219daddbe97f9a6b3c03a6c35560c8dde70f7990fb0bf1136531be48db5b3f35"
 
 
