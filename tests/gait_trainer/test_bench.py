@@ -156,6 +156,9 @@ def test_quick_bench_reports_every_section(tmp_path):
         names = set(q["processes"])
         assert {"sim", "trainer"} | {f"leg_{i}" for i in range(q["legs"])} <= names
         assert all(p["VmHWM_kB"] > 0 for p in q["processes"].values())
+    sc = g["scaling"]  # one point in --quick: P=100, 4 legs
+    assert [(r["legs"], r["population"]) for r in sc["rows"]] == [(4, 100)]
+    assert sc["rows"][0]["returncode"] == 0 and sc["rows"][0]["s_per_generation"] > 0
     w = g["walking"]  # the default job through the graph, seed 5
     assert [r["seed"] for r in w["rows"]] == [5] and w["rows"][0]["returncode"] == 0
     assert w["rows"][0]["walked"] is True and w["walked"] == 1

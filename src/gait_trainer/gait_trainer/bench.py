@@ -68,6 +68,10 @@ class Sizes:
     #: seeds of the default job (``launch --seed S``) timed to a walking gait through the graph,
     #: beside the in-process ``walking`` section's runs of the same seeds
     graph_walking_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
+    #: time per GA generation through the graph against population, per leg count
+    graph_scaling_populations: tuple[int, ...] = (100, 1000, 3000, 10000)
+    graph_scaling_legs: tuple[int, ...] = (4, 6, 8)
+    graph_scaling_generations: int = 4
 
 
 FULL = Sizes()
@@ -75,7 +79,9 @@ QUICK = Sizes(throughput_population=300, throughput_reps=2, scaling_populations=
               scaling_legs=(4,), scaling_generations=2, walking_seeds=(1,),
               walking_generations=3, graph_ga_population=50, graph_ga_generations=2,
               graph_q_steps=100, graph_timeout=120.0, graph_shards=(),
-              graph_walking_seeds=(5,))  # seed 5 walks after 69 generations
+              graph_walking_seeds=(5,),  # seed 5 walks after 69 generations
+              graph_scaling_populations=(100,), graph_scaling_legs=(4,),
+              graph_scaling_generations=2)
 
 
 # --- measuring
@@ -246,6 +252,17 @@ def bench_walking(sz: Sizes) -> dict[str, Any]:
 
 
 # --- report
+def fit_columns(fits: dict[str, Any] | None) -> str:
+    """The table's fit columns: least-squares slope (us/robot), intercept (ms) and R^2, then the
+    relative-error slope and intercept; empty without a fit."""
+    if not fits:
+        return ""
+    a, b = fits["wall"], fits["wall_relative"]
+    return (f"   {a['slope_s_per_robot'] * 1e6:5.1f} {a['intercept_s'] * 1e3:6.1f} "
+            f"({a['r2']:.3f})   {b['slope_s_per_robot'] * 1e6:5.1f} "
+            f"{b['intercept_s'] * 1e3:6.1f}")
+
+
 def _fmt_rate(x: float | None) -> str:
     if x is None:
         return "-"
@@ -276,14 +293,7 @@ def format_report(rep: dict[str, Any]) -> str:
         by = {r["population"]: r for r in sc["rows"] if r["legs"] == legs}
         cells = "".join(f"{by[p]['wall_median_s']:>8.4f} ({by[p]['us_per_robot']:>3.0f})"
                         if p in by else f"{'-':>15}" for p in pops)
-        fits = sc["fits"].get(str(legs), {})
-        tail = ""
-        if fits:
-            a, b = fits["wall"], fits["wall_relative"]
-            tail = (f"   {a['slope_s_per_robot'] * 1e6:5.1f} {a['intercept_s'] * 1e3:6.1f} "
-                    f"({a['r2']:.3f})   {b['slope_s_per_robot'] * 1e6:5.1f} "
-                    f"{b['intercept_s'] * 1e3:6.1f}")
-        add(f"{legs:>4} {cells}{tail}")
+        add(f"{legs:>4} {cells}{fit_columns(sc['fits'].get(str(legs)))}")
     mem = rep["memory"]
     add(f"\n[memory] this process: VmHWM {mem['final'].get('VmHWM_kB', 0) / 1024:.0f} MiB, "
         f"VmRSS {mem['final'].get('VmRSS_kB', 0) / 1024:.0f} MiB; after each section (VmRSS "
@@ -322,11 +332,24 @@ def plot_report(rep: dict[str, Any], path: str | Path) -> list[Path]:
             xs = np.geomspace(x.min(), x.max(), 50)
             ax1.plot(xs, fit["slope_s_per_robot"] * xs + fit["intercept_s"], "-",
                      color=line.get_color(), alpha=0.6)
+    gs = (rep.get("graph") or {}).get("scaling") or {}
+    for legs in sorted({r["legs"] for r in gs.get("rows", []) if r.get("s_per_generation")}):
+        sel = sorted((r for r in gs["rows"] if r["legs"] == legs and r.get("s_per_generation")),
+                     key=lambda r: r["population"])
+        x = np.array([r["population"] for r in sel], float)
+        line = ax1.plot(x, [r["s_per_generation"] for r in sel], "x",
+                        label=f"{legs} legs, graph")[0]
+        fit = gs.get("fits", {}).get(str(legs), {}).get("wall_relative")
+        if fit:
+            xs = np.geomspace(x.min(), x.max(), 50)
+            ax1.plot(xs, fit["slope_s_per_robot"] * xs + fit["intercept_s"], "--",
+                     color=line.get_color(), alpha=0.6)
     ax1.set_xscale("log")
     ax1.set_yscale("log")
     ax1.set_xlabel("population (robots)")
     ax1.set_ylabel("seconds per generation")
-    ax1.set_title("GA generation in process\n(points: median; lines: linear fit, relative error)")
+    ax1.set_title("GA generation in process (o) and through the graph (x)\n(median; lines: "
+                  "linear fit, relative error)")
     ax1.legend()
     labels, values, colours = [], [], []
     for r in rep["throughput"]["rows"]:

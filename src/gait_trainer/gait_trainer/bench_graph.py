@@ -29,7 +29,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .bench import Sizes, Timing, proc_status
+from .bench import Sizes, Timing, fit_columns, linear_fit, proc_status
 from .config import TrainConfig
 from .ga_run import GARun
 from .q_run import QRun
@@ -308,8 +308,50 @@ def bench_graph(sz: Sizes, domain_id: int, keep: str | None,
                 in_process_walking: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     with workdir_for(keep, "run", "climber-bench-") as workdir:
         out = _bench_graph(sz, domain_id, workdir)
+        out["scaling"] = bench_graph_scaling(sz, domain_id, workdir)
         out["walking"] = bench_graph_walking(sz, domain_id, workdir, in_process_walking or [])
         return out
+
+
+def bench_graph_scaling(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
+    """Seconds per GA generation through the graph (the bag's median generation) for each
+    population and leg count, with a linear fit per leg count: the slope is the cost per robot,
+    the intercept the graph's fixed floor (the 20 lock-step round trips of an episode)."""
+    out: dict[str, Any] = {"what": "python -m gait_trainer.launch --legs N --population P "
+                                   f"--generations {sz.graph_scaling_generations} --stop-at 0 "
+                                   "with a bag (leg timeout 30 s); seconds per generation = the "
+                                   "median interval of the bag's ga_stats; CPU summed over the "
+                                   "processes", "rows": []}
+    for legs in sz.graph_scaling_legs:
+        for p in sz.graph_scaling_populations:
+            run = run_launch(["--legs", legs, "--population", p, "--generations",
+                              sz.graph_scaling_generations, "--stop-at", 0, "--leg-timeout", 30],
+                             workdir, f"scale{legs}_{p}", domain_id, sz.graph_timeout)
+            row: dict[str, Any] = {"legs": legs, "population": p,
+                                   "returncode": run["returncode"]}
+            msgs = _control_or_none(run)
+            gen = generation_times(msgs).get("generation") if msgs else None
+            if gen:
+                row["s_per_generation"] = gen["median_ms"] / 1e3
+                row["us_per_robot"] = 1e3 * gen["median_ms"] / p
+                window = _window(msgs, "ga_stats")
+                procs = _process_table(run["processes"], window,
+                                       len(msgs.get("ga_stats", [])) - 1)
+                per = [r["cpu_ms_per_unit"] for r in procs.values()
+                       if r.get("cpu_ms_per_unit") is not None]
+                row["cpu_ms_per_generation"] = sum(per) if per else None
+                row["peak_rss_mib"] = max(r["VmHWM_kB"] for r in procs.values()) / 1024
+            else:
+                row["log_tail"] = run.get("log_tail")
+            out["rows"].append(row)
+    out["fits"] = {}
+    for legs in sz.graph_scaling_legs:
+        sel = [r for r in out["rows"] if r["legs"] == legs and "s_per_generation" in r]
+        if len(sel) >= 2:
+            x, y = [r["population"] for r in sel], [r["s_per_generation"] for r in sel]
+            out["fits"][str(legs)] = {"wall": linear_fit(x, y),
+                                      "wall_relative": linear_fit(x, y, True)}
+    return out
 
 
 def bench_graph_walking(sz: Sizes, domain_id: int, workdir: Path,
@@ -536,7 +578,29 @@ def format_graph(g: dict[str, Any]) -> list[str]:
             f"{st.get('median_ms', float('nan')):.1f} ms, p99 {st.get('p99_ms', float('nan')):.1f}"
             f" ms (legs' part median {legs_part.get('median_ms', float('nan')):.1f} ms)")
         add("    processes (peak RSS MiB / CPU per step): " + _procs_line(q["processes"]))
+    lines += format_graph_scaling(g.get("scaling") or {})
     lines += format_graph_walking(g.get("walking") or {})
+    return lines
+
+
+def format_graph_scaling(sc: dict[str, Any]) -> list[str]:
+    if not sc.get("rows"):
+        return []
+    pops = sorted({r["population"] for r in sc["rows"]})
+    lines = ["  seconds per GA generation through the graph (bag median; us per robot); fits: "
+             "slope us/robot, intercept ms",
+             "  legs " + "".join(f"{p:>15}" for p in pops) + "   least squares (R^2)   "
+             "relative error"]
+    for legs in sorted({r["legs"] for r in sc["rows"]}):
+        cells = []
+        for p in pops:
+            r = next((r for r in sc["rows"] if r["legs"] == legs and r["population"] == p), None)
+            if r is None or "s_per_generation" not in r:
+                cells.append(f"{'FAILED' if r else '-':>15}")
+            else:
+                cells.append(f"{r['s_per_generation']:>8.3f} ({r['us_per_robot']:>4.0f})")
+        lines.append(f"  {legs:>4} " + "".join(cells)
+                     + fit_columns(sc.get("fits", {}).get(str(legs))))
     return lines
 
 
