@@ -33,32 +33,14 @@ def make_executor(kind: str = "single") -> Any:
     return SingleThreadedExecutor()
 
 
-def spin(ex: Any, context: Any = None, between: Callable[[], None] | None = None) -> None:
+def spin(ex: Any, context: Any = None) -> None:
     """Spin ``ex`` until SIGINT or the context shuts down, one wake-up at a time: a SIGINT is a
     stop request (see ``_Sigint``), and the EventsExecutor of the Jazzy wheels never runs a
     callback inside its own ``spin()`` (seen here: timers and subscriptions both stay silent),
-    while ``spin_once`` works. ``between`` runs after each wake-up, outside any callback."""
+    while ``spin_once`` works."""
     ok = context.ok if context is not None else rclpy.ok
     while not stop_requested() and ok():
         ex.spin_once(timeout_sec=0.5)
-        if between is not None:
-            between()
-
-
-def detach(ex: Any, node: Any) -> None:
-    """Take ``node`` out of ``ex`` and shut ``ex`` down, before the node's entities are
-    destroyed. The Jazzy EventsExecutor registers a callback with the middleware for every
-    entity; destroying one it still holds lets a message or event arriving on a Fast DDS thread
-    call into freed memory (seen here: a simulator that had finished its run cleanly died with
-    SIGSEGV in ``destroy_node``; rclpy issue 1644 reports the same race)."""
-    try:
-        ex.remove_node(node)
-    except Exception:  # not added, or already gone: nothing of it left to call
-        pass
-    try:
-        ex.shutdown()
-    except Exception:
-        pass
 
 
 def exit_process(code: int) -> None:
@@ -121,10 +103,7 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         else:
             ex = make_executor(executor)
             ex.add_node(node)
-            try:
-                spin(ex)
-            finally:
-                detach(ex, node)
+            spin(ex)
         code = int(getattr(node, "exit_code", EXIT_OK))
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
@@ -189,29 +168,6 @@ class ContractNode(Node):
         self.rejected_kinds: dict[tuple[str, str], int] = {}
         #: messages taken by any subscription callback (see take_pending)
         self.taken = 0
-        #: the executor spinning this node, and work deferred to outside its callbacks
-        self.executor_: Any = None
-        self._deferred: list[Callable[[], None]] = []
-
-    def defer_detached(self, work: Callable[[], None]) -> None:
-        """Run ``work`` (e.g. destroying subscriptions) after the current wake-up, with this node
-        taken out of its executor meanwhile (see ``detach`` for why); at once if none spins it."""
-        if self.executor_ is None:
-            work()
-        else:
-            self._deferred.append(work)
-
-    def run_deferred(self) -> None:
-        """The work :meth:`defer_detached` queued, with the node out of its executor."""
-        if not self._deferred:
-            return
-        ex = self.executor_
-        ex.remove_node(self)
-        try:
-            while self._deferred:
-                self._deferred.pop(0)()
-        finally:
-            ex.add_node(self)
 
     def create_subscription(self, msg_type: Any, topic: str, callback: Callable[..., None],
                             *args: Any, **kwargs: Any) -> Any:
@@ -267,12 +223,7 @@ class ContractNode(Node):
     def run(self) -> None:
         ex = make_executor(getattr(getattr(self, "cfg", None), "executor", "single"))
         ex.add_node(self)
-        self.executor_ = ex
-        try:
-            spin(ex, self.context, self.run_deferred)
-        finally:
-            self.executor_ = None
-            detach(ex, self)
+        spin(ex, self.context)
 
 
 def diagnostic_array(node: Any, level: bytes, message: str, values: dict[str, Any]) -> Any:

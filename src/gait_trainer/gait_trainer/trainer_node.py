@@ -499,9 +499,6 @@ class TrainerNode(runtime.ContractNode):
             path = self.recorder.close()
             self.recorder = None
             print(f"[gait_trainer] bag closed: {path}", file=sys.stderr, flush=True)
-        if self.executor_ is not None:  # before destroy_node (see runtime.detach)
-            runtime.detach(self.executor_, self)
-            self.executor_ = None
 
 
 def _versions() -> dict[str, str]:

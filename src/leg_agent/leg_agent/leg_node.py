@@ -104,13 +104,9 @@ class LegNode(runtime.ContractNode):
         topic, and each subscription left would cost a delivery per neighbour and step for
         nothing. True if subscriptions were made now (they still have to be matched)."""
         if not on:
-            subs, self.neighbour_subs = list(self.neighbour_subs.values()), {}
-
-            def drop() -> None:  # outside the executor's callbacks (runtime.detach says why)
-                for sub in subs:
-                    self.destroy_subscription(sub)
-            if subs:
-                self.defer_detached(drop)
+            for sub in self.neighbour_subs.values():
+                self.destroy_subscription(sub)
+            self.neighbour_subs.clear()
             return False
         if self.neighbour_subs:
             return False
