@@ -174,13 +174,8 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
     stable = np.take(stability_table(n, params.stability), planted)
 
     # 3. swing phase
-    to_front = live & front & ~swing
-    to_back = live & back & swing
-    power = planted & to_back
-    reverse = planted & to_front
-    any_power, any_reverse = power != 0, reverse != 0
-    opposed = any_power & any_reverse
-    dragged = (any_power & ((planted & ~to_back) != 0)) | (any_reverse & ((planted & ~to_front) != 0))
+    to_front, to_back, power, reverse, any_power, any_reverse, opposed, dragged = _strokes(
+        planted, live, front, back, swing)
 
     failure = np.where(~stable, UNSTABLE,
                        np.where(opposed, OPPOSED, np.where(dragged, DRAGGED, OK))).astype(np.int8)
@@ -200,6 +195,21 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
         ret=_unpack_legs(new_lift & to_front & keep, bit),
         culprit=_unpack_legs(unstable & live & up & ~lift, bit))
     return new_state, outcome
+
+
+def _strokes(planted: np.ndarray, live: np.ndarray, front: np.ndarray, back: np.ndarray,
+             swing: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The swing phase's leg masks and per-robot flags, for either veto: which live legs swing
+    to the front and to the back, the planted feet's power and reverse strokes, whether any
+    planted foot makes each, and whether the planted strokes are opposed or drag a foot."""
+    to_front = live & front & ~swing
+    to_back = live & back & swing
+    power = planted & to_back
+    reverse = planted & to_front
+    any_power, any_reverse = power != 0, reverse != 0
+    opposed = any_power & any_reverse
+    dragged = (any_power & ((planted & ~to_back) != 0)) | (any_reverse & ((planted & ~to_front) != 0))
+    return to_front, to_back, power, reverse, any_power, any_reverse, opposed, dragged
 
 
 def _transition_leg(state: RobotState, params: SimParams, bit: np.ndarray, full: np.uint8,
@@ -229,13 +239,8 @@ def _transition_leg(state: RobotState, params: SimParams, bit: np.ndarray, full:
     raised = wants & ~planted  # kept raises, and raises of down feet that never sealed
     new_lift = (lift & ~lowered) | raised | dis
     # 2. swing phase: planted strokes apply only when every planted foot makes the same one
-    to_front = live & front & ~swing
-    to_back = live & back & swing
-    power = planted & to_back
-    reverse = planted & to_front
-    any_power, any_reverse = power != 0, reverse != 0
-    opposed = any_power & any_reverse
-    dragged = (any_power & ((planted & ~to_back) != 0)) | (any_reverse & ((planted & ~to_front) != 0))
+    to_front, to_back, power, reverse, any_power, any_reverse, opposed, dragged = _strokes(
+        planted, live, front, back, swing)
     conflict = np.where(opposed | dragged, full, np.uint8(0))
     swung = (to_front | to_back) & ~(planted & conflict)
     moved = np.where(base & (conflict == 0),
