@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from climber_sim.model import disable, transition
+from climber_sim.model import transition
 from climber_sim.rewards import StrokeCounter, lcs_rewards
 from leg_agent.lcs import LCSLearner, make_learner
 
 from .config import TrainConfig
-from .episode import leg_messages, leg_observation
+from .episode import leg_observation
 from .gaits import name_gait, stance_pattern
 from .q_run import QRun, QTrace
 
@@ -56,9 +56,7 @@ class LCSRun(QRun):
     def step(self) -> None:
         """QRun's step with the LCS payoff (the same order of calls, so the same streams)."""
         cfg = self.cfg
-        if cfg.disable_leg is not None and self.t == cfg.at:
-            self.state = disable(self.state, cfg.disable_leg)
-            self.events.append({"step": self.t, "event": "disable", "leg": cfg.disable_leg})
+        self.disable_if_due()
         obs = leg_observation(self.moved, self.state, self.messages, cfg.observe)
         explore = not (self.detector and self.detector.frozen)
         actions = np.zeros((1, cfg.legs), dtype=np.int64)
@@ -73,18 +71,10 @@ class LCSRun(QRun):
         for i, learner in enumerate(self.learners):
             if live[i]:
                 learner.update(rewards[:, i], int(out.moved[0]))
-        self.messages = leg_messages(cfg.message, actions, self.state)
-        self.moved = out.moved
-        fwd = bool(out.moved[0] > 0)
-        self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0],
-                          int(out.moved[0]))
-        if self.detector is not None:
-            decision = self.detector.push(fwd)
-            if decision:
-                for learner in self.learners:
-                    learner.learning = decision == "resume"
-                self.events.append({"step": self.t, "event": decision})
-        self.t += 1
+        self.finish_step(actions, out)
+
+    def on_resume(self, learner: Any) -> None:
+        """An XCS keeps its classifiers when learning resumes (``--resume-forget`` is Q's)."""
 
     def done(self) -> bool:
         if self.cfg.lcs_stop and self.t >= WINDOW and self.net_per_100() >= WALK_NET_PER_100:

@@ -79,9 +79,7 @@ class QRun:
 
     def step(self) -> None:
         cfg = self.cfg
-        if cfg.disable_leg is not None and self.t == cfg.at:
-            self.state = disable(self.state, cfg.disable_leg)
-            self.events.append({"step": self.t, "event": "disable", "leg": cfg.disable_leg})
+        self.disable_if_due()
         if cfg.q_view == "robot":
             obs = robot_views(self.moved, self.state.lift, self.state.swing)
         else:
@@ -102,9 +100,21 @@ class QRun:
         for i, learner in enumerate(self.learners):
             if not self.state.disabled[0, i]:
                 learner.update(rewards[:, i])
-        self.messages = leg_messages(cfg.message, actions, self.state)
-        self.moved = out.moved
         self.splits.push(self.t, int(out.moved[0]))
+        self.finish_step(actions, out)
+
+    def disable_if_due(self) -> None:
+        """``--disable-leg K --at T``: hold leg K up from step T on."""
+        cfg = self.cfg
+        if cfg.disable_leg is not None and self.t == cfg.at:
+            self.state = disable(self.state, cfg.disable_leg)
+            self.events.append({"step": self.t, "event": "disable", "leg": cfg.disable_leg})
+
+    def finish_step(self, actions: np.ndarray, out: Any) -> None:
+        """After the learners' updates: the messages the legs post, the trace, the gait
+        detector (freeze or resume learning), then the next step."""
+        self.messages = leg_messages(self.cfg.message, actions, self.state)
+        self.moved = out.moved
         fwd = bool(out.moved[0] > 0)
         self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0],
                           int(out.moved[0]))
@@ -114,9 +124,13 @@ class QRun:
                 for learner in self.learners:
                     learner.learning = decision == "resume"
                     if decision == "resume":
-                        learner.forget(cfg.resume_forget)
+                        self.on_resume(learner)
                 self.events.append({"step": self.t, "event": decision})
         self.t += 1
+
+    def on_resume(self, learner: Any) -> None:
+        """A learner whose learning resumes (``--resume-forget``)."""
+        learner.forget(self.cfg.resume_forget)
 
     def done(self) -> bool:
         return self.t >= self.cfg.steps
