@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .actions import BACKWARD, DOWN, FORWARD, UP, unpack
+from .actions import BACKWARD, DOWN, FORWARD, UP, four_key, four_values, unpack
 from .geometry import check_legs
 from .stability import RULES, stability_table
 
@@ -293,9 +293,7 @@ def _commands(actions: np.ndarray, bit: np.ndarray) -> tuple[np.ndarray, ...]:
     """(P,) uint8 leg masks of the commands up, down, front, back in (P, N) actions 0..8."""
     if len(bit) == 4 and actions.ndim == 2:
         # one lookup per robot: the four actions as a 16-bit key (leg j in bits 4j..4j+3)
-        a = actions.astype(np.uint8, copy=False)
-        key = np.ascontiguousarray(a[:, 0::2] | (a[:, 1::2] << np.uint8(4))).view("<u2")[:, 0]
-        cmd = np.take(_command_table4(), key).view(np.uint8).reshape(-1, 4)
+        cmd = np.take(_command_table4(), four_key(actions)).view(np.uint8).reshape(-1, 4)
         return cmd[:, 0], cmd[:, 1], cmd[:, 2], cmd[:, 3]
     # (P,) uint32: up | down << 8 | front << 16 | back << 24
     cmd = np.take(_COMMAND_BITS, actions) @ bit
@@ -308,8 +306,7 @@ def _command_table4() -> np.ndarray:
     """(65536,) little-endian uint32 per key of a 4-leg robot's actions (leg j's in bits
     4j..4j+3): the leg masks up | down << 8 | front << 16 | back << 24 (keys holding a value
     above 8 never occur; they read as 0)."""
-    keys = np.arange(1 << 16)
-    acts = np.stack([(keys >> (4 * j)) & 0xF for j in range(4)], axis=-1)
+    acts = four_values(np.arange(1 << 16))
     cmd = np.take(np.append(_COMMAND_BITS, np.zeros(7, np.uint32)), acts) @ _leg_bits(4)
     table = cmd.astype("<u4")
     table.setflags(write=False)

@@ -23,7 +23,7 @@ import functools
 
 import numpy as np
 
-from climber_sim.actions import unpack
+from climber_sim.actions import four_key, four_values, unpack
 from climber_sim.geometry import NEIGHBOUR_SLOTS, NO_LEG, neighbours
 
 DETECTOR_BITS = 4
@@ -128,9 +128,8 @@ def _slot_table(observe: str) -> np.ndarray:
     first, little-endian)."""
     dtype, _, _, _ = _slot_layout(observe)
     assert np.dtype(dtype).itemsize == 2, "observation words of 16 bits"
-    keys = np.arange(1 << 16, dtype=np.uint32)
-    msgs = np.stack([(keys >> (MESSAGE_BITS * j)) & 0xF for j in range(4)], axis=-1)
-    words = compose(np.zeros(keys.shape + (4,), dtype), gather_slots(msgs, 4), observe)
+    msgs = four_values(np.arange(1 << 16, dtype=np.uint32))
+    words = compose(np.zeros(msgs.shape, dtype), gather_slots(msgs, 4), observe)
     out = np.ascontiguousarray(words.astype("<u2")).view("<u8")[:, 0].copy()
     out.setflags(write=False)
     return out
@@ -146,7 +145,5 @@ def observe_all(det: np.ndarray, messages: np.ndarray, observe: str = "full") ->
     if m.ndim != 2 or m.shape[1] != 4 or m.dtype != np.uint8:
         return compose(det, gather_slots(m, m.shape[-1]), observe)
     dtype, d_mask, _, _ = _slot_layout(observe)
-    m = m & np.uint8(0xF)
-    key = np.ascontiguousarray(m[:, 0::2] | (m[:, 1::2] << np.uint8(4))).view("<u2")[:, 0]
-    words = np.take(_slot_table(observe), key).view("<u2").reshape(-1, 4)
+    words = np.take(_slot_table(observe), four_key(m & np.uint8(0xF))).view("<u2").reshape(-1, 4)
     return words | (np.asarray(det).astype(dtype, copy=False) & dtype(d_mask))
