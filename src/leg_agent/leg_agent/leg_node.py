@@ -81,7 +81,7 @@ class LegNode(runtime.ContractNode):
         """Subscribe to the rule sets once every neighbour is heard (or after the wait)."""
         if self.genomes_sub is not None:
             return
-        unheard = [k for k, sub in self.neighbour_subs.items() if sub.get_publisher_count() < 1]
+        unheard = self.unheard_neighbours()
         waited = time.monotonic() - self.started
         if unheard and waited < self.cfg.neighbour_wait:
             return
@@ -96,27 +96,30 @@ class LegNode(runtime.ContractNode):
         self.get_logger().info(f"leg {leg} ({leg_name(leg)}) of {n} ready; neighbours "
                                f"{[int(k) for k in self.agent.slots if k != NO_LEG]}")
 
-    def listen_to_neighbours(self, on: bool) -> bool:
+    def unheard_neighbours(self) -> list[int]:
+        """The neighbours this leg listens to whose action publisher it has not matched yet."""
+        return [k for k, sub in self.neighbour_subs.items() if sub.get_publisher_count() < 1]
+
+    def listen_to_neighbours(self, on: bool) -> None:
         """Subscribe to the neighbours' action topics (``on``) or drop those subscriptions.
 
         A leg reads its neighbours' actions only when its message list carries actions
         (``message: action``, the paper's); with ``message: state`` it reads them from the state
         topic, and each subscription left would cost a delivery per neighbour and step for
-        nothing. True if subscriptions were made now (they still have to be matched)."""
+        nothing. New subscriptions still have to be matched (see ``announce``)."""
         if not on:
             for sub in self.neighbour_subs.values():
                 self.destroy_subscription(sub)
             self.neighbour_subs.clear()
-            return False
+            return
         if self.neighbour_subs:
-            return False
+            return
         S = codec.msg_class(layouts.ACTION.msg_type)
         self.neighbour_subs = {
             k: self.create_subscription(S, topics.leg_action(k),
                                         lambda msg, k=k: self.on_neighbour(msg, k),
                                         qos.inbox(qos.LOCKSTEP))
             for k in sorted(set(self.agent.slots.tolist()) - {NO_LEG})}
-        return True
 
     def announce(self) -> None:
         """Say on ``configured`` that this leg has the run, once every neighbour it listens to
@@ -125,7 +128,7 @@ class LegNode(runtime.ContractNode):
         if self.unannounced is None:
             return
         run_id, since = self.unannounced
-        unheard = [k for k, sub in self.neighbour_subs.items() if sub.get_publisher_count() < 1]
+        unheard = self.unheard_neighbours()
         if unheard and time.monotonic() - since < self.cfg.neighbour_wait:
             return
         if unheard:
