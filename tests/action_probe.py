@@ -4,8 +4,10 @@
 process has bound its sender in episode 1), for every state (e, t) publishes on ``leg_LEG/action``:
 an action for (e, t) from another sender (racing the real leg), one stamped with another run's
 token, and one whose header names another leg; for every real action of the leg it hears, an exact
-copy (a duplicate) and actions of the same sender for old steps with other values (stale). On
-SIGINT it prints one JSON line: how many of each it sent.
+copy (a duplicate) and actions of the same sender for old steps with other values (stale); it
+prints ``probe copying`` with the first copy. A copy is a duplicate to the simulator only while
+it still waits for another leg's answer to that step (else it is stale), so the test holds another
+leg up now and then. On SIGINT it prints one JSON line: how many of each it sent.
 """
 import json
 import sys
@@ -55,6 +57,8 @@ def main() -> None:
                 or (e, t) <= newest[0]):
             return  # its own messages (its copies are never newer than what it copied)
         newest[0] = (e, t)
+        if not sent["duplicate"]:
+            print("probe copying", flush=True)
         send("duplicate", head, a)
         if t >= 2:
             send("stale", {**head, "step": t - 2}, rng.integers(0, 9, a.shape))

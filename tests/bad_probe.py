@@ -6,8 +6,9 @@ Once the run is under way (it has heard a ``state``) and every subscriber of eac
 matched, it publishes ``REPEAT`` copies of each malformed message below on every topic the
 simulator, the legs and the trainer (of an ``ALGO`` run) subscribe to (from publishers deep
 enough to hold them all), waits until every subscriber has acknowledged them, then prints one
-JSON line ``{"sent": [[topic, kind, count], ...], "unacked": [topic, ...]}`` (topics with a
-message not acknowledged within 30 s). It keeps the newest ``/diagnostics`` status of every node
+JSON line ``{"sent": [[topic, kind, count], ...], "unacked": [topic, ...], "matched": bool}``
+(topics with a message not acknowledged within 30 s; whether every subscriber had matched before
+the flood). It keeps the newest ``/diagnostics`` status of every node
 and prints ``{"diagnostics": {node: {key: value}}}`` when SIGINT arrives or TIMEOUT s pass.
 """
 import array
@@ -194,9 +195,13 @@ def main() -> None:
     signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
     print(json.dumps({"ready": True}), flush=True)
     end = time.monotonic() + timeout
-    while not stop[0] and time.monotonic() < end and not (
-            started[0] and all(pubs[t].get_subscription_count() >= n for t, n in need.items())):
+    def matched():
+        return all(pubs[t].get_subscription_count() >= n for t, n in need.items())
+    while not stop[0] and time.monotonic() < end and not (started[0] and matched()):
         rclpy.spin_once(node, timeout_sec=0.05)
+    # false: the run ended (or TIMEOUT passed) before every subscriber had matched, so some
+    # node may never have been flooded; the test fails on it, naming the cause
+    all_matched = started[0] and matched()
     sent, unacked = {}, []
     if started[0]:
         from rclpy.duration import Duration
@@ -208,7 +213,7 @@ def main() -> None:
         # before saying "sent": every message is with every subscriber
         unacked = [t for t, p in pubs.items() if not p.wait_for_all_acked(Duration(seconds=30))]
     print(json.dumps({"sent": [[t, k, n] for (t, k), n in sorted(sent.items())],
-                      "unacked": sorted(unacked)}), flush=True)
+                      "unacked": sorted(unacked), "matched": all_matched}), flush=True)
     while not stop[0] and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
     print(json.dumps({"diagnostics": diags}), flush=True)

@@ -211,3 +211,36 @@ def wait_until(cond, timeout, what, proc=None, poll=0.05):
         time.sleep(poll)
     raise AssertionError(f"{what} not within {timeout}s" +
                          (f":\n{proc.output()[-3000:]}" if proc is not None else ""))
+
+
+def process_tree(root):
+    """{pid: start time} of every descendant of ``root`` now."""
+    kids, out = {}, {}
+    for entry in os.scandir("/proc"):
+        if entry.name.isdigit():
+            try:
+                rest = open(f"/proc/{entry.name}/stat").read().rsplit(")", 1)[1].split()
+            except (FileNotFoundError, ProcessLookupError):
+                continue
+            kids.setdefault(int(rest[1]), []).append((int(entry.name), int(rest[19])))
+    todo = [root]
+    while todo:
+        for pid, start in kids.get(todo.pop(), []):
+            out[pid] = start
+            todo.append(pid)
+    return out
+
+
+def descendant_with(root, *words):
+    """The pid of the one descendant of ``root`` whose command line has every one of ``words``
+    as an argument (a node a launch started, say); AssertionError if none or several."""
+    found = []
+    for pid in process_tree(root):
+        try:
+            argv = open(f"/proc/{pid}/cmdline", "rb").read().decode().split("\0")
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        if all(w in argv for w in words):
+            found.append(pid)
+    assert len(found) == 1, f"{len(found)} processes under {root} have {words}: {found}"
+    return found[0]

@@ -13,7 +13,8 @@ import pytest
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, read_bag, read_contract, ros_domain, ros_env, run_cli
+from helpers import Proc, descendant_with, read_bag, read_contract, ros_domain, ros_env, \
+    run_cli
 
 pytestmark = pytest.mark.graph
 ROS = ["--ros-args", "-r", "__ns:=/f"]
@@ -244,7 +245,8 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     """A probe publishes on leg 2's action topic during a run (from episode 2 on): actions for the
     current step from another sender, of another run and naming another leg, exact copies of the
     leg's own actions and old steps of its sender with other values. The run still equals the
-    in-process one; the simulator counts each kind and reports the second sender once. The
+    in-process one; the simulator counts each kind and reports the second sender once. Leg 3
+    is stopped for a moment three times, so that copies also arrive while a step is open. The
     paper's message list (``--message action``), so that leg 2's neighbours listen to it too."""
     from pathlib import Path
     cfg = TrainConfig(legs=4, seed=9, population=30, generations=25, seal_failure=0.05,
@@ -259,6 +261,18 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
                       env, tmp_path)
         probe = Proc("probe", [probe_py, "/p", "2"], env, tmp_path)
         probe.wait_for("probe ready", timeout=60)
+        # an exact copy reaches the simulator after the leg's own action, one hop later: on a
+        # quiet machine every leg has answered by then and the copy is merely stale. Stopping
+        # leg 3 for a moment keeps a step open, so the copies made meanwhile are duplicates
+        probe.wait_for("probe copying", timeout=120)
+        leg3 = descendant_with(launch.p.pid, "leg_agent.leg_node", "leg:=3")
+        for _ in range(3):
+            os.kill(leg3, signal.SIGSTOP)
+            try:
+                time.sleep(0.4)  # well inside the 5 s leg timeout
+            finally:
+                os.kill(leg3, signal.SIGCONT)
+            time.sleep(0.3)
         code = launch.p.wait(300)
         launch.stop()
         probe.stop()

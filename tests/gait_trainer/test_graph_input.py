@@ -35,7 +35,10 @@ def json_lines(text):
 
 @pytest.mark.parametrize("algo, message", [("ga", "action"), ("q", "state")])
 def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
-    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=20, steps=300,
+    # long enough runs (about 10 s here) that the probe matches every subscriber, the trainer's
+    # included, before the run ends: discovery alone took 3 s of a 5 s run at load 5, and a CI
+    # run once ended before the probe had matched the trainer
+    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=60, steps=1500,
                       message=message)
     ref = GARun(cfg) if algo == "ga" else QRun(cfg)
     while not ref.done():
@@ -61,8 +64,8 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
                                         "-p", f"message:={message}",
                                         "-p", "record:=false",
                                         "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
+        assert trainer.p.wait(300) == 0, trainer.output()[-3000:]
         probe.wait_for('"sent"', timeout=60)
-        assert trainer.p.wait(120) == 0, trainer.output()[-3000:]
         alive = {p.name: p.p.poll() is None for p in [sim, *legs]}
         time.sleep(2.5)  # two more rounds of /diagnostics from the nodes still running
         codes = {p.name: p.stop() for p in [sim, *legs, probe]}
@@ -80,6 +83,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
 
     lines = json_lines(probe.output())
     report = next(x for x in lines if "sent" in x)
+    assert report["matched"], "the run ended before the probe had matched every subscriber"
     assert report["unacked"] == [], report["unacked"]  # every message reached every subscriber
     sent = {(t, k): n for t, k, n in report["sent"]}
     diags = next(x["diagnostics"] for x in lines if "diagnostics" in x)

@@ -18,31 +18,13 @@ import pytest
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, read_bag, ros_domain, ros_env, run_cli, wait_until
+from helpers import Proc, process_tree, read_bag, ros_domain, ros_env, run_cli, wait_until
 
 pytestmark = pytest.mark.graph
 GENERATIONS = 12
 ARGS = ["--seed", "5", "--population", "30", "--generations", str(GENERATIONS),
         "--seal-failure", "0.05", "--stop-at", "0"]  # all 12 generations, walker or not
 SIGINT_GRACE, SIGTERM_GRACE = 5.0, 3.0
-
-
-def process_tree(root):
-    """{pid: start time} of every descendant of ``root`` now."""
-    kids, out = {}, {}
-    for entry in os.scandir("/proc"):
-        if entry.name.isdigit():
-            try:
-                rest = open(f"/proc/{entry.name}/stat").read().rsplit(")", 1)[1].split()
-            except (FileNotFoundError, ProcessLookupError):
-                continue
-            kids.setdefault(int(rest[1]), []).append((int(entry.name), int(rest[19])))
-    todo = [root]
-    while todo:
-        for pid, start in kids.get(todo.pop(), []):
-            out[pid] = start
-            todo.append(pid)
-    return out
 
 
 def alive(pid, start):

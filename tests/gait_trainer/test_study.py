@@ -1,6 +1,5 @@
 """The multi-seed study driver, the lose-a-leg-after-walking runs and the sealed stop test
 (small budgets, fixed seeds; the full studies are in docs/results/gastudy.md)."""
-import dataclasses
 import json
 
 import numpy as np
