@@ -249,13 +249,15 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     is stopped for a moment three times, so that copies also arrive while a step is open. The
     paper's message list (``--message action``), so that leg 2's neighbours listen to it too."""
     from pathlib import Path
-    cfg = TrainConfig(legs=4, seed=9, population=30, generations=25, seal_failure=0.05,
+    # 50 generations: about 8 s of run, so that the probe (which may match the graph seconds
+    # after the run starts) is copying with time left for the three stops of leg 3
+    cfg = TrainConfig(legs=4, seed=9, population=30, generations=50, seal_failure=0.05,
                       message="action")
     probe_py = Path(__file__).resolve().parents[1] / "action_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
-                                 "--population", "30", "--generations", "25",
+                                 "--population", "30", "--generations", "50",
                                  "--seal-failure", "0.05", "--message", "action",
                                  "--bag", tmp_path / "bag", "--json", tmp_path / "s.json"],
                       env, tmp_path)
@@ -267,9 +269,11 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
         probe.wait_for("probe copying", timeout=120)
         leg3 = descendant_with(launch.p.pid, "leg_agent.leg_node", "leg:=3")
         for _ in range(3):
+            assert launch.p.poll() is None, "the run ended before leg 3 was stopped"
             os.kill(leg3, signal.SIGSTOP)
             try:
-                time.sleep(0.4)  # well inside the 5 s leg timeout
+                time.sleep(0.6)  # long enough for a lagging probe to catch up; inside the 5 s
+                # leg timeout
             finally:
                 os.kill(leg3, signal.SIGCONT)
             time.sleep(0.3)
