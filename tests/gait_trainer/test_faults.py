@@ -14,7 +14,7 @@ from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from helpers import Proc, descendant_with, read_bag, read_contract, ros_domain, ros_env, \
-    run_cli
+    run_cli, start_sim_and_legs
 
 pytestmark = pytest.mark.graph
 ROS = ["--ros-args", "-r", "__ns:=/f"]
@@ -31,16 +31,6 @@ def idle_fraction(procs, seconds=2.0):
     before = [cpu_seconds(p.p.pid) for p in procs]
     time.sleep(seconds)
     return max((cpu_seconds(p.p.pid) - b) / seconds for p, b in zip(procs, before))
-
-
-def start_sim_and_legs(env, tmp_path, legs=4):
-    sim = Proc("sim", ["-m", "climber_sim.sim_node", *ROS, "-p", f"legs:={legs}"], env, tmp_path)
-    agents = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ROS, "-r", f"__node:=leg_{i}",
-                               "-p", f"legs:={legs}", "-p", f"leg:={i}"], env, tmp_path)
-              for i in range(legs)]
-    for p in [sim, *agents]:
-        p.wait_for("ready")
-    return sim, agents
 
 
 def wait_for_checkpoint(path, generation, proc, timeout=90.0):
@@ -64,7 +54,7 @@ def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_r
     ckpt = tmp_path / "run.ckpt.npz"
     with ros_domain() as dom:
         env = ros_env(dom)
-        sim, agents = start_sim_and_legs(env, tmp_path)
+        sim, agents = start_sim_and_legs(env, tmp_path, "/f", leg_timeout=5.0)
         first = Proc("trainer1", ["-m", "gait_trainer.trainer_node", *ROS, *params,
                                   "-p", f"bag:={tmp_path / 'bag1'}",
                                   "-p", f"checkpoint:={ckpt}"], env, tmp_path)
@@ -108,7 +98,7 @@ def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_r
 def test_killed_simulator_stops_the_trainer_with_an_error_and_a_closed_bag(tmp_path):
     with ros_domain() as dom:
         env = ros_env(dom)
-        sim, agents = start_sim_and_legs(env, tmp_path)
+        sim, agents = start_sim_and_legs(env, tmp_path, "/f", leg_timeout=5.0)
         trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS,
                                    "-p", "population:=20", "-p", "generations:=400",
                                    "-p", "sim_timeout:=8.0", "-p", f"bag:={tmp_path / 'bag'}"],
