@@ -126,31 +126,11 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
             closer = getattr(node, "close", None)
             if callable(closer):
                 closer()  # the node's own state (the bag) first, with no time limit
-        _arm_shutdown_watchdog(code)  # before anything of the middleware's teardown below
+        _arm_shutdown_watchdog(code)
         if node is not None:
-            release_executor(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
-
-
-def release_executor(node: Any) -> None:
-    """Shut down the executor spinning ``node`` before its entities are destroyed.
-
-    The Jazzy EventsExecutor registers a callback with the middleware for every subscription
-    and timer it holds, and clears them only in ``shutdown()`` (``remove_node`` just queues the
-    update for its next spin). Destroying the node while they are registered leaves a Fast DDS
-    thread a callback into entities being freed: once in session 4's suites a simulator that had
-    finished its run died with SIGSEGV in ``destroy_node``, the race rclpy issue 1644 reports.
-    Called with the shutdown watchdog armed: session 4's first try at this (which also took the
-    node out of its executor mid-run) saw two nodes hang in teardown, before any watchdog."""
-    ex = getattr(node, "executor", None)
-    if ex is None:
-        return
-    try:
-        ex.shutdown(timeout_sec=1.0)
-    except Exception:  # already shut down with the context: nothing left registered
-        pass
 
 
 #: seconds the native teardown (node, DDS participant) may take before the process leaves anyway
