@@ -199,11 +199,11 @@ def main() -> None:
         return all(pubs[t].get_subscription_count() >= n for t, n in need.items())
     while not stop[0] and time.monotonic() < end and not (started[0] and matched()):
         rclpy.spin_once(node, timeout_sec=0.05)
-    # false: the run ended (or TIMEOUT passed) before every subscriber had matched, so some
-    # node may never have been flooded; the test fails on it, naming the cause
+    # false: the run ended (or TIMEOUT passed) before every subscriber had matched; then it
+    # floods nothing and the test fails on it, naming the cause
     all_matched = started[0] and matched()
     sent, unacked = {}, []
-    if started[0]:
+    if all_matched:
         from rclpy.duration import Duration
         for _ in range(repeat):
             for topic, kind, msg in plan:

@@ -65,7 +65,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
                                         "-p", "record:=false",
                                         "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
         assert trainer.p.wait(300) == 0, trainer.output()[-3000:]
-        probe.wait_for('"sent"', timeout=60)
+        probe.wait_for('"sent"', timeout=120)  # it gives up matching 90 s after its start
         alive = {p.name: p.p.poll() is None for p in [sim, *legs]}
         time.sleep(2.5)  # two more rounds of /diagnostics from the nodes still running
         codes = {p.name: p.stop() for p in [sim, *legs, probe]}
