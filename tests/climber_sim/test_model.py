@@ -3,28 +3,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from climber_sim.actions import BACKWARD, DOWN, FORWARD, NONE, UP, pack
+from climber_sim.actions import BACKWARD, DOWN, FORWARD, NONE, UP
 from climber_sim.model import (DRAGGED, OK, OPPOSED, UNSTABLE, RobotState, SimParams, disable,
                                initial, transition)
+from model_states import act, assert_same_state, make_state
 
 P4 = SimParams(legs=4)
-
-
-def make_state(lift, swing, contact=None):
-    lift = np.array([lift], bool)
-    swing = np.array([swing], bool)
-    contact = ~lift if contact is None else np.array([contact], bool)
-    return RobotState(lift=lift, swing=swing, contact=contact, disabled=np.zeros_like(lift),
-                      distance=np.zeros(1))
-
-
-def assert_same_state(a, b):
-    for x, y in zip(dataclasses.astuple(a), dataclasses.astuple(b)):
-        np.testing.assert_array_equal(x, y)
-
-
-def act(*pairs):
-    return np.array([[pack(l, s) for l, s in pairs]])
 
 
 def test_initial_state_is_the_papers_start():

@@ -5,24 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from climber_sim.actions import BACKWARD, DOWN, FORWARD, NONE, UP, pack
-from climber_sim.model import (DRAGGED, OK, OPPOSED, UNSTABLE, RobotState, SimParams, disable,
+from climber_sim.actions import BACKWARD, DOWN, FORWARD, NONE, UP
+from climber_sim.model import (DRAGGED, OK, OPPOSED, UNSTABLE, SimParams, disable,
                                initial, transition)
+from model_states import act, assert_same_state, make_state
 
 LEG4 = SimParams(legs=4, veto="leg")
 L1, R1, L2, R2 = range(4)
-
-
-def make_state(lift, swing, contact=None):
-    lift = np.array([lift], bool)
-    swing = np.array([swing], bool)
-    contact = ~lift if contact is None else np.array([contact], bool)
-    return RobotState(lift=lift, swing=swing, contact=contact, disabled=np.zeros_like(lift),
-                      distance=np.zeros(1))
-
-
-def act(*pairs):
-    return np.array([[pack(lf, sw) for lf, sw in pairs]])
 
 
 def test_veto_must_be_step_or_leg():
@@ -107,10 +96,8 @@ def test_the_same_stroke_by_every_planted_foot_moves_the_body():
     new, out = transition(s, cmd, LEG4)
     ref, ref_out = transition(s, cmd, SimParams(legs=4))
     assert out.failure[0] == OK and out.moved[0] == 1
-    for a, b in zip(dataclasses.astuple(new), dataclasses.astuple(ref)):
-        np.testing.assert_array_equal(a, b)
-    for a, b in zip(dataclasses.astuple(out), dataclasses.astuple(ref_out)):
-        np.testing.assert_array_equal(a, b)
+    assert_same_state(new, ref)
+    assert_same_state(out, ref_out)
 
 
 def test_an_unstable_support_before_any_raise_fails_the_whole_step():
@@ -120,8 +107,7 @@ def test_an_unstable_support_before_any_raise_fails_the_whole_step():
     new, out = transition(s, cmd, LEG4)
     assert out.failure[0] == UNSTABLE and out.moved[0] == 0
     assert out.culprit[0].tolist() == [True, False, False, False]
-    for a, b in zip(dataclasses.astuple(new), dataclasses.astuple(s)):
-        np.testing.assert_array_equal(a, b)
+    assert_same_state(new, s)
     # lowerings are judged first, so lowering R1 and L2 after L1 is lost restores a diagonal
     # (R1+L2) and the step goes ahead
     s2 = disable(make_state([0, 1, 1, 0], [0, 0, 0, 0]), [L1])
