@@ -317,33 +317,31 @@ def format_report(rep: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _plot_scaling(ax: Any, rows: list[dict[str, Any]], fits: dict[str, Any], key: str,
+                  marker: str, style: str, suffix: str = "") -> None:
+    """Seconds per generation (``key`` of each row) against population, one series per leg
+    count, with its relative-error linear fit as a line; rows without ``key`` are left out."""
+    for legs in sorted({r["legs"] for r in rows if r.get(key)}):
+        sel = sorted((r for r in rows if r["legs"] == legs and r.get(key)),
+                     key=lambda r: r["population"])
+        x = np.array([r["population"] for r in sel], float)
+        line = ax.plot(x, [r[key] for r in sel], marker, label=f"{legs} legs{suffix}")[0]
+        fit = fits.get(str(legs), {}).get("wall_relative")
+        if fit:
+            xs = np.geomspace(x.min(), x.max(), 50)
+            ax.plot(xs, fit["slope_s_per_robot"] * xs + fit["intercept_s"], style,
+                    color=line.get_color(), alpha=0.6)
+
+
 def plot_report(rep: dict[str, Any], path: str | Path) -> list[Path]:
     """Scaling (time per generation against population) and throughput, as PNG and SVG."""
     from .plots import _pyplot, _save
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    sc = rep["scaling"]
-    for legs in sorted({r["legs"] for r in sc["rows"]}):
-        sel = sorted((r for r in sc["rows"] if r["legs"] == legs), key=lambda r: r["population"])
-        x = np.array([r["population"] for r in sel], float)
-        line = ax1.plot(x, [r["wall_median_s"] for r in sel], "o", label=f"{legs} legs")[0]
-        fit = sc["fits"].get(str(legs), {}).get("wall_relative")
-        if fit:
-            xs = np.geomspace(x.min(), x.max(), 50)
-            ax1.plot(xs, fit["slope_s_per_robot"] * xs + fit["intercept_s"], "-",
-                     color=line.get_color(), alpha=0.6)
+    _plot_scaling(ax1, rep["scaling"]["rows"], rep["scaling"]["fits"], "wall_median_s", "o", "-")
     gs = (rep.get("graph") or {}).get("scaling") or {}
-    for legs in sorted({r["legs"] for r in gs.get("rows", []) if r.get("s_per_generation")}):
-        sel = sorted((r for r in gs["rows"] if r["legs"] == legs and r.get("s_per_generation")),
-                     key=lambda r: r["population"])
-        x = np.array([r["population"] for r in sel], float)
-        line = ax1.plot(x, [r["s_per_generation"] for r in sel], "x",
-                        label=f"{legs} legs, graph")[0]
-        fit = gs.get("fits", {}).get(str(legs), {}).get("wall_relative")
-        if fit:
-            xs = np.geomspace(x.min(), x.max(), 50)
-            ax1.plot(xs, fit["slope_s_per_robot"] * xs + fit["intercept_s"], "--",
-                     color=line.get_color(), alpha=0.6)
+    _plot_scaling(ax1, gs.get("rows", []), gs.get("fits", {}), "s_per_generation", "x", "--",
+                  ", graph")
     ax1.set_xscale("log")
     ax1.set_yscale("log")
     ax1.set_xlabel("population (robots)")
