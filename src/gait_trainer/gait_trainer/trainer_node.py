@@ -378,7 +378,7 @@ class TrainerNode(runtime.ContractNode):
         curve_from = ga.generation
         while not ga.done():
             self.generation = ga.generation
-            mask = ga.disabled_mask()
+            mask = ga.disabled_mask() if cfg.disable_after_walk else None
             rec = ga.step()
             if cfg.disable_after_walk:
                 curve.append(adapt.curve_point(ga, mask))
