@@ -1,4 +1,6 @@
 """The workspace layout of the design card: four ament_python packages that pip and colcon build."""
+import json
+import os
 import shutil
 import subprocess
 import sys
@@ -11,7 +13,7 @@ from helpers import ROOT
 PACKAGES = ["climber_msgs_py", "climber_sim", "leg_agent", "gait_trainer"]
 CORE_MODULES = ["climber_msgs_py.config", "climber_msgs_py.codec", "climber_msgs_py.layouts",
                 "climber_sim.model", "climber_sim.stability", "climber_sim.lockstep",
-                "leg_agent.agent", "gait_trainer.inbox",
+                "leg_agent.agent", "gait_trainer.graph.inbox",
                 "climber_sim.seeding", "leg_agent.classifier", "leg_agent.qlearning",
                 "leg_agent.observation", "gait_trainer.ga", "gait_trainer.episode",
                 "gait_trainer.ga_run", "gait_trainer.q_run", "gait_trainer.experiment"]
@@ -45,6 +47,14 @@ def test_bags_folder_is_ignored_but_present():
     assert r.returncode == 0
 
 
+#: (package, executable) of every node and CLI, for ``ros2 run``
+CONSOLE_SCRIPTS = [("climber_sim", "sim_node"), ("leg_agent", "leg_node"),
+                   ("gait_trainer", "trainer_node"), ("gait_trainer", "launch"),
+                   ("gait_trainer", "experiment"), ("gait_trainer", "replay"),
+                   ("gait_trainer", "bag"), ("gait_trainer", "bench"), ("gait_trainer", "study"),
+                   ("gait_trainer", "q_study")]
+
+
 @pytest.mark.skipif(shutil.which("colcon") is None and not
                     (ROOT / ".venv" / "bin" / "colcon").exists(), reason="colcon not installed")
 def test_colcon_builds_the_workspace(tmp_path):
@@ -62,6 +72,24 @@ def test_colcon_builds_the_workspace(tmp_path):
         assert (share / pkg / "package.xml").is_file()
         site = list((tmp_path / "install" / pkg / "lib").glob(f"python3*/site-packages/{pkg}"))
         assert site, f"{pkg} not installed as a Python package"
+    # `ros2 run PKG EXE` runs install/PKG/lib/PKG/EXE: every node and CLI is there
+    for pkg, exe in CONSOLE_SCRIPTS:
+        assert (tmp_path / "install" / pkg / "lib" / pkg / exe).is_file(), (pkg, exe)
+    # ... and an installed script runs from the installed packages (not this checkout's)
+    paths = [str(p) for pkg in PACKAGES
+             for p in (tmp_path / "install" / pkg / "lib").glob("python3*/site-packages")]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
+    exe = tmp_path / "install" / "gait_trainer" / "lib" / "gait_trainer" / "experiment"
+    r = subprocess.run([sys.executable, str(exe), "--population", "10", "--generations", "1",
+                        "--quiet", "--json", str(tmp_path / "s.json")],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "s.json").read_text())["generations"] == 1
+    r = subprocess.run([sys.executable, str(tmp_path / "install" / "leg_agent" / "lib" /
+                                            "leg_agent" / "leg_node"),
+                        "--ros-args", "-p", "legs:=5"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "legs" in r.stderr, r.stderr
 
 
 def test_readme_documents_every_topic_of_the_contract():

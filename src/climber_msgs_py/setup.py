@@ -1,12 +1,12 @@
 """ament_python package climber_msgs_py; also installs with plain pip."""
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = "climber_msgs_py"
 
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE],
+    packages=find_packages(include=[PACKAGE, PACKAGE + ".*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),

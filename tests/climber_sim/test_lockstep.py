@@ -133,16 +133,16 @@ def test_q_run_matches_in_process():
         while not ref.done():
             ref.step()
         if extra.get("team_split") == "win-stay":
-            assert ref.splits.kept > 0      # the case exercises keeping a split
+            assert any(c.splits.kept > 0 for c in ref.controllers)  # a split was kept
         if "resume_forget" in extra:        # ... and forgetting Q-values on a resume
             assert any(e["event"] == "resume" for e in ref.events)
         server, agents = make(cfg)
         outs = server.start_episode(1, 0, 1, cfg.steps, np.zeros(legs, bool))
         deliver(server, agents, outs, rng)
-        for a, learner in zip(agents, ref.learners):
-            np.testing.assert_array_equal(a.learner.table, learner.table)
-            if a.splits is not None:
-                assert (a.splits.drawn, a.splits.kept) == (ref.splits.drawn, ref.splits.kept)
+        for a, c in zip(agents, ref.controllers):
+            np.testing.assert_array_equal(a.controller.learner.table, c.learner.table)
+            assert (a.controller.splits.drawn, a.controller.splits.kept) == \
+                (c.splits.drawn, c.splits.kept)
         assert server.counters.steps == cfg.steps
 
 

@@ -34,15 +34,15 @@ def server(run=RUN):
 
 
 @pytest.mark.parametrize("cls", [SimRun, LegRun])
-def test_run_config_readers_use_the_trainers_defaults_and_ranges(cls):
-    """The simulator and the legs check the run configuration with the trainer's own rules."""
+def test_run_config_readers_are_composed_of_the_trainers_option_groups(cls):
+    """The simulator and the legs check the run configuration with the trainer's own option
+    groups: nothing of theirs is declared again but the run's identity."""
+    import dataclasses
+    groups = [b for b in cls.__mro__[1:] if dataclasses.is_dataclass(b)]
+    assert groups and all(issubclass(TrainConfig, g) for g in groups)
+    inherited = set().union(*(g.__dataclass_fields__ for g in groups))
+    assert set(cls.__dataclass_fields__) - inherited == {"run_id"}
     train = {f.name: f for f, _tp, _opt in field_specs(TrainConfig)}
-    for f, _tp, _opt in field_specs(cls):
-        if f.name == "run_id":
-            continue
-        assert f.default == train[f.name].default, f.name
-        for key in ("choices", "low", "high"):
-            assert f.metadata[key] == train[f.name].metadata[key], (f.name, key)
     assert MAX_POPULATION == train["population"].metadata["high"]
     assert MAX_STEPS == max(train["steps"].metadata["high"],
                             train["episode_steps"].metadata["high"])
@@ -102,7 +102,7 @@ def test_missing_legs_or_seed_is_refused_but_other_fields_default():
             LegAgent(0, 4).configure(run)
     leg = LegAgent(0, 4)
     leg.configure({"legs": 4, "seed": 3, "algo": "q"})  # a Q run with the default settings
-    assert leg.run.alpha == 0.2 and leg.learner is not None
+    assert leg.run.alpha == 0.2 and leg.controller is not None
 
 
 def test_a_bad_run_configuration_leaves_the_current_run_in_place():
@@ -318,5 +318,5 @@ def test_a_q_run_fed_junk_between_its_messages_equals_the_in_process_run():
     deliver_with_junk(srv, agents, srv.start_episode(1, 0, 1, cfg.steps, np.zeros(4, bool)),
                       rng, stats)
     for a, learner in zip(agents, ref.learners):
-        np.testing.assert_array_equal(a.learner.table, learner.table)
+        np.testing.assert_array_equal(a.controller.learner.table, learner.table)
     assert srv.counters.steps == cfg.steps and stats["rejected"] > 500

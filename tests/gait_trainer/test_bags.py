@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from gait_trainer.bagfile import SEPARATOR, BagWriter, msg_text, type_hash
+from gait_trainer.bags.writer import SEPARATOR, BagWriter, msg_text, type_hash
 from helpers import ROOT, Proc, read_bag, ros_domain, ros_env, run_cli
 
 
@@ -135,8 +135,8 @@ def test_evaluate_reproduces_the_recorded_run(recorded, tmp_path):
         assert r.returncode == 0, r.stderr
         assert "reproduces" in r.stdout
     # a bag whose recorded result was changed is caught, and the difference named
-    from gait_trainer.bagfile import BagWriter
-    from gait_trainer.bagread import iter_messages, read_info, read_mcap_metadata
+    from gait_trainer.bags.writer import BagWriter
+    from gait_trainer.bags.reader import iter_messages, read_info, read_mcap_metadata
     info = read_info(recorded / "ga")
     meta, att = read_mcap_metadata(info)
     w = BagWriter(tmp_path / "forged")
@@ -196,7 +196,7 @@ def test_bag_written_by_rosbags_is_read_by_our_info_and_replay(tmp_path):
 
 
 def test_replay_at_double_rate_keeps_order_content_and_timing(recorded):
-    from gait_trainer.bagread import iter_messages, read_info
+    from gait_trainer.bags.reader import iter_messages, read_info
     info = read_info(recorded / "q")
     want = [(m.topic, m.data.hex(), m.log_time) for m in iter_messages(info)
             if m.topic == "/climber/state"]
@@ -255,7 +255,7 @@ def test_sigkilled_recorder_leaves_a_bag_that_reindex_recovers(tmp_path):
                                    "-p", f"leg:={i}"], env, tmp_path) for i in range(4)]
         for p in nodes:
             p.wait_for("ready")
-        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "algo:=q",
+        trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ros, "-p", "algo:=q",
                                    "-p", "steps:=5000", "-p", f"bag:={tmp_path / 'killed'}",
                                    "-p", "compression:=zstd"], env, tmp_path)
         trainer.wait_for("step ", timeout=60)
@@ -283,7 +283,7 @@ def test_sigkilled_recorder_leaves_a_bag_that_reindex_recovers(tmp_path):
     steps = [int(m.data[1]) for m in states]
     assert len(steps) > 50 and steps == list(range(steps[0], steps[0] + len(steps)))
     # lost: the last flush period (1 s), plus whatever the loaded process had not yet taken in
-    from gait_trainer.bagread import iter_messages, read_info
+    from gait_trainer.bags.reader import iter_messages, read_info
     last = max(m.log_time for m in iter_messages(read_info(bag)))
     assert killed_at - last < 6e9
 
@@ -295,7 +295,7 @@ def test_sigterm_closes_the_bag_properly(tmp_path):
         sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros], env, tmp_path)
         legs = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
                                  "-p", f"leg:={i}"], env, tmp_path) for i in range(4)]
-        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "algo:=q",
+        trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ros, "-p", "algo:=q",
                                    "-p", "steps:=5000", "-p", f"bag:={tmp_path / 'b'}"],
                        env, tmp_path)
         trainer.wait_for("step ", timeout=60)
@@ -313,7 +313,7 @@ def test_split_by_size_lists_every_file(tmp_path):
     from std_msgs.msg import String
     w = BagWriter(tmp_path / "split", split_bytes=20_000, chunk_size=4096)
     from climber_msgs_py.qos import SENSOR
-    from gait_trainer.bagfile import qos_yaml
+    from gait_trainer.bags.writer import qos_yaml
     w.add_topic("/t", "std_msgs/msg/String", qos_yaml(SENSOR))
     for i in range(400):
         w.write("/t", serialize_message(String(data="x" * 200 + str(i))), 1_000 + i)

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from climber_sim.model import SimParams
-from gait_trainer import baseline
-from gait_trainer.bench_graph import generation_times, step_times
+from gait_trainer.bench import baseline
+from gait_trainer.bench.graph import generation_times, step_times
 from gait_trainer.episode import EpisodeParams, run_episode
 from gait_trainer.ga import random_population
 from helpers import ros_domain, run_cli
@@ -170,7 +170,7 @@ def test_shards_section_reports_each_k(monkeypatch, tmp_path):
     """The --shards section without the graph: a stand-in launcher, known CPU traces."""
     from dataclasses import replace
 
-    from gait_trainer import bench_graph
+    from gait_trainer.bench import graph as bench_graph
     from gait_trainer.bench import FULL, QUICK
     history = [{"gen": 0}]
     seen = []

@@ -52,14 +52,14 @@ NODE_CASES = [
     ("leg_agent.leg_node", ["leg:=5", "legs:=4"], ["parameter leg", "5", "[0, 3] for 4 legs"]),
     ("leg_agent.leg_node", ["leg:=9", "legs:=8"], ["parameter leg", "9", "[0, 7]"]),
     ("leg_agent.leg_node", ["legs:=5"], ["parameter legs", "5", "4, 6, 8"]),
-    ("gait_trainer.trainer_node", ["legs:=5"], ["parameter legs", "5", "4, 6, 8"]),
-    ("gait_trainer.trainer_node", ["population:=-3"],
+    ("gait_trainer.graph.trainer_node", ["legs:=5"], ["parameter legs", "5", "4, 6, 8"]),
+    ("gait_trainer.graph.trainer_node", ["population:=-3"],
      ["parameter population", "-3", "[2, 1000000]"]),
-    ("gait_trainer.trainer_node", ["algo:=sarsa"], ["parameter algo", "'sarsa'", "ga, q"]),
-    ("gait_trainer.trainer_node", ["seal_failure:=1.5"],
+    ("gait_trainer.graph.trainer_node", ["algo:=sarsa"], ["parameter algo", "'sarsa'", "ga, q"]),
+    ("gait_trainer.graph.trainer_node", ["seal_failure:=1.5"],
      ["parameter seal_failure", "1.5", "[0.0, 1.0]"]),
-    ("gait_trainer.trainer_node", ["disable_leg:=4"], ["parameter disable_leg", "4", "[0, 3]"]),
-    ("gait_trainer.trainer_node", ["sim_timeout:=0.0"],
+    ("gait_trainer.graph.trainer_node", ["disable_leg:=4"], ["parameter disable_leg", "4", "[0, 3]"]),
+    ("gait_trainer.graph.trainer_node", ["sim_timeout:=0.0"],
      ["parameter sim_timeout", "0.0", "[0.1, 3600.0]"]),
 ]
 
@@ -71,14 +71,14 @@ def test_node_refuses_a_bad_parameter(module, params, words):
 
 
 def test_trainer_node_refuses_bag_and_json_paths_it_cannot_write(tmp_path, a_file):
-    refused(node("gait_trainer.trainer_node", f"bag:={a_file}/bag"),
+    refused(node("gait_trainer.graph.trainer_node", f"bag:={a_file}/bag"),
             "parameter bag", f"{a_file}/bag", "Not a directory")
-    refused(node("gait_trainer.trainer_node", "bag:=/proc/climber/bag"),
+    refused(node("gait_trainer.graph.trainer_node", "bag:=/proc/climber/bag"),
             "parameter bag", "/proc/climber/bag")
-    refused(node("gait_trainer.trainer_node", "record:=false",
+    refused(node("gait_trainer.graph.trainer_node", "record:=false",
                  f"json:={tmp_path}/no/such/dir/s.json"),
             "parameter json", f"{tmp_path}/no/such/dir", "does not exist")
-    refused(node("gait_trainer.trainer_node", "record:=false", "json:=/proc/s.json"),
+    refused(node("gait_trainer.graph.trainer_node", "record:=false", "json:=/proc/s.json"),
             "parameter json", "cannot write /proc/s.json")
 
 
@@ -163,7 +163,7 @@ def test_launch_and_trainer_refuse_an_existing_bag_without_overwrite(old_bag):
     before = digest(old_bag)
     r = run_cli("gait_trainer.launch", "--bag", old_bag, "--population", 10, timeout=60)
     refused(r, "--bag", f"{old_bag} already exists", "--overwrite")
-    refused(node("gait_trainer.trainer_node", f"bag:={old_bag}"),
+    refused(node("gait_trainer.graph.trainer_node", f"bag:={old_bag}"),
             "parameter bag", f"{old_bag} already exists", "--overwrite")
     assert digest(old_bag) == before
 
@@ -175,7 +175,7 @@ def test_overwrite_never_replaces_a_directory_that_is_not_a_bag(tmp_path):
     before = digest(work)
     refused(run_cli("gait_trainer.launch", "--bag", work, "--overwrite", timeout=60),
             "--bag", f"{work} is not a bag directory", "chapter1.tex")
-    refused(node("gait_trainer.trainer_node", f"bag:={work}", "overwrite:=true"),
+    refused(node("gait_trainer.graph.trainer_node", f"bag:={work}", "overwrite:=true"),
             "parameter bag", "is not a bag directory")
     assert digest(work) == before
 
@@ -183,7 +183,7 @@ def test_overwrite_never_replaces_a_directory_that_is_not_a_bag(tmp_path):
 def test_trainer_node_with_overwrite_replaces_the_bag(old_bag):
     """No graph: the trainer replaces the bag at start, then gives up waiting for the others;
     what is left is its own (closed) bag, not the old one."""
-    r = node("gait_trainer.trainer_node", f"bag:={old_bag}", "overwrite:=true",
+    r = node("gait_trainer.graph.trainer_node", f"bag:={old_bag}", "overwrite:=true",
              "ready_timeout:=0.5")
     assert r.returncode == 1 and "not on the graph" in r.stderr, r.stderr[-2000:]
     assert (old_bag / "bag_0.mcap").read_bytes() != b"earlier run\n"

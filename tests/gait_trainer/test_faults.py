@@ -55,7 +55,7 @@ def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_r
     with ros_domain() as dom:
         env = ros_env(dom)
         sim, agents = start_sim_and_legs(env, tmp_path, "/f", leg_timeout=5.0)
-        first = Proc("trainer1", ["-m", "gait_trainer.trainer_node", *ROS, *params,
+        first = Proc("trainer1", ["-m", "gait_trainer.graph.trainer_node", *ROS, *params,
                                   "-p", f"bag:={tmp_path / 'bag1'}",
                                   "-p", f"checkpoint:={ckpt}"], env, tmp_path)
         wait_for_checkpoint(ckpt, 3, first)
@@ -73,7 +73,7 @@ def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_r
         heads = [tuple(m.data[:2]) for m in states]           # (episode, step)
         assert heads[:21] == [(1, t) for t in range(min(21, len(heads)))]
         resumed_at = checkpoint.load(ckpt)[1]["generation"]
-        second = Proc("trainer2", ["-m", "gait_trainer.trainer_node", *ROS, *params,
+        second = Proc("trainer2", ["-m", "gait_trainer.graph.trainer_node", *ROS, *params,
                                    "-p", f"resume:={ckpt}", "-p", f"bag:={tmp_path / 'bag2'}",
                                    "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
         assert second.p.wait(120) == 0, second.output()[-3000:]
@@ -89,7 +89,7 @@ def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_r
     # the new bag holds only the resumed generations and says where it came from
     bag2 = read_bag(tmp_path / "bag2")
     assert len(bag2["/f/ga_stats"]) == 40 - resumed_at
-    from gait_trainer.bagread import read_mcap_metadata, read_info
+    from gait_trainer.bags.reader import read_mcap_metadata, read_info
     info = read_info(tmp_path / "bag2")
     meta = read_mcap_metadata(info)[0]["climber_run"]
     assert json.loads(meta["resumed_from"])["generation"] == resumed_at
@@ -99,7 +99,7 @@ def test_killed_simulator_stops_the_trainer_with_an_error_and_a_closed_bag(tmp_p
     with ros_domain() as dom:
         env = ros_env(dom)
         sim, agents = start_sim_and_legs(env, tmp_path, "/f", leg_timeout=5.0)
-        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS,
+        trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ROS,
                                    "-p", "population:=20", "-p", "generations:=400",
                                    "-p", "sim_timeout:=8.0", "-p", f"bag:={tmp_path / 'bag'}"],
                        env, tmp_path)
@@ -166,7 +166,7 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
         agents = [leg_proc(f"leg{i}", i, env, tmp_path) for i in range(4)]
         for p in [sim, *agents]:
             p.wait_for("ready")
-        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS, "-p", "population:=20",
+        trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ROS, "-p", "population:=20",
                                    "-p", "generations:=2000", "-p", "stop_at:=0",
                                    "-p", f"bag:={tmp_path / 'bag'}", "-p", f"checkpoint:={ckpt}"],
                        env, tmp_path)
@@ -321,7 +321,7 @@ def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(
         agents = {(k, i): leg(f"s{k}leg{i}", k, i) for k in (0, 1) for i in range(4)}
         for p in [*sims, *agents.values()]:
             p.wait_for("ready")
-        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", "--ros-args", "-r",
+        trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", "--ros-args", "-r",
                                    "__ns:=/s", "-p", "shards:=2", "-p", "population:=20",
                                    "-p", "generations:=2000", "-p", "stop_at:=0",
                                    "-p", f"bag:={tmp_path / 'bag'}", "-p", f"checkpoint:={ckpt}"],

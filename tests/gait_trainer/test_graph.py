@@ -107,7 +107,7 @@ def test_killed_leg_is_detected_and_the_run_goes_on(tmp_path):
         env = ros_env(dom)
         ros = ["--ros-args", "-r", "__ns:=/t"]
         sim, legs = start_sim_and_legs(env, tmp_path, "/t", leg_timeout=2.5)
-        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "population:=20",
+        trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ros, "-p", "population:=20",
                                    "-p", "generations:=40", "-p", f"bag:={tmp_path / 'bag'}",
                                    "-p", f"json:={tmp_path / 's.json'}"], env, tmp_path)
         trainer.wait_for("gen     2/40", timeout=60)
@@ -289,7 +289,7 @@ def test_a_leg_lost_after_walking_through_the_graph_equals_in_process(tmp_path):
     mask from the generation after the walk on, the simulator holds that leg up, and the run's
     history and its disable measurement equal the in-process run's."""
     from climber_msgs_py.layouts import DISABLED
-    from gait_trainer.adapt import run_disable
+    from gait_trainer.leg_fault import run_disable
     from helpers import read_contract
     opts = dict(legs=8, seed=5, stability="geometric", disable_after_walk=True,
                 disable_pick="middle", adapt_generations=5, generations=400)

@@ -56,7 +56,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
                      env, tmp_path)
         for p in [sim, *legs, probe]:
             p.wait_for("ready")
-        trainer = Proc("gait_trainer", ["-m", "gait_trainer.trainer_node", *ros,
+        trainer = Proc("gait_trainer", ["-m", "gait_trainer.graph.trainer_node", *ros,
                                         "-p", f"algo:={algo}", "-p", f"legs:={LEGS}",
                                         "-p", f"seed:={cfg.seed}", "-p", f"steps:={cfg.steps}",
                                         "-p", f"population:={cfg.population}",

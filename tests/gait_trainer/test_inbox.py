@@ -5,7 +5,7 @@ import pytest
 
 from climber_msgs_py import codec
 from climber_msgs_py.codec import CodecError
-from gait_trainer.inbox import TrainerInbox
+from gait_trainer.graph.inbox import TrainerInbox
 from leg_agent.observation import OBS_BITS
 
 

@@ -1,7 +1,7 @@
 """The launcher's discovery settings: on this host unless told otherwise (issue 7's "discovery on
 localhost by default, and how to open it")."""
 from climber_msgs_py.config import from_mapping
-from gait_trainer.launch import LaunchConfig, discovery_env
+from gait_trainer.graph.plan import LaunchConfig, discovery_env
 
 BASE = {"PATH": "/usr/bin"}
 

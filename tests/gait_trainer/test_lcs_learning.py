@@ -4,17 +4,17 @@ import json
 
 from helpers import run_cli
 from gait_trainer.config import TrainConfig
-from gait_trainer.lcs_run import WALK_NET_PER_100, LCSRun, first_walk, summarize_lcs_run
+from climber_sim.criteria import ONLINE_WALK
+from gait_trainer.inprocess import run_online
+from gait_trainer.lcs_run import LCSRun
 
 
 def test_lcs_walks_on_four_legs_within_a_small_budget():
     # dev seed 5 walks at step 4422 with the defaults (docs/results/lcs.md); budget 6000
     run = LCSRun(TrainConfig(algo="lcs", seed=5, steps=6000))
-    while not run.done():
-        run.step()
-    body, _ = summarize_lcs_run(run, 0.0)
+    body, _ = run_online(run, quiet=True)
     assert body["walked"] and body["steps_to_walk"] == run.t < 6000, body["net_curve_per_100"]
-    assert run.net_per_100() >= WALK_NET_PER_100
+    assert run.net_per_100() >= ONLINE_WALK.net
     assert body["gait"] == "opposite-stance"
 
 
@@ -22,9 +22,9 @@ def test_first_walk_is_the_end_of_the_first_window_with_enough_net_progress():
     import numpy as np
     net = np.zeros(400, np.int8)
     net[150:240] = 1          # 90 forward moves in the window (140, 240]
-    assert first_walk(net) == 240
+    assert ONLINE_WALK.first(net) == 240
     net[200] = -1             # a backward move costs two
-    assert first_walk(net) is None
+    assert ONLINE_WALK.first(net) is None
 
 
 def test_experiment_cli_runs_lcs(tmp_path):

@@ -4,7 +4,7 @@ import argparse
 import numpy as np
 
 from gait_trainer.config import PAPER, TrainConfig, add_train_arguments, train_config_from_args
-from gait_trainer.experiment import replay_best
+from gait_trainer.summary import replay_best
 from gait_trainer.ga import express, pointer_bits
 from gait_trainer.ga_run import GARun
 

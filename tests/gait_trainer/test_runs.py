@@ -101,7 +101,7 @@ def test_experiment_cli_summary_is_honest(tmp_path):
 
 def test_compact_observation_run_summarizes_its_rules():
     """The summary decodes the best rules with the run's own observation width (9 bits)."""
-    from gait_trainer.experiment import summarize_ga
+    from gait_trainer.summary import summarize_ga
     run = ga_result(TrainConfig(population=20, generations=2, observe="compact"))
     body, _ = summarize_ga(run, 0.0)
     assert all(len(rule.split(":")[0]) == 9 for leg in body["best_rules"] for rule in leg)

@@ -10,8 +10,8 @@ from climber_msgs_py.config import ConfigError
 from gait_trainer.config import PAPER, TrainConfig
 from gait_trainer.episode import EpisodeResult, run_episode
 from gait_trainer.ga_run import GARun
-from gait_trainer.launch import select_parts
-from gait_trainer.shards import LegHealth, plan, robot_order
+from gait_trainer.graph.plan import select_parts
+from gait_trainer.graph.shards import LegHealth, plan, robot_order
 from climber_sim import seeding
 from helpers import (Proc, generation_fitness, in_process_ga_robots, read_bag, ros_domain, ros_env,
                      run_cli, start_sim_and_legs)
@@ -154,7 +154,7 @@ def test_every_leg_lost_stops_the_trainer_with_a_clear_error(tmp_path):
         env = ros_env(dom)
         ros = ["--ros-args", "-r", "__ns:=/z"]
         sim, legs = start_sim_and_legs(env, tmp_path, "/z", leg_timeout=1.5)
-        trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ros, "-p", "population:=20",
+        trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ros, "-p", "population:=20",
                                    "-p", "generations:=100", "-p", "stop_at:=0",
                                    "-p", f"bag:={tmp_path / 'bag'}"],
                        env, tmp_path)

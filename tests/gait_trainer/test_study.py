@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from gait_trainer import study
-from gait_trainer.adapt import forward_rate, run_disable
+from gait_trainer.studies import ga_study as study
+from gait_trainer.leg_fault import forward_rate, run_disable
 from gait_trainer.config import TrainConfig
-from gait_trainer.experiment import replay_best
+from gait_trainer.summary import replay_best
 from gait_trainer.ga_run import GARun, pick_fault
 
 

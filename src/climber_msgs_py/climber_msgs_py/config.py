@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence, TypeVar
 
 T = TypeVar("T")
+#: ``option(paper=...)`` not given: the default is the paper's value (or the paper is silent)
+NOT_PAPER = object()
 
 
 class ConfigError(ValueError):
@@ -29,11 +31,21 @@ class ConfigError(ValueError):
 
 
 def option(default: Any, help: str, *, choices: Sequence[Any] | None = None,
-           low: float | None = None, high: float | None = None) -> Any:
-    """A dataclass field carrying its help text, choices and inclusive numeric range."""
+           low: float | None = None, high: float | None = None,
+           alias: str | None = None, paper: Any = NOT_PAPER) -> Any:
+    """A dataclass field carrying its help text, choices and inclusive numeric range, a short
+    ``alias`` flag such as ``-b``, and the paper's value where the default departs from it
+    (see :func:`paper_settings`)."""
     meta = {"help": help, "choices": tuple(choices) if choices is not None else None,
-            "low": low, "high": high}
+            "low": low, "high": high, "alias": alias, "paper": paper}
     return dataclasses.field(default=default, metadata=meta)
+
+
+def paper_settings(cls: type) -> dict[str, Any]:
+    """{field: the paper's value} for every field of ``cls`` whose default departs from the
+    paper: the one place a departure is declared is its option."""
+    return {f.name: f.metadata["paper"] for f in dataclasses.fields(cls)
+            if f.metadata.get("paper", NOT_PAPER) is not NOT_PAPER}
 
 
 def _base_type(tp: Any) -> type:
@@ -116,15 +128,23 @@ def _parse_bool(text: str) -> bool:
 
 
 def add_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: Sequence[str] = ()) -> None:
-    """Add one ``--flag`` per field of ``cls`` (defaults left unset so they can be layered)."""
+    """Add one ``--flag`` per field of ``cls`` (defaults left unset so they can be layered). A
+    boolean flag alone means true (``--overwrite``), or takes a value (``--freeze false``)."""
     for f, tp, optional in field_specs(cls):
         if f.name in skip:
             continue
-        flag = "--" + f.name.replace("_", "-")
-        conv = _parse_bool if tp is bool else tp
-        parser.add_argument(flag, dest=f.name, type=conv, default=None,
-                            metavar=f.name.upper() if tp is not bool else "BOOL",
-                            help=f"{f.metadata.get('help', '')} ({allowed(f)}; default {f.default})")
+        flags = ["--" + f.name.replace("_", "-")] + ([f.metadata["alias"]]
+                                                     if f.metadata.get("alias") else [])
+        extra: dict[str, Any] = {"nargs": "?", "const": True} if tp is bool else {}
+        parser.add_argument(*flags, dest=f.name, type=_parse_bool if tp is bool else tp,
+                            default=None, metavar=f.name.upper() if tp is not bool else "BOOL",
+                            help=f"{f.metadata.get('help', '')} ({allowed(f)}; default "
+                            f"{f.default}{_paper_note(f)})", **extra)
+
+
+def _paper_note(f: dataclasses.Field) -> str:
+    paper = f.metadata.get("paper", NOT_PAPER)
+    return "" if paper is NOT_PAPER else f"; paper: {paper}"
 
 
 def from_args(cls: type[T], ns: argparse.Namespace, **overrides: Any) -> T:
@@ -212,3 +232,19 @@ def check_output_file(name: str, path: str | os.PathLike[str], *,
         raise ConfigError(name, f"{p} is a directory", parameter=parameter)
     check_writable_dir(name, p.resolve().parent, str(p), parameter=parameter)
     return p
+
+
+# --- options every node shares
+
+
+#: the rclpy executors a node can spin (climber_msgs_py.runtime.make_executor)
+EXECUTORS = ("single", "events")
+
+
+@dataclasses.dataclass
+class ExecutorOption:
+    """The executor a node spins: composed into every node's configuration and the launcher's."""
+
+    executor: str = option("events", "rclpy executor of the node (events: the Jazzy "
+                           "EventsExecutor; single: the SingleThreadedExecutor)",
+                           choices=EXECUTORS)

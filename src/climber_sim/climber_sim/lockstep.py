@@ -31,7 +31,7 @@ Policies (documented in the README):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -39,48 +39,25 @@ from climber_msgs_py.codec import CONTENT, LENGTH, OUT_OF_RANGE, CodecError, che
 from climber_msgs_py.config import ConfigError, from_mapping, option
 from climber_msgs_py.layouts import pack_state_words, run_token
 
-from .geometry import LEG_COUNTS
-from .model import VETOES, RobotState, SimParams, StepOutcome
+from .model import RobotState, StepOutcome
+from .options import ModelOptions, RewardOptions, RunOptions
 from .plant import Plant
-from .rewards import (LCS_REWARDS, PROGRESS, STROKE_CREDITS, StrokeCounter, ga_step_reward,
-                      lcs_rewards, leg_rewards)
-from .stability import RULES
+from .rewards import STEP_REWARDS, StrokeCounter
 
-ALGOS = ("ga", "q", "lcs")
-#: algorithms that learn online, one robot, lock-step
-ONLINE = ("q", "lcs")
 #: the largest population and episode an episode command may ask for (the trainer's own bounds)
 MAX_POPULATION = 1_000_000
 MAX_STEPS = 100_000_000
 
 
 @dataclass
-class SimRun:
-    """What the simulator reads from the trainer's run configuration: the same fields, defaults
-    and ranges as the trainer's flags (a test keeps them in step)."""
+class SimRun(RewardOptions, ModelOptions, RunOptions):
+    """What the simulator reads from the trainer's run configuration: the trainer's own option
+    groups (so the same names, defaults and ranges as its flags), and the run's identity."""
 
     run_id: str = option("", "identifies the run; a repeated configuration is ignored")
-    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
-    seed: int = option(1, "run seed", low=0, high=2**32 - 1)
-    algo: str = option("ga", "learning algorithm", choices=ALGOS)
-    stability: str = option("paper", "stability rule", choices=RULES)
-    seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0,
-                                 high=1.0)
-    veto: str = option("step", "what a failed rule ignores", choices=VETOES)
-    stroke_credit: str = option("cycle", "which strokes pay a leg", choices=STROKE_CREDITS)
-    progress: str = option("net", "what a move is worth", choices=PROGRESS)
-    lcs_reward: str = option("fitness", "LCS: payoff per step", choices=LCS_REWARDS)
-    disable_leg: Optional[int] = option(None, "leg to disable during the run", low=0, high=7)
-    at: int = option(0, "when to disable it (q: step)", low=0)
 
     def check(self) -> None:
-        if self.disable_leg is not None and self.disable_leg >= self.legs:
-            raise ConfigError("disable_leg", f"{self.disable_leg} is out of range; allowed in "
-                              f"[0, {self.legs - 1}] for {self.legs} legs")
-
-    def sim_params(self) -> SimParams:
-        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure,
-                         veto=self.veto)
+        self.check_model()
 
 
 def parse_run(run: Mapping[str, Any] | SimRun, legs: int) -> SimRun:
@@ -167,9 +144,8 @@ class LockstepServer:
         self.legs, self.plant, self.clock = legs, plant, clock
         self.leg_timeout, self.startup_timeout = leg_timeout, startup_timeout
         spec = parse_run(run, legs)
-        self.algo, self.credit, self.progress = spec.algo, spec.stroke_credit, spec.progress
-        self.lcs_reward = spec.lcs_reward
-        self.scheduled_leg = spec.disable_leg if self.algo in ONLINE else None
+        self.spec, self.reward = spec, STEP_REWARDS[spec.algo]
+        self.scheduled_leg = spec.disable_leg if spec.online else None
         self.scheduled_at = spec.at
         self.token = run_token(spec.run_id)
         self.dead = np.zeros(legs, bool)
@@ -221,7 +197,7 @@ class LockstepServer:
                       received=np.zeros(self.legs, bool),
                       actions=np.zeros((population, self.legs), np.int64),
                       sent_at=self.clock(),
-                      counter=StrokeCounter(self.credit, (population, self.legs)),
+                      counter=StrokeCounter(self.spec.stroke_credit, (population, self.legs)),
                       fitness=np.zeros((population, self.legs)),
                       forward=np.zeros(population, np.int64))
         self.ep = ep
@@ -304,14 +280,9 @@ class LockstepServer:
         ep = self.ep
         actions = np.where(ep.state.disabled, 0, ep.actions)
         ep.state, res = self.plant.step(ep.state, actions)
-        if self.algo == "q":
-            rewards = leg_rewards(res.moved, res.culprit, self.progress)
-        elif self.algo == "lcs":
-            rewards = lcs_rewards(self.lcs_reward, ep.counter, res.moved, res.culprit, res.power,
-                                  res.ret, self.progress)
-        else:
-            rewards = ga_step_reward(ep.counter, res.moved, res.power, res.ret, self.progress)
-        ep.fitness += rewards * (self.algo not in ONLINE)
+        rewards = self.reward(ep.counter, res, self.spec)
+        if not self.spec.online:  # the GA's fitness is the episode's sum
+            ep.fitness += rewards
         ep.forward += res.moved > 0
         out = [Out("reward", {"episode": ep.episode, "step": ep.t}, rewards.astype(np.float64))]
         ep.t += 1

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 
@@ -88,3 +89,24 @@ def lcs_rewards(kind: str, counter: StrokeCounter, moved: np.ndarray, culprit: n
     if kind != "fitness":
         raise ValueError(f"lcs reward must be one of {LCS_REWARDS}, got {kind!r}")
     return ga_step_reward(counter, moved, power, ret, progress) + UNSTABLE_PENALTY * culprit
+
+
+def _ga_reward(counter: StrokeCounter, out: Any, spec: Any) -> np.ndarray:
+    return ga_step_reward(counter, out.moved, out.power, out.ret, spec.progress)
+
+
+def _q_reward(counter: StrokeCounter, out: Any, spec: Any) -> np.ndarray:
+    return leg_rewards(out.moved, out.culprit, spec.progress)
+
+
+def _lcs_reward(counter: StrokeCounter, out: Any, spec: Any) -> np.ndarray:
+    return lcs_rewards(spec.lcs_reward, counter, out.moved, out.culprit, out.power, out.ret,
+                       spec.progress)
+
+
+#: (P, N) what one step pays each leg, by algorithm, from the step's outcome (moved, culprit,
+#: power, ret), the episode's stroke counter and the run's reward options (progress,
+#: lcs_reward): the simulator publishes it, the GA sums it into the fitness, and an online leg
+#: learns from its own column, so all three compute it with the same function
+STEP_REWARDS: dict[str, Callable[[StrokeCounter, Any, Any], np.ndarray]] = {
+    "ga": _ga_reward, "q": _q_reward, "lcs": _lcs_reward}

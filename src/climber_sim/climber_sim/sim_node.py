@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ConfigError, option
+from climber_msgs_py.config import ConfigError, ExecutorOption, option
 from climber_msgs_py.ros_params import declare
 
 from . import viz
@@ -27,7 +27,7 @@ PLANTS = ("model", "bridge")
 
 
 @dataclass
-class SimNodeConfig:
+class SimNodeConfig(ExecutorOption):
     legs: int = option(4, "number of legs of the robot", choices=LEG_COUNTS)
     leg_timeout: float = option(5.0, "seconds a live leg may take to answer a step before it is "
                                 "treated as lost (disabled)", low=0.01, high=3600.0)
@@ -39,7 +39,6 @@ class SimNodeConfig:
                         "through the hardware bridge", choices=PLANTS)
     driver: str = option("climber_sim.bridge:ModelledDriver", "bridge only: module:Class of the "
                          "RobotDriver")
-    executor: str = option("events", "rclpy executor", choices=("single", "events"))
 
 
 def load_driver(spec: str) -> type:
@@ -226,5 +225,10 @@ def main(args: list[str] | None = None) -> int:
     return runtime.run(SimNode, args)
 
 
-if __name__ == "__main__":
+def script() -> None:
+    """The console script (``ros2 run``): leave the process the way the node's own runs do."""
     runtime.exit_process(main(sys.argv))
+
+
+if __name__ == "__main__":
+    script()

@@ -13,6 +13,7 @@ import numpy as np
 
 from climber_msgs_py.config import ConfigError
 from climber_sim import seeding
+from climber_sim.criteria import EPISODE_WALK
 from leg_agent.classifier import genome_bits
 from leg_agent.observation import obs_bits
 
@@ -20,9 +21,6 @@ from . import checkpoint
 from .config import TrainConfig
 from .episode import EpisodeResult, run_episode
 from .ga import breed, express, leg_stats, pointer_bits, random_population
-
-#: forward moves in a 20-step episode that count as walking when --stop-at is 0
-WALK_FORWARD = 18
 
 Evaluator = Callable[[np.ndarray, np.ndarray | None], EpisodeResult]
 
@@ -70,7 +68,7 @@ class GARun:
         return mask
 
     def walk_threshold(self) -> int:
-        return self.cfg.stop_at or WALK_FORWARD
+        return self.cfg.stop_at or EPISODE_WALK.forward
 
     def candidate_walks(self, genomes: np.ndarray, forward: int) -> bool:
         """The stop test on a generation's best robot (expressed rule sets) and its forward

@@ -20,14 +20,14 @@ def missing_matplotlib() -> str | None:
     return None
 
 
-def _pyplot():
+def pyplot():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
 
 
-def _save(fig: Any, path: str | Path) -> list[Path]:
+def save_figure(fig: Any, path: str | Path) -> list[Path]:
     base = Path(path)
     base = base.with_suffix("") if base.suffix.lower() in (".png", ".svg") else base
     base.parent.mkdir(parents=True, exist_ok=True)
@@ -46,7 +46,7 @@ def _band(ax: Any, x: np.ndarray, ys: np.ndarray, label: str) -> None:
 
 def ga_learning_curve(histories: Sequence[list[dict]], path: str | Path, title: str = "") -> list[Path]:
     """Per-generation fitness (mean over legs of each leg's max and mean), spread over seeds."""
-    plt = _pyplot()
+    plt = pyplot()
     g = min(len(h) for h in histories)
     x = np.arange(g)
     best = np.array([[np.mean(r["fitness"]["max"]) for r in h[:g]] for h in histories])
@@ -58,7 +58,7 @@ def ga_learning_curve(histories: Sequence[list[dict]], path: str | Path, title: 
     ax.set(xlabel="generation", ylabel="fitness per leg (max 40)", ylim=(0, 41),
            title=title or f"GA, {len(histories)} seed(s)")
     ax.legend(loc="lower right")
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -66,7 +66,7 @@ def ga_learning_curve(histories: Sequence[list[dict]], path: str | Path, title: 
 def forward_rate_curve(curves: Sequence[Sequence[float]], path: str | Path, block: int = 100,
                        events: Sequence[dict] = (), title: str = "") -> list[Path]:
     """Forward moves per block of steps over time, spread over seeds, events as vertical lines."""
-    plt = _pyplot()
+    plt = pyplot()
     k = min(len(c) for c in curves)
     ys = np.array([list(c)[:k] for c in curves], dtype=float)
     x = (np.arange(k) + 1) * block
@@ -78,20 +78,20 @@ def forward_rate_curve(curves: Sequence[Sequence[float]], path: str | Path, bloc
     ax.set(xlabel="time step", ylabel=f"forward moves / {block}", ylim=(0, block * 1.1),
            title=title or f"Q-learning, {len(curves)} seed(s)")
     ax.legend(loc="lower right")
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
 
 def gait_diagram(planted: np.ndarray, path: str | Path, title: str = "gait") -> list[Path]:
     """Stance (dark) and swing (light) per leg over time."""
-    plt = _pyplot()
+    plt = pyplot()
     t, n = planted.shape
     fig, ax = plt.subplots(figsize=(max(4, t * 0.25), 0.4 * n + 1))
     ax.imshow(planted.T, aspect="auto", cmap="Greys", vmin=0, vmax=1, interpolation="nearest")
     ax.set_yticks(range(n), leg_names(n))
     ax.set(xlabel="time step", title=title + " (dark = foot planted)")
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -116,7 +116,46 @@ def draw_summary(summary: dict[str, Any], path: str | Path) -> list[Path]:
     files += gait_diagram(pattern_array(summary["gait_pattern"]), f"{base}-gait",
                           f"gait: {summary['gait']}")
     if "disable" in summary:
-        from .study_plots import disable_curve
         files += disable_curve([summary["disable"]], f"{base}-disable",
                                f"GA, {label}: leg {summary['disable']['leg']} lost")
     return files
+
+
+def disable_curve(runs: Sequence[dict[str, Any]], path: str | Path, title: str = "") -> list[Path]:
+    """The best controller's forward moves per 100 steps over generations, aligned on the
+    generation the leg was lost (0), median and IQR over runs, with each run's own trace faint."""
+    plt = pyplot()
+    runs = [r for r in runs if r.get("disabled_at") is not None]
+    fig, ax = plt.subplots(figsize=(7, 4))
+
+    def at(r: dict[str, Any]) -> int:  # the loss's index in the run's curve
+        return r["disabled_at"] - r.get("curve_from_generation", 0)
+    runs = [r for r in runs if at(r) >= 0]
+    if runs:
+        before = max(at(r) for r in runs)
+        after = max(len(r["curve_per_100"]) - at(r) for r in runs)
+        rows = []
+        for r in runs:
+            c, d = list(r["curve_per_100"]), at(r)
+            row = [np.nan] * (before - d) + c + [c[-1]] * (after - (len(c) - d))
+            rows.append(row)
+        ys = np.array(rows, dtype=float)
+        x = np.arange(-before, after)
+        if len(runs) > 1:
+            for row in ys:
+                ax.plot(x, row, lw=0.5, alpha=0.35, color="grey")
+            with np.errstate(all="ignore"):
+                ok = np.sum(~np.isnan(ys), axis=0) > 0
+                lo, med, hi = (np.nanpercentile(ys[:, ok], q, axis=0) for q in (25, 50, 75))
+            ax.plot(x[ok], med, label="median best controller")
+            ax.fill_between(x[ok], lo, hi, alpha=0.25)
+        else:
+            ax.plot(x, ys[0], label="best controller")
+        ax.axvline(0, ls="--", c="red", lw=1)
+        ax.text(0, 101, " leg disabled", color="red", va="bottom", fontsize=8)
+    ax.set(xlabel="generations since the leg was disabled", ylabel="forward moves / 100 steps",
+           ylim=(0, 110), title=title or f"GA, leg disabled after walking, {len(runs)} run(s)")
+    ax.legend(loc="lower right", fontsize=8)
+    out = save_figure(fig, path)
+    plt.close(fig)
+    return out

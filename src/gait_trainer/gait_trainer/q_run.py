@@ -1,4 +1,4 @@
-"""An online Q-learning run: one robot, one Q-table per leg, lock-step for ``steps`` steps.
+"""An online run (Q-learning, the LCS): one robot, one controller per leg, lock-step for ``steps``.
 
 Rewards (the paper): +0.5 to every leg when the robot moves forward, -0.3 to a leg that raised its
 foot in a step that was unstable. With ``freeze`` a gait detector watches the last ``gait_window``
@@ -13,12 +13,8 @@ import numpy as np
 
 from climber_sim import seeding
 from climber_sim.model import disable, initial, transition
-from climber_sim.rewards import leg_rewards
-from leg_agent.agent import GaitDetector
-from leg_agent.observation import obs_bits
-from leg_agent.qlearning import QLearner
-from leg_agent.robot_view import robot_view_bits, robot_views
-from leg_agent.team_explore import SplitMemory, team_move
+from leg_agent.controller import ONLINE_CONTROLLERS, GaitDetector, watch
+from leg_agent.robot_view import robot_views
 
 from .config import TrainConfig
 from .episode import leg_messages, leg_observation
@@ -60,47 +56,49 @@ class QTrace:
         return (fwd + self.strokes[self.t - w:self.t].sum(axis=0)).astype(float).tolist()
 
 
-class QRun:
+class OnlineRun:
+    """One robot, one :class:`~leg_agent.controller.Controller` per leg, lock-step for
+    ``cfg.steps`` steps: the same controllers, in the same order of calls, as the leg nodes."""
+
+    #: the controllers' algorithm (a subclass's; the configuration's ``algo`` may name another)
+    algo = "q"
+
     def __init__(self, cfg: TrainConfig) -> None:
         self.cfg = cfg
         self.sim = cfg.sim_params()
         self.seals = seeding.SealDraws(cfg.seed)
-        bits = robot_view_bits(cfg.legs) if cfg.q_view == "robot" else obs_bits(cfg.observe)
-        self.learners = [QLearner(cfg.q_params(), seeding.rng(cfg.seed, "leg", i), bits)
-                         for i in range(cfg.legs)]
+        make = ONLINE_CONTROLLERS[self.algo]
+        self.controllers = [make(cfg, i) for i in range(cfg.legs)]
         self.state = initial(self.sim, 1)
         self.moved = np.zeros(1, dtype=np.int8)
         self.messages = np.zeros((1, cfg.legs), dtype=np.uint64)
         self.t = 0
         self.trace = QTrace(cfg.steps, cfg.legs, cfg.episode_steps)
         self.detector = GaitDetector(cfg.gait_window, cfg.gait_threshold) if cfg.freeze else None
-        self.splits = SplitMemory(cfg.team_epoch, cfg.team_split, cfg.team_patience)
         self.events: list[dict[str, Any]] = []
 
+    @property
+    def learners(self) -> list[Any]:
+        """Each leg's learner (its Q-table or classifier population)."""
+        return [c.learner for c in self.controllers]
+
+    def observations(self) -> np.ndarray:
+        """(1, N) what every leg sees before this step."""
+        if self.controllers[0].robot_view:
+            return robot_views(self.moved, self.state.lift, self.state.swing)
+        return leg_observation(self.moved, self.state, self.messages, self.cfg.observe)
+
     def step(self) -> None:
-        cfg = self.cfg
         self.disable_if_due()
-        if cfg.q_view == "robot":
-            obs = robot_views(self.moved, self.state.lift, self.state.swing)
-        else:
-            obs = leg_observation(self.moved, self.state, self.messages, cfg.observe)
-        explore = not (self.detector and self.detector.frozen)
-        actions = np.zeros((1, cfg.legs), dtype=np.int64)
-        draw = self.splits.draw(self.t)
-        for i, learner in enumerate(self.learners):
-            if not self.state.disabled[0, i]:
-                move = team_move(cfg.seed, self.t, i, cfg.epsilon, cfg.team_epoch,
-                                 bool(self.moved[0] > 0), cfg.explore_when, draw,
-                                 cfg.team_moves) \
-                    if cfg.exploration == "shared" else None
-                actions[:, i] = learner.decide(obs[:, i], explore=explore, shared=move)
-        u = self.seals.at(self.t, 1, cfg.legs) if self.sim.seal_failure > 0.0 else None
+        obs = self.observations()
+        live = ~self.state.disabled[0]
+        actions = np.zeros((1, self.cfg.legs), dtype=np.int64)
+        for i in np.flatnonzero(live):
+            actions[:, i] = self.controllers[i].decide(obs[:, i], self.t, self.moved)
+        u = self.seals.at(self.t, 1, self.cfg.legs) if self.sim.seal_failure > 0.0 else None
         self.state, out = transition(self.state, actions, self.sim, seal_u=u)
-        rewards = leg_rewards(out.moved, out.culprit, cfg.progress)
-        for i, learner in enumerate(self.learners):
-            if not self.state.disabled[0, i]:
-                learner.update(rewards[:, i])
-        self.splits.push(self.t, int(out.moved[0]))
+        for i in np.flatnonzero(live):
+            self.controllers[i].learn(out, self.t)
         self.finish_step(actions, out)
 
     def disable_if_due(self) -> None:
@@ -111,26 +109,27 @@ class QRun:
             self.events.append({"step": self.t, "event": "disable", "leg": cfg.disable_leg})
 
     def finish_step(self, actions: np.ndarray, out: Any) -> None:
-        """After the learners' updates: the messages the legs post, the trace, the gait
+        """After the controllers learned: the messages the legs post, the trace, the gait
         detector (freeze or resume learning), then the next step."""
         self.messages = leg_messages(self.cfg.message, actions, self.state)
         self.moved = out.moved
-        fwd = bool(out.moved[0] > 0)
-        self.trace.record(self.t, fwd, self.state.contact[0], (out.power | out.ret)[0],
-                          int(out.moved[0]))
-        if self.detector is not None:
-            decision = self.detector.push(fwd)
-            if decision:
-                for learner in self.learners:
-                    learner.learning = decision == "resume"
-                    if decision == "resume":
-                        self.on_resume(learner)
-                self.events.append({"step": self.t, "event": decision})
+        self.trace.record(self.t, bool(out.moved[0] > 0), self.state.contact[0],
+                          (out.power | out.ret)[0], int(out.moved[0]))
+        decision = watch(self.detector, self.controllers, out.moved)
+        if decision:
+            self.events.append({"step": self.t, "event": decision})
         self.t += 1
-
-    def on_resume(self, learner: Any) -> None:
-        """A learner whose learning resumes (``--resume-forget``)."""
-        learner.forget(self.cfg.resume_forget)
 
     def done(self) -> bool:
         return self.t >= self.cfg.steps
+
+    def run_to_end(self) -> "OnlineRun":
+        while not self.done():
+            self.step()
+        return self
+
+
+class QRun(OnlineRun):
+    """Q-learning per leg (the paper's Learning 2)."""
+
+    algo = "q"

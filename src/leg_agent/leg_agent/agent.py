@@ -25,7 +25,6 @@ actions from any other sender on its topic are dropped (``foreign_sender``).
 """
 from __future__ import annotations
 
-import dataclasses
 import secrets
 from dataclasses import dataclass
 from typing import Any, Mapping
@@ -36,22 +35,15 @@ from climber_msgs_py import topics
 from climber_msgs_py.codec import CONTENT, LENGTH, OUT_OF_RANGE, CodecError, check_actions
 from climber_msgs_py.config import ConfigError, from_mapping, option
 from climber_msgs_py.layouts import LOST, run_token, unpack_state_words
-from climber_sim import seeding
-from climber_sim.geometry import LEG_COUNTS, NO_LEG, neighbours
-from climber_sim.lockstep import ALGOS
-from climber_sim.rewards import LCS_REWARDS, PROGRESS, STROKE_CREDITS, StrokeCounter, \
-    lcs_rewards, leg_rewards
+from climber_sim.geometry import NO_LEG, neighbours
+from climber_sim.options import ONLINE, RewardOptions, RunOptions
 
-from .classifier import MATCHING, ClassifierController, genome_bits
-from .observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, compose, detector,
-                          obs_bits, state_message)
-from .lcs import EXPLORE_GROUPS, EXPLORE_SCHEDULES, LCSLearner, make_learner
-from .qlearning import EXPLORATIONS, Q_UPDATES, QLearner, QParams
-from .robot_view import Q_VIEWS, robot_view, robot_view_bits
-from .team_explore import EXPLORE_WHEN, TEAM_MOVES, TEAM_SPLITS, SplitMemory, team_move
-
-#: algorithms that learn online, one robot, lock-step (the rest evaluate GA rule sets)
-ONLINE = ("q", "lcs")
+from .classifier import genome_bits
+from .controller import (ONLINE_CONTROLLERS, Controller, GaitDetector, RulesController,
+                         watch)
+from .observation import action_message, compose, detector, obs_bits, state_message
+from .options import DetectorOptions, LCSOptions, LegOptions, QOptions
+from .robot_view import robot_view
 
 
 @dataclass
@@ -72,62 +64,11 @@ def new_sender() -> int:
 
 
 @dataclass
-class LegRun:
-    """What a leg reads from the trainer's run configuration: the same fields, defaults and
-    ranges as the trainer's flags (a test keeps them in step)."""
+class LegRun(DetectorOptions, LCSOptions, QOptions, LegOptions, RewardOptions, RunOptions):
+    """What a leg reads from the trainer's run configuration: the trainer's own option groups
+    (so the same names, defaults and ranges as its flags), and the run's identity."""
 
     run_id: str = option("", "identifies the run; a repeated configuration is ignored")
-    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
-    seed: int = option(1, "run seed", low=0, high=2**32 - 1)
-    algo: str = option("ga", "learning algorithm", choices=ALGOS)
-    message: str = option("state", "what a leg posts", choices=MESSAGE_KINDS)
-    matching: str = option("exact", "rule choice when no rule matches", choices=MATCHING)
-    observe: str = option("compact", "what a leg's rules see", choices=OBSERVATIONS)
-    progress: str = option("net", "what a move is worth", choices=PROGRESS)
-    alpha: float = option(0.2, "Q-learning rate", low=0.0, high=1.0)
-    gamma: float = option(0.9, "Q-learning discount", low=0.0, high=1.0)
-    temperature: float = option(0.1, "Boltzmann temperature", low=1e-6, high=100.0)
-    hysteresis: float = option(1.0, "learning rate for Q-value decreases / alpha", low=0.0,
-                               high=1.0)
-    q_init: float = option(0.0, "initial Q-value", low=-100.0, high=100.0)
-    q_update: str = option("plain", "Q update", choices=Q_UPDATES)
-    exploration: str = option("boltzmann", "Q action choice while learning",
-                              choices=EXPLORATIONS)
-    epsilon: float = option(0.05, "exploration probability", low=0.0, high=1.0)
-    team_epoch: int = option(200, "steps between exploration team redraws", low=1,
-                             high=100_000_000)
-    team_split: str = option("random", "which split of the legs the teams use",
-                             choices=TEAM_SPLITS)
-    team_patience: int = option(1, "epochs a kept split may go on without progress", low=1,
-                                high=1_000_000)
-    team_moves: str = option("relative", "what a team exploration step draws from",
-                             choices=tuple(TEAM_MOVES))
-    explore_when: str = option("always", "when a step may explore", choices=EXPLORE_WHEN)
-    q_view: str = option("local", "what a Q-learner sees", choices=Q_VIEWS)
-    stroke_credit: str = option("cycle", "which strokes pay a leg (lcs fitness payoff)",
-                                choices=STROKE_CREDITS)
-    lcs_population: int = option(2000, "LCS: most micro-classifiers per leg", low=10,
-                                 high=100_000)
-    lcs_beta: float = option(0.2, "LCS: learning rate", low=0.0, high=1.0)
-    lcs_eps0: float = option(0.01, "LCS: accuracy threshold", low=0.0, high=100.0)
-    lcs_theta_ga: int = option(25, "LCS: GA threshold", low=0, high=1_000_000)
-    lcs_mutation: float = option(0.0, "LCS: GA mutation", low=0.0, high=1.0)
-    lcs_p_hash: float = option(0.0, "LCS: # probability in covering", low=0.0, high=1.0)
-    lcs_explore: float = option(0.3, "LCS: exploration probability", low=0.0, high=1.0)
-    lcs_explore_group: str = option("group", "LCS: exploration stream", choices=EXPLORE_GROUPS)
-    lcs_explore_schedule: str = option("progress", "LCS: exploration schedule",
-                                       choices=EXPLORE_SCHEDULES)
-    lcs_progress_window: int = option(100, "LCS: progress average window", low=1,
-                                      high=1_000_000)
-    lcs_restart_after: int = option(15000, "LCS: restart after this many steps without "
-                                    "walking", low=0, high=100_000_000)
-    lcs_p_init: float = option(0.0, "LCS: initial prediction", low=-100.0, high=100.0)
-    lcs_reward: str = option("fitness", "LCS: payoff per step", choices=LCS_REWARDS)
-    freeze: bool = option(False, "stop learning once a gait is detected")
-    resume_forget: float = option(1.0, "Q-values kept on a resume", low=0.0, high=1.0)
-    gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
-    gait_threshold: float = option(0.9, "forward fraction that counts as a gait", low=0.0,
-                                   high=1.0)
 
 
 def parse_run(run: Mapping[str, Any], legs: int) -> LegRun:
@@ -140,36 +81,6 @@ def parse_run(run: Mapping[str, Any], legs: int) -> LegRun:
         raise CodecError(f"run_config: the run has {spec.legs} legs, this leg node was started "
                          f"for {legs}", CONTENT)
     return spec
-
-
-class GaitDetector:
-    """Forward fraction over a sliding window, with freeze/resume decisions (see q_run)."""
-
-    def __init__(self, window: int, threshold: float) -> None:
-        self.window, self.threshold = window, threshold
-        self._buf = np.zeros(window, dtype=bool)
-        self._n = 0
-        self.frozen = False
-        self._since = 0
-
-    def fraction(self) -> float:
-        return float(self._buf.sum()) / self.window
-
-    def push(self, forward: bool) -> str | None:
-        """Add a step; return ``"freeze"`` or ``"resume"`` when the decision changes."""
-        self._buf[self._n % self.window] = forward
-        self._n += 1
-        self._since += 1
-        if self._n < self.window:
-            return None
-        f = self.fraction()
-        if not self.frozen and f >= self.threshold:
-            self.frozen, self._since = True, 0
-            return "freeze"
-        if self.frozen and f < self.threshold and self._since >= self.window:
-            self.frozen, self._since = False, 0
-            return "resume"
-        return None
 
 
 class LegAgent:
@@ -186,13 +97,13 @@ class LegAgent:
         self.algo = "ga"
         self.message = "action"
         self.matching, self.observe = "exact", "full"
-        self.learner: QLearner | LCSLearner | None = None
-        self.credit: StrokeCounter | None = None
+        #: the online controller (Q, LCS); a GA run has one per episode in ``rules``
+        self.controller: Controller | None = None
         self.detector: GaitDetector | None = None
-        #: shared exploration's split draws, learned from the moved flags (Q-learning)
-        self.splits: SplitMemory | None = None
+        #: the step this leg last acted in (an online controller learns only from those)
+        self.acted_at: tuple[int, int] = (-1, -1)
         self.genomes: dict[int, np.ndarray] = {}
-        self.rules: dict[int, ClassifierController] = {}
+        self.rules: dict[int, RulesController] = {}
         self.states: dict[tuple[int, int], tuple[int, np.ndarray, int | None]] = {}
         self.actions: dict[tuple[int, int], dict[int, tuple[np.ndarray, int | None]]] = {}
         #: robots of each episode, from its rule sets or its first state
@@ -230,20 +141,10 @@ class LegAgent:
                 del self.genomes[e]
                 self.population.pop(e, None)
         self.rules.clear()
-        if self.algo in ONLINE:
-            if self.algo == "q":
-                bits = robot_view_bits(self.legs) if spec.q_view == "robot" \
-                    else obs_bits(self.observe)
-                self.learner = QLearner(QParams.from_settings(dataclasses.asdict(spec)),
-                                        seeding.rng(spec.seed, "leg", self.leg), bits)
-                self.splits = SplitMemory(spec.team_epoch, spec.team_split, spec.team_patience)
-            else:
-                self.learner = make_learner(dataclasses.asdict(spec), self.leg)
-                self.credit = StrokeCounter(spec.stroke_credit, (1, self.legs))
-            self.detector = GaitDetector(spec.gait_window, spec.gait_threshold) \
-                if spec.freeze else None
-        else:
-            self.learner, self.detector = None, None
+        self.controller = ONLINE_CONTROLLERS[spec.algo](spec, self.leg) if spec.online else None
+        self.detector = GaitDetector(spec.gait_window, spec.gait_threshold) \
+            if spec.online and spec.freeze else None
+        self.acted_at = (-1, -1)
         return True
 
     def _robots(self, what: str, episode: int, robots: int) -> None:
@@ -271,8 +172,7 @@ class LegAgent:
             self.counters.duplicate += 1
             return []
         if self.run is not None:  # decode now: refused on arrival, and decoded only once
-            self.rules[episode] = ClassifierController(g, obs_bits(self.observe),
-                                                       matching=self.matching)
+            self.rules[episode] = self._rules(g)
         self.genomes[episode] = g
         self.population[episode] = g.shape[0]
         for e in [e for e in self.genomes if e < episode - 1]:
@@ -352,6 +252,35 @@ class LegAgent:
             del got[k]
         return got
 
+    def _rules(self, genomes: np.ndarray) -> RulesController:
+        return RulesController(genomes, obs_bits(self.observe), self.matching)
+
+    def _ready(self, e: int, t: int, final: int, f: dict[str, np.ndarray], robots: int) -> bool:
+        """Whether everything step (e, t) needs is here: the episode's rule sets (GA) and, with
+        ``message="action"``, the live neighbours' actions of the step before."""
+        if final or f["disabled"][0, self.leg]:
+            return True
+        if self.algo == "ga" and e not in self.genomes:
+            return False
+        if self.message == "action" and t > 0:
+            got = self._held_actions(e, t - 1, robots)
+            return all(k == NO_LEG or f["disabled"][0, k] or k in got for k in self.slots)
+        return True
+
+    def _learn(self, e: int, t: int, f: dict[str, np.ndarray]) -> None:
+        """State (e, t) carries the outcome of step t - 1: the online controller learns from it
+        if this leg acted in that step; a missed step breaks the chain."""
+        if self.controller is None:
+            return
+        if self.last == (e, t - 1):
+            if self.acted_at == (e, t - 1):
+                self.controller.learn(_Outcome(f), t - 1)
+            decision = watch(self.detector, [self.controller], f["moved"])
+            if decision:
+                self.events.append(f"{decision} at step {t - 1}")
+        elif t > 0 or self.last != (-1, -1):
+            self.controller.reset_episode()
+
     def try_act(self) -> list[tuple]:
         if self.run is None or not self.states:
             return []
@@ -366,75 +295,29 @@ class LegAgent:
                 f"state: {words.shape[0]} robots, Q-learning runs one", LENGTH)))
             return self.try_act()
         f = unpack_state_words(words)
-        me = self.leg
-        consecutive = self.last == (e, t - 1)
-        out: list[tuple] = []
-        if not final and not f["disabled"][0, me]:
-            if self.algo == "ga" and e not in self.genomes:
-                return []
-            if self.message == "action" and t > 0:
-                got = self._held_actions(e, t - 1, words.shape[0])
-                for k in self.slots:
-                    if k != NO_LEG and not f["disabled"][0, k] and k not in got:
-                        return []
-        # everything needed is here: learn from the last step, then decide
-        if self.algo in ONLINE:
-            if consecutive:  # state (e, t) carries the outcome, hence the reward, of step t - 1
-                if self.algo == "q":
-                    self.learner.update(leg_rewards(f["moved"], f["culprit"],
-                                                    self.run.progress)[:, me])
-                    self.splits.push(t - 1, int(f["moved"][0]))
-                else:
-                    r = lcs_rewards(self.run.lcs_reward, self.credit, f["moved"], f["culprit"],
-                                    f["power"], f["ret"], self.run.progress)
-                    self.learner.update(r[:, me], int(f["moved"][0]))
-                if self.detector is not None:
-                    decision = self.detector.push(bool(f["moved"][0] > 0))
-                    if decision:
-                        self.learner.learning = decision == "resume"
-                        if decision == "resume" and self.algo == "q":
-                            self.learner.forget(self.run.resume_forget)
-                        self.events.append(f"{decision} at step {t - 1}")
-            elif t > 0 or self.last != (-1, -1):
-                self.learner.reset_episode()
+        if not self._ready(e, t, final, f, words.shape[0]):
+            return []
+        self._learn(e, t, f)
         self.last = key
         self._prune()
         if final:
-            if self.algo == "q":
-                out.append(("qtable", {"leg": me, "steps": t}, self.learner.table[0]))
-            elif self.algo == "lcs":  # its prediction array per word, 0 where nothing matches
-                out.append(("qtable", {"leg": me, "steps": t},
-                            np.nan_to_num(self.learner.table(), nan=0.0)))
-            return out
-        if f["disabled"][0, me]:
-            if f["lost"][me]:  # the simulator gave up on this leg: say it is here
+            table = None if self.controller is None else self.controller.table()
+            return [] if table is None else [("qtable", {"leg": self.leg, "steps": t}, table)]
+        if f["disabled"][0, self.leg]:
+            if f["lost"][self.leg]:  # the simulator gave up on this leg: say it is here
                 self.counters.present += 1
-                out.append(("action", self._action_header(e, t),
-                            np.zeros(words.shape[0], np.uint8)))
-            return out
-        if self.algo == "q" and self.run.q_view == "robot":
-            obs = robot_view(f["moved"], f["lift"], f["swing"], me)
+                return [("action", self._action_header(e, t), np.zeros(words.shape[0], np.uint8))]
+            return []
+        controller = self.controller or self.rules.get(e) or self.rules.setdefault(
+            e, self._rules(self.genomes[e]))
+        if controller.robot_view:
+            obs = robot_view(f["moved"], f["lift"], f["swing"], self.leg)
         else:
             obs = self._observation(e, t, f)
-        if self.algo == "q":
-            frozen = self.detector is not None and self.detector.frozen
-            run = self.run
-            move = team_move(run.seed, t, me, run.epsilon, run.team_epoch,
-                             bool(f["moved"][0] > 0), run.explore_when,
-                             self.splits.draw(t), run.team_moves) \
-                if run.exploration == "shared" else None
-            act = self.learner.decide(obs, explore=not frozen, shared=move)
-        elif self.algo == "lcs":
-            frozen = self.detector is not None and self.detector.frozen
-            act = self.learner.decide(obs, explore=not frozen)
-        else:
-            if e not in self.rules:
-                self.rules[e] = ClassifierController(self.genomes[e], obs_bits(self.observe),
-                                                     matching=self.matching)
-            act = self.rules[e].decide(obs)
+        act = controller.decide(obs, t, f["moved"])
         self.counters.acted += 1
-        out.append(("action", self._action_header(e, t), act.astype(np.uint8)))
-        return out
+        self.acted_at = key
+        return [("action", self._action_header(e, t), act.astype(np.uint8))]
 
     def _action_header(self, e: int, t: int) -> dict[str, int]:
         return {"episode": e, "step": t, "leg": self.leg, "run": self.token or 0,
@@ -458,3 +341,10 @@ class LegAgent:
                 slots[:, j] = state_message(f["lift"][:, k], f["swing"][:, k], f["contact"][:, k],
                                             f["disabled"][:, k])
         return compose(det, slots, self.observe)
+
+
+class _Outcome:
+    """The outcome fields of unpacked state words, as a controller learns from them."""
+
+    def __init__(self, f: dict[str, np.ndarray]) -> None:
+        self.moved, self.culprit, self.power, self.ret = f["moved"], f["culprit"], f["power"], f["ret"]

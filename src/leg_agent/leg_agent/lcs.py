@@ -40,6 +40,7 @@ import numpy as np
 
 from climber_sim import seeding
 from climber_sim.actions import N_ACTIONS
+from climber_sim.criteria import ONLINE_WALK
 
 from .observation import OBS_BITS, obs_bits
 
@@ -47,8 +48,9 @@ EXPLORE_GROUPS = ("independent", "group", "robot")
 #: the stream index of the robot-wide exploration decisions (``explore_group="robot"``)
 ROBOT_STREAM = 8
 EXPLORE_SCHEDULES = ("fixed", "progress")
-#: the progress average (net forward moves per step) at which a leg takes the robot to walk
-WALKING = 0.9
+#: the progress average (net forward moves per step) at which a leg takes the robot to walk: the
+#: online walk criterion as a rate (0.9)
+WALKING = ONLINE_WALK.rate
 
 
 def explore_groups(n_legs: int) -> list[int]:

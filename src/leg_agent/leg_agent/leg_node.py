@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import option
+from climber_msgs_py.config import ExecutorOption, option
 from climber_msgs_py.ros_params import declare
 from climber_sim.geometry import LEG_COUNTS, NO_LEG, leg_name
 
@@ -32,10 +32,9 @@ from .agent import LegAgent
 
 
 @dataclass
-class LegNodeConfig:
+class LegNodeConfig(ExecutorOption):
     leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)
     legs: int = option(4, "number of legs of the robot", choices=LEG_COUNTS)
-    executor: str = option("events", "rclpy executor", choices=("single", "events"))
     neighbour_wait: float = option(15.0, "seconds to wait for every neighbour's action "
                                    "publisher before taking rule sets anyway", low=0.0,
                                    high=3600.0)
@@ -216,5 +215,10 @@ def main(args: list[str] | None = None) -> int:
     return runtime.run(LegNode, args)
 
 
-if __name__ == "__main__":
+def script() -> None:
+    """The console script (``ros2 run``): leave the process the way the node's own runs do."""
     runtime.exit_process(main(sys.argv))
+
+
+if __name__ == "__main__":
+    script()

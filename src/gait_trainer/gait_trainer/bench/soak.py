@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import TrainConfig
-from .q_run import QRun
+from ..config import TrainConfig
+from ..q_run import QRun
 
 COUNTER_LINE = re.compile(r"^\[(\w+)\] \[(climber_sim|leg_\d+)\] final counters (\{.*\})$", re.M)
 #: which counters must stay 0 in a healthy run
@@ -67,7 +67,7 @@ def state_intervals(bag: str | Path, topic: str) -> dict[str, Any] | None:
     """Intervals between consecutive ``state`` messages (their source times) of the bag."""
     from mcap.reader import make_reader
 
-    from .bagread import read_info
+    from ..bags.reader import read_info
     info = read_info(bag)
     times = []
     for f in info.files:
@@ -85,7 +85,7 @@ def state_intervals(bag: str | Path, topic: str) -> dict[str, Any] | None:
 
 
 def bag_counts(bag: str | Path) -> dict[str, int]:
-    from .bagread import read_info
+    from ..bags.reader import read_info
     return {t.name: t.count for t in read_info(bag).topics}
 
 
@@ -96,7 +96,7 @@ def bag_qtables(bag: str | Path, ns: str, legs: int) -> dict[int, np.ndarray]:
 
     from climber_msgs_py import codec, layouts
 
-    from .bagread import read_info
+    from ..bags.reader import read_info
     want = {f"{ns}/leg_{i}/qtable": i for i in range(legs)}
     out: dict[int, np.ndarray] = {}
     for f in read_info(bag).files:
@@ -143,14 +143,14 @@ def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
 
 def bench_soak(steps: int, legs: int, domain_id: int, keep: str | None,
                timeout: float | None = None) -> dict[str, Any]:
-    from .bench_graph import workdir_for
+    from .graph import workdir_for
     with workdir_for(keep, "soak", "climber-soak-") as workdir:
         return _bench_soak(steps, legs, domain_id, workdir, timeout)
 
 
 def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
                 timeout: float | None) -> dict[str, Any]:
-    from .bench_graph import run_launch
+    from .graph import run_launch
     ns = "/climber"
     cfg = TrainConfig(algo="q", legs=legs, steps=steps, **SOAK_SETTINGS)
     # generous: 20 steps/s would be a fifth of the 8-leg rate on an idle 2-core machine

@@ -26,35 +26,24 @@ import numpy as np
 from rclpy.executors import ExternalShutdownException
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ConfigError, check_output_file, option
+from climber_msgs_py.config import ConfigError, ExecutorOption, check_output_file, option
 from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
 
-from . import adapt
-from .config import TrainConfig
-from .episode import EpisodeResult
-from .experiment import ga_progress_line, summarize_ga, summarize_q
-from .ga_run import GARun, resumed_config
+from .. import leg_fault
+from ..config import CheckpointConfig, RecordConfig, TrainConfig
+from ..episode import EpisodeResult
+from ..ga_run import GARun, resumed_config
+from ..q_run import QTrace
+from ..summary import ga_progress_line, summarize_ga, summarize_online
 from .inbox import TrainerInbox
-from .lcs_run import summarize_lcs
-from .q_run import QTrace
 from .shards import Chunk, LegHealth, plan, robot_order
 
-#: algorithms that learn online (one robot, lock-step, the legs learn)
-ONLINE = ("q", "lcs")
 
 
 @dataclass
-class TrainerNodeConfig:
-    bag: str = option("", "bag directory to record to ('' = bags/<algo>_<legs>legs_s<seed>_<time>)")
-    record: bool = option(True, "record the run to a bag")
-    overwrite: bool = option(False, "replace an existing bag directory")
-    compression: str = option("none", "MCAP chunk compression", choices=("none", "zstd"))
-    max_bag_size: int = option(0, "split the bag into files of about this many bytes (0 = no "
-                               "split)", low=0)
-    max_bag_duration: float = option(0.0, "split the bag every this many seconds (0 = no split)",
-                                     low=0.0)
+class TrainerNodeConfig(ExecutorOption, CheckpointConfig, RecordConfig):
     json: str = option("", "write the JSON summary here ('' = none)")
     ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
                                   "appear", low=0.1, high=3600.0)
@@ -62,13 +51,6 @@ class TrainerNodeConfig:
                                 "the run is abandoned", low=0.1, high=3600.0)
     eval_batch: int = option(0, "robots per episode when evaluating a generation (0 = the whole "
                              "population in one episode; 1 for a hardware bridge)", low=0)
-    checkpoint: str = option("", "GA: keep a checkpoint here, replaced atomically every "
-                             "checkpoint_every generations ('' = BAG.ckpt.npz next to the bag "
-                             "when recording, else none)")
-    checkpoint_every: int = option(1, "GA: generations between checkpoints", low=1)
-    resume: str = option("", "GA: continue the run saved in this checkpoint; its settings are "
-                         "used, and generations only if larger ('' = a new run)")
-    executor: str = option("events", "rclpy executor", choices=("single", "events"))
     shards: int = option(1, "GA: simulator + leg groups to split each generation among, under "
                          "<namespace>/shard_0 .. (1 = the unsharded graph in <namespace>)",
                          low=1, high=64)
@@ -84,7 +66,7 @@ class TrainerNode(runtime.ContractNode):
             self.cfg, self.resumed = resumed_config(self.node_cfg.resume, self.cfg)
         n = self.cfg.legs
         self.shards = k_all = self.node_cfg.shards
-        if k_all > 1 and self.cfg.algo != "ga":
+        if k_all > 1 and self.cfg.online:
             raise ConfigError("shards", f"{k_all} shards need algo ga; a Q-learning run steps "
                               "one robot, which cannot be split", parameter=True)
         S = codec.msg_class
@@ -106,7 +88,7 @@ class TrainerNode(runtime.ContractNode):
         from diagnostic_msgs.msg import DiagnosticArray
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
         #: one inbox per shard (each awaits its own episode); ``inbox`` is shard 0's
-        self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.algo in ONLINE else 0,
+        self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.online else 0,
                                      observe=self.cfg.observe, q_view=self.cfg.q_view)
                         for _ in range(k_all)]
         self.inbox = self.inboxes[0]
@@ -122,7 +104,7 @@ class TrainerNode(runtime.ContractNode):
                                          sh(topics.leg_configured(i), k),
                                          lambda msg, k=k, i=i: self.on_configured(msg, k, i),
                                          qos.inbox(qos.LATCHED))
-        if self.cfg.algo in ONLINE:
+        if self.cfg.online:
             self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
                                      qos.inbox(qos.LOCKSTEP))
             for i in range(n):
@@ -136,7 +118,7 @@ class TrainerNode(runtime.ContractNode):
         if self.node_cfg.json:  # refused now, not after the run
             check_output_file("json", self.node_cfg.json, parameter=True)
         if self.node_cfg.record:
-            from .recorder import Recorder
+            from ..bags.recorder import Recorder
             self.bag_path = self._bag_path()
             try:
                 self.recorder = Recorder(self, self.bag_path, topics.catalogue(n, k_all),
@@ -176,7 +158,7 @@ class TrainerNode(runtime.ContractNode):
     def checkpoint_path(self) -> Path | None:
         if self.node_cfg.checkpoint:
             return Path(self.node_cfg.checkpoint)
-        if self.bag_path is not None and self.cfg.algo == "ga":
+        if self.bag_path is not None and not self.cfg.online:
             return self.bag_path.with_name(self.bag_path.name + ".ckpt.npz")
         return None
 
@@ -381,7 +363,7 @@ class TrainerNode(runtime.ContractNode):
             mask = ga.disabled_mask() if cfg.disable_after_walk else None
             rec = ga.step()
             if cfg.disable_after_walk:
-                curve.append(adapt.curve_point(ga, mask))
+                curve.append(leg_fault.curve_point(ga, mask))
             # the checkpoint before anything goes out: a stop request shuts rclpy down, and
             # the next publish fails, but the finished generation is kept
             if ckpt is not None and (ga.generation % save_every == 0 or ga.done()):
@@ -392,7 +374,7 @@ class TrainerNode(runtime.ContractNode):
         self.ga_run = ga
         body, planted = summarize_ga(ga, time.perf_counter() - t0)
         if cfg.disable_after_walk:  # what `experiment --disable-after-walk` reports
-            body["disable"] = adapt.disable_summary(ga, curve, curve_from=curve_from)
+            body["disable"] = leg_fault.disable_summary(ga, curve, curve_from=curve_from)
         return body, planted
 
     def run_q(self) -> tuple[dict[str, Any], np.ndarray]:
@@ -431,9 +413,7 @@ class TrainerNode(runtime.ContractNode):
             self.bag_expect = {name(topics.STATE): cfg.steps + 1,
                                name(topics.REWARD): cfg.steps,
                                **{name(topics.leg_action(i)): cfg.steps for i in live}}
-        if cfg.algo == "lcs":
-            return summarize_lcs(self.trace, self.inbox.events, time.perf_counter() - t0)
-        return summarize_q(self.trace, self.inbox.events, time.perf_counter() - t0)
+        return summarize_online(self.trace, self.inbox.events, time.perf_counter() - t0)
 
     def run(self) -> None:
         cfg = self.cfg
@@ -445,7 +425,7 @@ class TrainerNode(runtime.ContractNode):
                                + (f", recording to {self.bag_path}" if self.recorder else ""))
         self.wait_for_graph()
         try:
-            body, _planted = self.run_ga() if cfg.algo == "ga" else self.run_q()  # q, lcs
+            body, _planted = self.run_ga() if not cfg.online else self.run_q()
         except NodeFailure:
             if self.recorder is not None and self.context.ok():
                 # the event that ended the run reached the inbox in a spin that may have left
@@ -468,9 +448,9 @@ class TrainerNode(runtime.ContractNode):
                    "config": dataclasses.asdict(cfg)}
         if self.recorder is not None:
             keys = ("best_fitness_per_leg", "forward_moves", "gait", "walked") + (
-                ("replay_fitness_per_leg",) if cfg.algo == "ga" else ("curve_per_100",))
+                ("replay_fitness_per_leg",) if not cfg.online else ("curve_per_100",))
             best = {k: summary[k] for k in keys}
-            if cfg.algo == "ga":
+            if not cfg.online:
                 best["rules"] = summary["best_rules"]
                 self.recorder.writer.add_attachment(
                     "best_genomes.json", "application/json",
@@ -518,5 +498,10 @@ def main(args: list[str] | None = None) -> int:
     return runtime.run(TrainerNode, args)
 
 
-if __name__ == "__main__":
+def script() -> None:
+    """The console script (``ros2 run``): leave the process the way the node's own runs do."""
     runtime.exit_process(main(sys.argv))
+
+
+if __name__ == "__main__":
+    script()

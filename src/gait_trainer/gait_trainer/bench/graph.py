@@ -29,10 +29,10 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .bench import Sizes, Timing, fit_columns, linear_fit, proc_status
-from .config import TrainConfig
-from .ga_run import GARun
-from .q_run import QRun
+from .timing import Sizes, Timing, fit_columns, linear_fit, proc_status
+from ..config import TrainConfig
+from ..ga_run import GARun
+from ..q_run import QRun
 
 NODE_MODULES = {"climber_sim.sim_node": "sim", "leg_agent.leg_node": "leg",
                 "gait_trainer.trainer_node": "trainer", "gait_trainer.launch": "launch"}
@@ -178,7 +178,7 @@ def read_control(bag: str | Path) -> Control:
 
     from climber_msgs_py import codec, layouts
 
-    from . import bagread
+    from ..bags import reader as bagread
     wanted = {"state": layouts.STATE, "episode": layouts.EPISODE, "fitness": layouts.FITNESS,
               "ga_stats": layouts.GA_STATS, "action": layouts.ACTION}
     out: Control = {}
@@ -274,7 +274,7 @@ def _process_table(procs: dict[str, dict[str, Any]], window: tuple[int, int] | N
 
 def _control_or_none(run: dict[str, Any]) -> Control:
     """The bag's control messages, or nothing (noted in ``run``) if the bag is unreadable."""
-    from .bagread import BagError
+    from ..bags.reader import BagError
     if not run["bag"]:
         return {}
     try:

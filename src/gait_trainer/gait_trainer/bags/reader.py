@@ -245,7 +245,7 @@ def reindex(path: str | Path) -> dict[str, Any]:
     A complete file is left as it is; an incomplete one is rewritten with everything readable up
     to the first damaged record, and the original is kept beside it as ``NAME_k.mcap.orig``.
     """
-    from .bagfile import metadata_yaml
+    from .writer import metadata_yaml
     p = bag_dir(path)
     files = sorted(p.glob("*.mcap"), key=lambda f: (len(f.name), f.name))
     if not files:

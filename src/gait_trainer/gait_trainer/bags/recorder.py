@@ -25,7 +25,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from climber_msgs_py import codec, qos as contract_qos
 from climber_msgs_py.topics import TopicInfo
 
-from .bagfile import BagWriter, qos_yaml
+from .writer import BagWriter, qos_yaml
 
 RECORD_DEPTH = 10000
 

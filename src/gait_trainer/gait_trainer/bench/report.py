@@ -25,248 +25,18 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import sys
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from dataclasses import asdict
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import baseline
-from .config import PAPER, TrainConfig
-from .episode import run_episode
-from .experiment import WALK_FORWARD
-from .ga_run import GARun
+from ..config import TrainConfig
 
-BASELINE_RATIO_TARGET = 50.0
-
-
-@dataclass
-class Sizes:
-    """How much work each section does (``full`` or ``quick``)."""
-
-    throughput_population: int = 2000
-    throughput_legs: tuple[int, ...] = (4, 8)
-    throughput_reps: int = 5
-    scaling_populations: tuple[int, ...] = (100, 300, 1000, 3000, 10000)
-    scaling_legs: tuple[int, ...] = (4, 6, 8)
-    scaling_generations: int = 3
-    walking_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
-    walking_generations: int = TrainConfig.generations
-    graph_ga_population: int = 2000
-    graph_ga_generations: int = 10
-    graph_q_legs: tuple[int, ...] = (4, 8)
-    graph_q_steps: int = 1000
-    #: rclpy executors of the lock-step runs, measured side by side (the launcher's default last)
-    graph_executors: tuple[str, ...] = ("single", "events")
-    graph_timeout: float = 600.0
-    #: sharded runs (``--shards K``) of the graph GA run; none in --quick (tests/test_shards
-    #: covers their correctness, and K=4 starts 21 processes)
-    graph_shards: tuple[int, ...] = (1, 2, 4)
-    #: seeds of the default job (``launch --seed S``) timed to a walking gait through the graph,
-    #: beside the in-process ``walking`` section's runs of the same seeds
-    graph_walking_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
-    #: time per GA generation through the graph against population, per leg count
-    graph_scaling_populations: tuple[int, ...] = (100, 1000, 3000, 10000)
-    graph_scaling_legs: tuple[int, ...] = (4, 6, 8)
-    graph_scaling_generations: int = 4
-
-
-FULL = Sizes()
-QUICK = Sizes(throughput_population=300, throughput_reps=2, scaling_populations=(100, 1000),
-              scaling_legs=(4,), scaling_generations=2, walking_seeds=(1,),
-              walking_generations=3, graph_ga_population=50, graph_ga_generations=2,
-              graph_q_steps=100, graph_timeout=120.0, graph_shards=(),
-              graph_walking_seeds=(5,),  # seed 5 walks after 69 generations
-              graph_scaling_populations=(100,), graph_scaling_legs=(4,),
-              graph_scaling_generations=2)
-
-
-# --- measuring
-def proc_status(pid: int | str = "self") -> dict[str, int]:
-    """``VmRSS`` and ``VmHWM`` (peak resident set) of a process, in kB, from /proc."""
-    out: dict[str, int] = {}
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            for line in fh:
-                key, _, rest = line.partition(":")
-                if key in ("VmRSS", "VmHWM"):
-                    out[f"{key}_kB"] = int(rest.split()[0])
-    except (FileNotFoundError, ProcessLookupError, PermissionError):
-        pass
-    return out
-
-
-@dataclass
-class Timing:
-    wall: list[float] = field(default_factory=list)
-    cpu: list[float] = field(default_factory=list)
-
-    def add(self, fn: Callable[[], Any]) -> Any:
-        w, c = time.perf_counter(), time.process_time()
-        result = fn()
-        self.cpu.append(time.process_time() - c)
-        self.wall.append(time.perf_counter() - w)
-        return result
-
-    def summary(self) -> dict[str, float]:
-        return {"wall_median_s": statistics.median(self.wall), "wall_min_s": min(self.wall),
-                "cpu_median_s": statistics.median(self.cpu), "cpu_min_s": min(self.cpu)}
-
-
-def linear_fit(x: Sequence[float], y: Sequence[float], relative: bool = False) -> dict[str, float]:
-    """Least-squares ``y = slope * x + intercept``, its R^2 and largest relative residual.
-
-    ``relative`` weighs each point by ``1 / y`` (minimising relative errors), so the small
-    populations count as much as the large ones and the intercept is the fixed cost they show.
-    """
-    xa, ya = np.asarray(x, float), np.asarray(y, float)
-    slope, intercept = np.polyfit(xa, ya, 1, w=1.0 / ya if relative else None)
-    pred = slope * xa + intercept
-    total = float(((ya - ya.mean()) ** 2).sum())
-    r2 = 1.0 - float(((ya - pred) ** 2).sum()) / total if total > 0 else 1.0
-    return {"slope_s_per_robot": float(slope), "intercept_s": float(intercept), "r2": r2,
-            "max_relative_residual": float(np.max(np.abs(ya - pred) / ya))}
-
-
-# --- sections
-def bench_throughput(sz: Sizes) -> dict[str, Any]:
-    """Batched run_episode against the per-robot baseline on generation 0 of the paper's GA (the
-    representation the baseline implements: the full word, one rule set per leg)."""
-    rows = []
-    for legs in sz.throughput_legs:
-        cfg = TrainConfig(**{**PAPER, "legs": legs, "population": sz.throughput_population})
-        run = GARun(cfg)
-        pop, sim, ep = run.population, run.sim, run.ep
-        robots = pop.tolist()  # DEAP individuals are lists; converted once, outside the timing
-        run_episode(pop, sim, ep)  # warm up (stability tables, numpy dispatch)
-        baseline.evaluate_population(robots[:20], sim, ep)
-        t_batched, t_base = Timing(), Timing()
-        res = ref = None
-        for rep in range(sz.throughput_reps):
-            # alternate which goes first, so a change in the machine's load hits both alike
-            order = (0, 1) if rep % 2 == 0 else (1, 0)
-            for which in order:
-                if which == 0:
-                    res = t_batched.add(lambda: run_episode(pop, sim, ep))
-                else:
-                    ref = t_base.add(lambda: baseline.evaluate_population(robots, sim, ep))
-        fit = np.array([r[0] for r in ref], float)
-        fwd = np.array([r[1] for r in ref])
-        strokes = np.array([r[2] for r in ref])
-        mismatched = int((~(fit == res.fitness).all(axis=1) | (fwd != res.forward)
-                          | ~(strokes == res.strokes).all(axis=1)).sum())
-        robot_steps = len(robots) * ep.steps
-        b, s = t_batched.summary(), t_base.summary()
-        rows.append({
-            "legs": legs, "population": len(robots), "steps": ep.steps,
-            "robot_steps": robot_steps, "reps": sz.throughput_reps,
-            "batched": b, "baseline": s,
-            "batched_robot_steps_per_s": robot_steps / b["wall_median_s"],
-            "baseline_robot_steps_per_s": robot_steps / s["wall_median_s"],
-            "ratio_wall": s["wall_median_s"] / b["wall_median_s"],
-            "ratio_cpu": s["cpu_median_s"] / b["cpu_median_s"],
-            "agree": mismatched == 0, "mismatched_robots": mismatched,
-            "forward_max": int(res.forward.max()),
-        })
-    return {"what": "one 20-step episode of generation 0 of the default GA (random rule sets), "
-                    "batched run_episode vs baseline.evaluate_population; medians over reps",
-            "target_ratio": BASELINE_RATIO_TARGET, "rows": rows,
-            "agree": all(r["agree"] for r in rows)}
-
-
-def time_generations(cfg: TrainConfig, generations: int, warmup: int = 1) -> Timing:
-    """Wall and CPU time of ``generations`` consecutive GARun.step calls after ``warmup``."""
-    run = GARun(cfg)
-    for _ in range(warmup):
-        run.step()
-    t = Timing()
-    for _ in range(generations):
-        t.add(run.step)
-    return t
-
-
-def bench_scaling(sz: Sizes) -> dict[str, Any]:
-    rows = []
-    for legs in sz.scaling_legs:
-        for p in sz.scaling_populations:
-            cfg = TrainConfig(legs=legs, population=p, generations=10 ** 6)
-            t = time_generations(cfg, sz.scaling_generations).summary()
-            rows.append({"legs": legs, "population": p, **t,
-                         "us_per_robot": 1e6 * t["wall_median_s"] / p,
-                         "robot_steps_per_s": p * cfg.episode_steps / t["wall_median_s"]})
-    fits = {}
-    for legs in sz.scaling_legs:
-        sel = [r for r in rows if r["legs"] == legs]
-        if len(sel) >= 2:
-            x = [r["population"] for r in sel]
-            fits[str(legs)] = {
-                "wall": linear_fit(x, [r["wall_median_s"] for r in sel]),
-                "wall_relative": linear_fit(x, [r["wall_median_s"] for r in sel], True),
-                "cpu": linear_fit(x, [r["cpu_median_s"] for r in sel])}
-    return {"what": "seconds per GA generation (GARun.step: evaluate + statistics + breed), "
-                    f"median of {sz.scaling_generations} after one warm-up generation, default "
-                    "settings; fit per leg count: seconds = slope * population + intercept, "
-                    "by ordinary least squares ('wall', 'cpu') and by relative error "
-                    "('wall_relative')",
-            "generations_timed": sz.scaling_generations, "rows": rows, "fits": fits}
-
-
-def bench_walking(sz: Sizes) -> dict[str, Any]:
-    runs = []
-    for seed in sz.walking_seeds:
-        cfg = TrainConfig(seed=seed, generations=sz.walking_generations)
-        run = GARun(cfg)
-        t0 = time.perf_counter()
-        walked_at = None
-        forward_max = 0
-        while not run.done():
-            rec = run.step()
-            forward_max = max(forward_max, rec["forward"]["max"])
-            if rec["best_forward"] >= WALK_FORWARD:
-                walked_at = rec["gen"]
-                break
-        runs.append({"seed": seed, "walked": walked_at is not None,
-                     "generation": walked_at, "generations_run": run.generation,
-                     "evaluations": run.evaluations, "seconds": time.perf_counter() - t0,
-                     "best_forward": run.best["forward"] if run.best else None,
-                     "forward_max_any_robot": forward_max})
-    ok = [r for r in runs if r["walked"]]
-    median: dict[str, Any] = {"walked": len(ok), "of": len(runs)}
-    if len(ok) * 2 > len(runs):
-        # failures count as "later than the budget": the median is a success only if most walked
-        inf = float("inf")
-        for key in ("generation", "evaluations", "seconds"):
-            vals = sorted(r[key] if r["walked"] else inf for r in runs)
-            m = statistics.median(vals)
-            median[key] = None if m == inf else m
-    else:
-        median.update(generation=None, evaluations=None, seconds=None,
-                      note="fewer than half of the seeds walked within the budget")
-    return {"what": f"default TrainConfig, stop when the best robot of a generation makes >= "
-                    f"{WALK_FORWARD} of {TrainConfig.episode_steps} forward moves",
-            "config": asdict(TrainConfig(generations=sz.walking_generations)),
-            "budget_generations": sz.walking_generations, "runs": runs, "median": median}
-
-
-# --- report
-def fit_columns(fits: dict[str, Any] | None) -> str:
-    """The table's fit columns: least-squares slope (us/robot), intercept (ms) and R^2, then the
-    relative-error slope and intercept; empty without a fit."""
-    if not fits:
-        return ""
-    a, b = fits["wall"], fits["wall_relative"]
-    return (f"   {a['slope_s_per_robot'] * 1e6:5.1f} {a['intercept_s'] * 1e3:6.1f} "
-            f"({a['r2']:.3f})   {b['slope_s_per_robot'] * 1e6:5.1f} "
-            f"{b['intercept_s'] * 1e3:6.1f}")
-
-
-def _fmt_rate(x: float | None) -> str:
-    if x is None:
-        return "-"
-    return f"{x / 1e6:.2f}M" if x >= 1e6 else f"{x / 1e3:.1f}k" if x >= 1e3 else f"{x:.0f}"
+from .inprocess import bench_scaling, bench_throughput, bench_walking
+from .timing import FULL, QUICK, fit_columns, fmt_rate, proc_status
 
 
 def format_report(rep: dict[str, Any]) -> str:
@@ -281,8 +51,8 @@ def format_report(rep: dict[str, Any]) -> str:
     add(f"{'legs':>4} {'robots':>6} {'batched':>9} {'baseline':>9} {'ratio wall':>10} "
         f"{'ratio cpu':>9} {'agree':>5}")
     for r in tp["rows"]:
-        add(f"{r['legs']:>4} {r['population']:>6} {_fmt_rate(r['batched_robot_steps_per_s']):>9} "
-            f"{_fmt_rate(r['baseline_robot_steps_per_s']):>9} {r['ratio_wall']:>9.1f}x "
+        add(f"{r['legs']:>4} {r['population']:>6} {fmt_rate(r['batched_robot_steps_per_s']):>9} "
+            f"{fmt_rate(r['baseline_robot_steps_per_s']):>9} {r['ratio_wall']:>9.1f}x "
             f"{r['ratio_cpu']:>8.1f}x {str(r['agree']):>5}")
     sc = rep["scaling"]
     add("\n[scaling] seconds per GA generation (GARun.step), in process; "
@@ -312,7 +82,7 @@ def format_report(rep: dict[str, Any]) -> str:
         f"{'-' if m['seconds'] is None else format(m['seconds'], '.1f')}")
     g = rep.get("graph")
     if g is not None:
-        from .bench_graph import format_graph
+        from .graph import format_graph
         lines += format_graph(g)
     return "\n".join(lines)
 
@@ -335,8 +105,8 @@ def _plot_scaling(ax: Any, rows: list[dict[str, Any]], fits: dict[str, Any], key
 
 def plot_report(rep: dict[str, Any], path: str | Path) -> list[Path]:
     """Scaling (time per generation against population) and throughput, as PNG and SVG."""
-    from .plots import _pyplot, _save
-    plt = _pyplot()
+    from ..plots import pyplot, save_figure
+    plt = pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     _plot_scaling(ax1, rep["scaling"]["rows"], rep["scaling"]["fits"], "wall_median_s", "o", "-")
     gs = (rep.get("graph") or {}).get("scaling") or {}
@@ -371,7 +141,7 @@ def plot_report(rep: dict[str, Any], path: str | Path) -> list[Path]:
     ax2.set_ylabel("robot-steps per second")
     ax2.set_title("robot-steps per second\n(in process: one episode; graph GA: whole generation)")
     fig.tight_layout()
-    out = _save(fig, path)
+    out = save_figure(fig, path)
     plt.close(fig)
     return out
 
@@ -438,7 +208,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if ns.no_graph:
         rep["graph"] = {"skipped": True}
     else:
-        from .bench_graph import bench_graph
+        from .graph import bench_graph
         section("graph", lambda: bench_graph(sz, ns.domain_id, ns.keep,
                                              rep["walking"]["runs"]))
     rep["host"]["loadavg_end"] = list(os.getloadavg())
@@ -455,7 +225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def soak_main(ns: argparse.Namespace) -> int:
-    from .bench_soak import bench_soak, format_soak
+    from .soak import bench_soak, format_soak
     rep: dict[str, Any] = {"host": {"cpus": os.cpu_count(), "loadavg_start": list(os.getloadavg()),
                                     "python": platform.python_version(),
                                     "platform": platform.platform()}}

@@ -1,0 +1,71 @@
+"""The run options the robot model and its rewards own, declared once.
+
+The trainer's :class:`~gait_trainer.config.TrainConfig` is composed of these groups and of the
+leg's (:mod:`leg_agent.options`) and the GA's; what the simulator reads from a run configuration
+(:class:`~climber_sim.lockstep.SimRun`) is composed of the same groups, so a flag, a ROS parameter
+and the simulator's check of a received configuration are one declaration.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+from climber_msgs_py.config import ConfigError, option
+
+from .geometry import LEG_COUNTS
+from .model import VETOES, SimParams
+from .rewards import LCS_REWARDS, PROGRESS, STROKE_CREDITS
+from .stability import RULES
+
+#: the learning algorithms; the online ones learn while one robot steps (lock-step)
+ALGOS = ("ga", "q", "lcs")
+ONLINE = ("q", "lcs")
+
+
+@dataclass
+class RunOptions:
+    algo: str = option("ga", "learning algorithm: GA over classifier systems, Q-learning, or an "
+                       "online XCS-style learning classifier system per leg (lcs)",
+                       choices=ALGOS)
+    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
+    seed: int = option(1, "run seed; every random stream is derived from it", low=0, high=2**32 - 1)
+
+    @property
+    def online(self) -> bool:
+        return self.algo in ONLINE
+
+
+@dataclass
+class ModelOptions:
+    stability: str = option("paper", "stability rule", choices=RULES)
+    seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0, high=1.0)
+    veto: str = option("step", "what a failed rule ignores: the whole robot's step (step, the "
+                       "paper's section 3.2) or only the offending legs' outputs (leg: a raise "
+                       "that would destabilise, the planted feet's swings when their strokes "
+                       "conflict; docs/model.md)", choices=VETOES)
+    disable_leg: Optional[int] = option(None, "leg index to disable during the run", low=0, high=7)
+    at: int = option(0, "when to disable it: generation (ga) or step (q)", low=0)
+
+    # (composed with RunOptions, which gives ``legs``)
+    def check_model(self) -> None:
+        legs = self.legs
+        if self.disable_leg is not None and self.disable_leg >= legs:
+            raise ConfigError("disable_leg", f"{self.disable_leg} is out of range; "
+                              f"allowed in [0, {legs - 1}] for {legs} legs")
+
+    def sim_params(self) -> SimParams:
+        return SimParams(legs=self.legs, stability=self.stability, seal_failure=self.seal_failure,
+                         veto=self.veto)
+
+
+@dataclass
+class RewardOptions:
+    stroke_credit: str = option("cycle", "which strokes pay a leg: every one, a return only "
+                                "after the leg's own power stroke (alternating), strokes only in "
+                                "turn (cycle), or none", choices=STROKE_CREDITS, paper="any")
+    progress: str = option("net", "what a move is worth: every forward move, or forward minus "
+                           "backward moves", choices=PROGRESS, paper="forward")
+    lcs_reward: str = option("fitness", "LCS: payoff per step: the Q-learners' reward (paper's "
+                             "Q-learning: q), or the GA's fitness per step (the move plus the "
+                             "leg's own strokes under --stroke-credit) with the same -0.3 for "
+                             "an unstable raise (fitness)", choices=LCS_REWARDS)

@@ -1,0 +1,1 @@
+"""The bag format, written and read without rosbag2: writer, reader, recorder node, player."""

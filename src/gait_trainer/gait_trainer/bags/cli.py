@@ -1,0 +1,79 @@
+"""``python -m gait_trainer.bag {info,reindex} BAG``: what ``ros2 bag info`` / ``reindex`` do.
+
+``info`` prints the bag's files, size, duration, start and end, message count and topics (type,
+count, serialization format). ``reindex`` rebuilds ``metadata.yaml`` (and the MCAP summary of a
+file a killed recorder left incomplete) from what is on disk. A bad bag gives a clear message and
+exit code 1; nothing is modified unless ``reindex`` can repair it.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+from .reader import BagError, read_info, reindex
+
+
+def _stamp(ns: int) -> str:
+    sec = ns / 1e9
+    return time.strftime("%b %d %Y %H:%M:%S", time.localtime(sec)) + \
+        f".{ns % 10**9:09d} ({ns // 10**9}.{ns % 10**9:09d})"
+
+
+def _size(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"
+        n /= 1024
+    return str(n)
+
+
+def format_info(path: str) -> str:
+    info = read_info(path)
+    lines = [f"Files:             {info.files[0].name}"]
+    lines += [f"                   {f.name}" for f in info.files[1:]]
+    lines += [f"Bag size:          {_size(info.size)}",
+              f"Storage id:        {info.storage}",
+              f"ROS Distro:        {info.distro}",
+              f"Duration:          {info.duration_ns / 1e9:.9f}s",
+              f"Start:             {_stamp(info.start_ns)}",
+              f"End:               {_stamp(info.start_ns + info.duration_ns)}",
+              f"Messages:          {info.message_count}"]
+    width = max((len(t.name) for t in info.topics), default=0)
+    for k, t in enumerate(info.topics):
+        head = "Topic information: " if k == 0 else " " * 19
+        lines.append(f"{head}Topic: {t.name:<{width}} | Type: {t.type} | Count: {t.count} | "
+                     f"Serialization Format: {t.serialization_format}")
+    if not info.topics:
+        lines.append("Topic information: ")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m gait_trainer.bag",
+                                description="Inspect and repair rosbag2 (MCAP) bags.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("info", help="print what ros2 bag info prints").add_argument("bag")
+    sub.add_parser("reindex", help="rebuild metadata.yaml and incomplete MCAP summaries"
+                   ).add_argument("bag")
+    ns = p.parse_args(argv)
+    if not Path(ns.bag).exists():
+        p.error(f"bag {ns.bag} does not exist (a bag directory or one of its .mcap files)")
+    try:
+        if ns.cmd == "info":
+            print(format_info(ns.bag))
+        else:
+            res = reindex(ns.bag)
+            print(f"reindexed {ns.bag}: {res['messages']} messages in {len(res['files'])} "
+                  f"file(s)" + (f"; repaired {', '.join(res['repaired'])} (originals kept as "
+                                f"*.orig)" if res["repaired"] else ""))
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

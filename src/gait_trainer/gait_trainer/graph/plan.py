@@ -1,0 +1,217 @@
+"""The launch plan: which node processes a graph has, and the exact command and environment of
+each, as pure data (no process is started here).
+
+``python -m gait_trainer.launch`` runs this plan with :mod:`gait_trainer.graph.supervisor`; a
+ROS 2 launch file can be built from the same plan, so the two cannot drift. ``--only PARTS`` plans
+part of a graph, for a graph spread over machines (docs/deployment.md); ``--shards K`` plans K
+simulators, each with its own legs, under ``<namespace>/shard_k``. DDS discovery stays on this
+host unless ``--discovery-range`` or ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.
+"""
+from __future__ import annotations
+
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from climber_msgs_py.config import ConfigError, ExecutorOption, option
+from climber_msgs_py.ros_params import as_ros_args
+
+from ..config import CheckpointConfig, RecordConfig, TrainConfig
+
+DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+
+
+@dataclass
+class LaunchConfig(ExecutorOption):
+    namespace: str = option("/climber", "namespace of the robot's graph")
+    domain_id: int = option(-1, "ROS_DOMAIN_ID for every node (-1 = inherit)", low=-1, high=232)
+    leg_timeout: float = option(5.0, "seconds before a silent leg is treated as lost",
+                                low=0.01, high=3600.0)
+    plant: str = option("model", "what the simulator node drives", choices=("model", "bridge"))
+    eval_batch: int = option(0, "robots per episode (0 = whole population)", low=0)
+    sigint_grace: float = option(5.0, "seconds between SIGINT and SIGTERM at shutdown",
+                                 low=0.0, high=600.0)
+    sigterm_grace: float = option(3.0, "seconds between SIGTERM and SIGKILL", low=0.0,
+                                  high=600.0)
+    shards: int = option(1, "GA: independent simulator + leg groups, under <namespace>/shard_k, "
+                         "that the trainer splits each generation among", low=1, high=64)
+    only: str = option("", "start only these parts of the graph on this machine, comma-"
+                       "separated: trainer, sim, legs, leg_<i>, shard_<k>, shard_<k>/sim, "
+                       "shard_<k>/legs, shard_<k>/leg_<i> ('' = all)")
+    discovery_range: str = option("inherit", "ROS_AUTOMATIC_DISCOVERY_RANGE of every node "
+                                  "(inherit = the variable if set, else LOCALHOST)",
+                                  choices=DISCOVERY_RANGES)
+    static_peers: str = option("", "ROS_STATIC_PEERS of every node: ';'-separated addresses of "
+                               "the other machines to discover ('' = inherit)")
+    discovery_server: str = option("", "ROS_DISCOVERY_SERVER of every node: ';'-separated "
+                                   "ADDRESS:PORT of Fast DDS discovery servers (the trainer "
+                                   "becomes a super client, to see the whole graph); '' = "
+                                   "inherit")
+    serve_discovery: int = option(-1, "also run Fast DDS discovery server number ID of "
+                                  "--discovery-server on this machine (-1 = none)", low=-1,
+                                  high=255)
+
+
+@dataclass(frozen=True)
+class Part:
+    """One node process of the graph: the trainer, or a shard's simulator or leg."""
+
+    role: str            # "trainer", "sim" or "leg"
+    shard: int = 0
+    leg: int = -1
+
+    def name(self, shards: int) -> str:
+        base = "trainer" if self.role == "trainer" else ("sim" if self.role == "sim"
+                                                          else f"leg_{self.leg}")
+        return base if shards == 1 or self.role == "trainer" else f"shard_{self.shard}/{base}"
+
+
+def graph_parts(legs: int, shards: int) -> list[Part]:
+    """Every process of a graph, in start order: each shard's simulator and legs, the trainer."""
+    out = []
+    for k in range(shards):
+        out.append(Part("sim", k))
+        out += [Part("leg", k, i) for i in range(legs)]
+    return out + [Part("trainer")]
+
+
+_ONLY = re.compile(r"^(?:shard_(?P<shard>\d+)(?:/(?P<sub>sim|legs|leg_\d+))?|trainer|sim|legs|"
+                   r"leg_(?P<leg>\d+))$")
+
+
+def select_parts(only: str, legs: int, shards: int) -> list[Part]:
+    """The parts ``--only`` names (all of them for ''); ConfigError for a name that is not one."""
+    parts = graph_parts(legs, shards)
+    if not only.strip():
+        return parts
+    chosen: set[Part] = set()
+    for item in (x.strip() for x in only.split(",")):
+        m = _ONLY.match(item)
+        if not m:
+            raise ConfigError("only", f"{item!r} is not a part of the graph; allowed trainer, "
+                              "sim, legs, leg_<i>, shard_<k>, shard_<k>/sim, shard_<k>/legs, "
+                              "shard_<k>/leg_<i>")
+        shard = int(m["shard"]) if m["shard"] is not None else None
+        if shard is not None and shard >= shards:
+            raise ConfigError("only", f"{item!r}: shard {shard} does not exist with --shards "
+                              f"{shards}; allowed shard_0 .. shard_{shards - 1}")
+        what = m["sub"] if shard is not None else item
+        leg = None
+        if what and what.startswith("leg_"):
+            leg = int(what[4:])
+            if leg >= legs:
+                raise ConfigError("only", f"{item!r}: leg {leg} does not exist with --legs "
+                                  f"{legs}; allowed leg_0 .. leg_{legs - 1}")
+        for p in parts:
+            if shard is not None and (p.role == "trainer" or p.shard != shard):
+                continue
+            if (what is None and p.role != "trainer") or (what == p.role == "trainer") \
+                    or (what == "sim" and p.role == "sim") \
+                    or (what == "legs" and p.role == "leg") \
+                    or (leg is not None and p.role == "leg" and p.leg == leg):
+                chosen.add(p)
+    return [p for p in parts if p in chosen]
+
+
+def discovery_server_command(servers: str, index: int) -> tuple[list[str], dict[str, str]]:
+    """The command (and extra environment) that runs discovery server ``index`` of a
+    ``ROS_DISCOVERY_SERVER`` list: Fast DDS's own ``fast-discovery-server``, from this
+    interpreter's environment (the PyPI wheels ship it without a library path) or PATH."""
+    entries = [e.strip() for e in servers.split(";")]
+    if not 0 <= index < len(entries) or not entries[index]:
+        raise ConfigError("serve_discovery", f"{index} is not a position in --discovery-server "
+                          f"{servers!r} ({len(entries)} entries)")
+    host, _, port = entries[index].rpartition(":")
+    if not host or not port.isdigit():
+        host, port = entries[index], "11811"
+    exe = Path(sys.prefix) / "bin" / "fast-discovery-server"
+    if not exe.exists():
+        import shutil
+        found = shutil.which("fast-discovery-server")
+        if found is None:
+            raise ConfigError("serve_discovery", "fast-discovery-server (Fast DDS) not found")
+        exe = Path(found)
+    libs = [str(Path(sys.prefix) / "lib")]
+    import site
+    for sp in site.getsitepackages():
+        libs += [str(d) for d in sorted(Path(sp).glob("ros_fastrtps.libs"))]
+    extra = {"LD_LIBRARY_PATH": ":".join(libs + [os.environ.get("LD_LIBRARY_PATH", "")])}
+    return [str(exe), "-i", str(index), "-l", host, "-p", port], extra
+
+
+def discovery_env(env: dict[str, str], lc: "LaunchConfig") -> dict[str, str]:
+    """The discovery variables every node gets: ``--discovery-range`` and ``--static-peers``
+    override the environment; an unset range stays on this host (LOCALHOST)."""
+    env = dict(env)
+    if lc.discovery_range != "inherit":
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = lc.discovery_range
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if lc.static_peers:
+        env["ROS_STATIC_PEERS"] = lc.static_peers
+    if lc.discovery_server:
+        env["ROS_DISCOVERY_SERVER"] = lc.discovery_server
+    if lc.domain_id >= 0:
+        env["ROS_DOMAIN_ID"] = str(lc.domain_id)
+    return env
+
+
+
+
+@dataclass(frozen=True)
+class Command:
+    """One process to start: its name in the output, argv and environment; ``ours`` says it is a
+    climber node (which blocks SIGINT until rclpy is up)."""
+
+    name: str
+    argv: list[str]
+    env: dict[str, str]
+    ours: bool = True
+
+
+def _namespace(lc: LaunchConfig, shard: int) -> str:
+    return lc.namespace if lc.shards == 1 else f"{lc.namespace.rstrip('/')}/shard_{shard}"
+
+
+def node_command(part: Part, cfg: TrainConfig, lc: LaunchConfig, trainer_params: list[str],
+                 env: dict[str, str]) -> Command:
+    """The command of one part of the graph; ``trainer_params`` are the trainer's ``-p`` pairs
+    (:func:`trainer_params`)."""
+    py = sys.executable
+    common = ["--ros-args", "-r", f"__ns:={_namespace(lc, part.shard)}",
+              "-p", f"legs:={cfg.legs}", "-p", f"executor:={lc.executor}"]
+    name = part.name(lc.shards)
+    if part.role == "sim":
+        return Command(name, [py, "-m", "climber_sim.sim_node", *common,
+                              "-p", f"leg_timeout:={lc.leg_timeout}", "-p", f"plant:={lc.plant}"],
+                       env)
+    if part.role == "leg":
+        return Command(name, [py, "-m", "leg_agent.leg_node", *common,
+                              "-r", f"__node:=leg_{part.leg}", "-p", f"leg:={part.leg}"], env)
+    # with a discovery server a client hears only of endpoints it matches; the trainer checks
+    # every leg's and simulator's, so it sees everything
+    tenv = {**env, "ROS_SUPER_CLIENT": "TRUE"} if env.get("ROS_DISCOVERY_SERVER") else env
+    return Command(name, [py, "-m", "gait_trainer.graph.trainer_node", "--ros-args",
+                          "-r", f"__ns:={lc.namespace}", *trainer_params], tenv)
+
+
+def trainer_params(cfg: TrainConfig, lc: LaunchConfig, rec: RecordConfig,
+                   ck: CheckpointConfig, json_path: Path | None) -> list[str]:
+    """The trainer's ``-p`` pairs: the run, its recording and checkpoints, and what the launch
+    decides for every node (executor, evaluation batch, shards)."""
+    return [*as_ros_args(cfg), *as_ros_args(rec, only_changed=False), *as_ros_args(ck),
+            "-p", f"eval_batch:={lc.eval_batch}", "-p", f"executor:={lc.executor}",
+            "-p", f"shards:={lc.shards}",
+            *(["-p", f"json:={json_path}"] if json_path is not None else [])]
+
+
+def plan(cfg: TrainConfig, lc: LaunchConfig, parts: list[Part], env: dict[str, str],
+         params: list[str]) -> list[Command]:
+    """Every process of the launch in start order: the discovery server first (so the nodes
+    find it when they start), then each part."""
+    out = []
+    if lc.serve_discovery >= 0:
+        argv, extra = discovery_server_command(env["ROS_DISCOVERY_SERVER"], lc.serve_discovery)
+        out.append(Command("discovery", argv, {**env, **extra}, ours=False))
+    return out + [node_command(p, cfg, lc, params, env) for p in parts]
