@@ -145,7 +145,7 @@ def generation_fitness(path):
     from rclpy.serialization import deserialize_message
 
     from climber_msgs_py import codec, layouts
-    from gait_trainer import bagread
+    from gait_trainer.bags import reader as bagread
     first, parts = {}, {}
     for m in bagread.iter_messages(bagread.read_info(path)):
         kind = m.topic.rsplit("/", 1)[-1]
@@ -177,8 +177,7 @@ def in_process_ga_robots(cfg):
                                                 axis=1).astype(np.float32)
         return res
     run._evaluate = evaluate
-    while not run.done():
-        run.step()
+    run.run_to_end()
     return run, robots
 
 
@@ -188,7 +187,7 @@ def read_contract(path, suffixes=None):
     from rclpy.serialization import deserialize_message
 
     from climber_msgs_py import codec, layouts
-    from gait_trainer import bagread
+    from gait_trainer.bags import reader as bagread
     by = {"state": layouts.STATE, "episode": layouts.EPISODE, "fitness": layouts.FITNESS,
           "reward": layouts.REWARD, "action": layouts.ACTION, "genomes": layouts.GENOMES,
           "ga_stats": layouts.GA_STATS, "qtable": layouts.QTABLE}

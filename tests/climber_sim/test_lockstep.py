@@ -17,14 +17,8 @@ from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from leg_agent.agent import LegAgent
+from support.lockstep import Clock, assert_same_generations
 
-
-class Clock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 def deliver(server, agents, outs, rng, drop_leg=None):
@@ -90,15 +84,10 @@ def test_ga_generations_match_in_process():
                 outs = server.start_episode(episode, graph.generation, hi - lo,
                                             cfg.episode_steps, mask, lo)
                 parts.append(deliver(server, agents, outs, rng).data.astype(float))
-            f = np.concatenate(parts)
-            forward = f[:, -1].astype(np.int64)
-            return EpisodeResult(fitness=f[:, :-1], forward=forward,
-                                 strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+            return EpisodeResult.from_fitness(np.concatenate(parts))
 
         graph = GARun(cfg, evaluate=graph_eval)
-        for _ in range(cfg.generations):
-            assert ref.step() == graph.step()
-        np.testing.assert_array_equal(ref.population, graph.population)
+        assert_same_generations(ref, graph, cfg.generations)
 
 
 def test_q_run_matches_in_process():
@@ -130,8 +119,7 @@ def test_q_run_matches_in_process():
                           seal_failure=0.05, freeze=True, gait_window=5, gait_threshold=0.2,
                           disable_leg=2, at=300, **extra)
         ref = QRun(cfg)
-        while not ref.done():
-            ref.step()
+        ref.run_to_end()
         if extra.get("team_split") == "win-stay":
             assert any(c.splits.kept > 0 for c in ref.controllers)  # a split was kept
         if "resume_forget" in extra:        # ... and forgetting Q-values on a resume

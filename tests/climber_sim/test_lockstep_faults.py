@@ -18,17 +18,11 @@ from gait_trainer.episode import EpisodeResult
 from gait_trainer.ga_run import GARun
 from helpers import default_genome_bits
 from leg_agent.agent import LegAgent
+from support.lockstep import Clock
 
 BITS = default_genome_bits()  # one leg's rule sets, default observation
 
 
-
-class Clock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 def make(cfg, run_id=None, senders=None):
@@ -363,10 +357,7 @@ def test_generations_with_a_second_publisher_and_replayed_actions_match_in_proce
             # the first episode without the adversary, so every leg's own sender is bound first
             f = deliver_with(server, agents, outs, rng,
                              quiet if episode == 1 else adversary(rng, nrng))
-            f = f.data.astype(float)
-            forward = f[:, -1].astype(np.int64)
-            return EpisodeResult(fitness=f[:, :-1], forward=forward,
-                                 strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+            return EpisodeResult.from_fitness(f.data)
 
         graph = GARun(cfg, evaluate=graph_eval)
         for _ in range(cfg.generations):

@@ -17,16 +17,11 @@ from gait_trainer.episode import EpisodeResult
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from leg_agent.agent import LegAgent, LegRun
+from support.lockstep import Clock, assert_same_generations
 from helpers import default_genome_bits
 
 RUN = dataclasses.asdict(TrainConfig(legs=4, seed=1, population=3, generations=1))
 
-
-class Clock:
-    now = 0.0
-
-    def __call__(self):
-        return self.now
 
 
 def server(run=RUN):
@@ -292,15 +287,10 @@ def test_a_ga_run_fed_junk_between_its_messages_equals_the_in_process_run():
         with pytest.raises(CodecError):
             srv.start_episode(episode, 0, len(pop), cfg.episode_steps, np.zeros(5))
         outs = srv.start_episode(episode, 0, len(pop), cfg.episode_steps, np.zeros(4, bool))
-        f = deliver_with_junk(srv, agents, outs, rng, stats).data.astype(float)
-        forward = f[:, -1].astype(np.int64)
-        return EpisodeResult(fitness=f[:, :-1], forward=forward,
-                             strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+        return EpisodeResult.from_fitness(deliver_with_junk(srv, agents, outs, rng, stats).data)
 
     graph = GARun(cfg, evaluate=graph_eval)
-    for _ in range(cfg.generations):
-        assert ref.step() == graph.step()
-    np.testing.assert_array_equal(ref.population, graph.population)
+    assert_same_generations(ref, graph, cfg.generations)
     assert stats["rejected"] > 500 and not any(a.late_rejects for a in agents)
 
 
@@ -308,8 +298,7 @@ def test_a_q_run_fed_junk_between_its_messages_equals_the_in_process_run():
     rng, stats = random.Random(5), {"rejected": 0}
     cfg = TrainConfig(algo="q", legs=4, seed=3, steps=150, seal_failure=0.05)
     ref = QRun(cfg)
-    while not ref.done():
-        ref.step()
+    ref.run_to_end()
     run = dataclasses.asdict(cfg)
     srv = LockstepServer(4, ModelPlant(cfg.sim_params(), cfg.seed), run, Clock())
     agents = [LegAgent(i, 4) for i in range(4)]

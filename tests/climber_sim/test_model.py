@@ -6,7 +6,7 @@ import pytest
 from climber_sim.actions import BACKWARD, DOWN, FORWARD, NONE, UP
 from climber_sim.model import (DRAGGED, OK, OPPOSED, UNSTABLE, RobotState, SimParams, disable,
                                initial, transition)
-from model_states import act, assert_same_state, make_state
+from support.model_states import act, assert_same_state, make_state
 
 P4 = SimParams(legs=4)
 

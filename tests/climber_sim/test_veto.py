@@ -8,7 +8,7 @@ import pytest
 from climber_sim.actions import BACKWARD, DOWN, FORWARD, NONE, UP
 from climber_sim.model import (DRAGGED, OK, OPPOSED, UNSTABLE, SimParams, disable,
                                initial, transition)
-from model_states import act, assert_same_state, make_state
+from support.model_states import act, assert_same_state, make_state
 
 LEG4 = SimParams(legs=4, veto="leg")
 L1, R1, L2, R2 = range(4)

@@ -162,7 +162,7 @@ def replay_to_probe(bag, topic_spec, *replay_args):
     (the player's count can come first)."""
     with ros_domain() as dom:
         env = ros_env(dom)
-        probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "probe.py"), "3",
+        probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "support" / "probe.py"), "3",
                                   topic_spec], env=env, stdout=subprocess.PIPE, text=True)
         assert json.loads(probe.stdout.readline())["ready"]
         play = subprocess.run([sys.executable, "-m", "gait_trainer.replay", str(bag), *replay_args,

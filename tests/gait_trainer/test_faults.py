@@ -81,8 +81,7 @@ def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_r
         codes = {p.name: p.stop() for p in [sim, *agents]}
     assert set(codes.values()) == {0}, codes
     ref = GARun(cfg)
-    while not ref.done():
-        ref.step()
+    ref.run_to_end()
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["history"] == ref.history
     assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
@@ -243,7 +242,7 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     # after the run starts) is copying with time left for the three stops of leg 3
     cfg = TrainConfig(legs=4, seed=9, population=30, generations=50, seal_failure=0.05,
                       message="action")
-    probe_py = Path(__file__).resolve().parents[1] / "action_probe.py"
+    probe_py = Path(__file__).resolve().parents[1] / "support" / "action_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
@@ -276,8 +275,7 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     assert min(sent.values()) >= 20, sent  # it really was there for many steps
     summary = json.loads((tmp_path / "s.json").read_text())
     ref = GARun(cfg)
-    while not ref.done():
-        ref.step()
+    ref.run_to_end()
     assert summary["history"] == ref.history
     assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
     assert not [e for e in summary["events"] if e.get("event") == "leg_lost"]

@@ -16,8 +16,7 @@ pytestmark = pytest.mark.graph
 
 def in_process_ga(cfg):
     run = GARun(cfg)
-    while not run.done():
-        run.step()
+    run.run_to_end()
     return run
 
 
@@ -72,8 +71,7 @@ def test_q_learning_through_the_graph_equals_in_process(tmp_path, legs, extra):
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((tmp_path / "s.json").read_text())
     ref = QRun(cfg)
-    while not ref.done():
-        ref.step()
+    ref.run_to_end()
     assert summary["curve_per_100"] == ref.trace.curve()
     assert summary["best_fitness_per_leg"] == ref.trace.last_episode_fitness()
     bag = read_bag(tmp_path / "bag")
@@ -84,8 +82,7 @@ def test_q_learning_through_the_graph_equals_in_process(tmp_path, legs, extra):
     if extra.get("veto") == "leg":
         # the simulator node used the per-leg veto: the step veto learns other tables
         step = QRun(dataclasses.replace(cfg, veto="step"))
-        while not step.done():
-            step.step()
+        step.run_to_end()
         assert any(not np.array_equal(a.table, b.table)
                    for a, b in zip(step.learners, ref.learners))
 
@@ -243,8 +240,7 @@ def test_lcs_through_the_graph_equals_in_process(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((tmp_path / "s.json").read_text())
     ref = LCSRun(cfg)
-    while not ref.done():
-        ref.step()
+    ref.run_to_end()
     assert ref.t == 300 and ref.trace.forward.sum() > 0
     assert summary["curve_per_100"] == ref.trace.curve()
     assert summary["net_curve_per_100"] == ref.net_curve()
@@ -266,7 +262,7 @@ def test_legs_listen_to_neighbour_actions_only_when_their_message_list_holds_the
     from climber_sim.geometry import neighbours
     listeners = [int((neighbours(legs) == i).sum()) for i in range(legs)]
     assert min(listeners) >= 1
-    probe_py = Path(__file__).resolve().parents[1] / "config_probe.py"
+    probe_py = Path(__file__).resolve().parents[1] / "support" / "config_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
         sim, nodes = start_sim_and_legs(env, tmp_path, "/m", 5.0, legs=legs)

@@ -41,8 +41,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
     cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=60, steps=1500,
                       message=message)
     ref = GARun(cfg) if algo == "ga" else QRun(cfg)
-    while not ref.done():
-        ref.step()
+    ref.run_to_end()
     with ros_domain() as dom:
         env = ros_env(dom)
         ros = ["--ros-args", "-r", "__ns:=/t"]
@@ -51,7 +50,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
         legs = [Proc(f"leg_{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
                                   "-p", f"legs:={LEGS}", "-p", f"leg:={i}"], env, tmp_path)
                 for i in range(LEGS)]
-        probe = Proc("probe", [ROOT / "tests" / "bad_probe.py", LEGS, algo, REPEAT, 90, message,
+        probe = Proc("probe", [ROOT / "tests" / "support" / "bad_probe.py", LEGS, algo, REPEAT, 90, message,
                                *ros],
                      env, tmp_path)
         for p in [sim, *legs, probe]:

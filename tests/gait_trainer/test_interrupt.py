@@ -38,8 +38,7 @@ def alive(pid, start):
 def reference():
     run = GARun(TrainConfig(seed=5, population=30, generations=GENERATIONS, seal_failure=0.05,
                             stop_at=0))
-    while not run.done():
-        run.step()
+    run.run_to_end()
     return run.history
 
 

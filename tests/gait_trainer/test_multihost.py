@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-import netns
+from support import netns
 from gait_trainer.config import PAPER, TrainConfig
 from helpers import Proc, generation_fitness, in_process_ga_robots, ros_domain, ros_env
 

@@ -16,8 +16,7 @@ SMALL = dict(population=60, generations=6)
 
 def ga_result(cfg):
     run = GARun(cfg)
-    while not run.done():
-        run.step()
+    run.run_to_end()
     return run
 
 
@@ -35,8 +34,7 @@ def test_same_seed_gives_identical_q_runs():
     runs = []
     for _ in range(2):
         r = QRun(cfg)
-        while not r.done():
-            r.step()
+        r.run_to_end()
         runs.append(r)
     np.testing.assert_array_equal(runs[0].trace.forward, runs[1].trace.forward)
     np.testing.assert_array_equal(runs[0].trace.planted, runs[1].trace.planted)
@@ -55,8 +53,7 @@ def test_checkpoint_resumes_to_the_identical_result(tmp_path, structure):
     half.save(tmp_path / "ck.npz")
     del half
     resumed = GARun.resume(tmp_path / "ck.npz")
-    while not resumed.done():
-        resumed.step()
+    resumed.run_to_end()
     assert resumed.history == straight.history
     assert resumed.best == straight.best
     np.testing.assert_array_equal(resumed.population, straight.population)

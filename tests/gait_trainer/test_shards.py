@@ -48,8 +48,7 @@ def test_a_wrong_split_would_change_this_run():
     a simulator stream per shard would do) gives another history."""
     cfg = TrainConfig(**SEALS)
     ref = GARun(cfg)
-    while not ref.done():
-        ref.step()
+    ref.run_to_end()
     wrong = GARun(cfg)
 
     def evaluate(pop, disabled):
@@ -60,8 +59,7 @@ def test_a_wrong_split_would_change_this_run():
         return EpisodeResult(*(np.concatenate([getattr(r, f) for r in parts])
                                for f in ("fitness", "forward", "strokes")))
     wrong._evaluate = evaluate
-    while not wrong.done():
-        wrong.step()
+    wrong.run_to_end()
     assert wrong.history != ref.history
 
 

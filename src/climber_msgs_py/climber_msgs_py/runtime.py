@@ -173,7 +173,7 @@ class ContractNode(Node):
                             *args: Any, **kwargs: Any) -> Any:
         # rclpy passes the message info too when the callback cannot take the message alone;
         # the counting wrapper follows the same rule (the Jazzy EventsExecutor fails on such a
-        # callback: a node that needs the info takes messages itself, see gait_trainer.recorder)
+        # callback: a node that needs the info takes messages itself, see gait_trainer.bags.recorder)
         try:
             inspect.signature(callback).bind(object())
             with_info = False

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -142,17 +143,36 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
         raise ValueError(f"actions must have shape {state.lift.shape}, got {actions.shape}")
     if check and actions.size and (actions.min() < 0 or actions.max() > 8):
         raise ValueError("actions must be in 0..8")
-    # Each robot's legs as bits of one integer per robot (leg i is bit i), so the robot-level
-    # rules are a few bitwise operations on (P,) arrays.
+    m = _masks(state, actions, params, rng, seal_u)
+    step = _transition_leg if params.veto == "leg" else _transition_step
+    return step(state, params, m)
+
+
+class _Masks(NamedTuple):
+    """One step's leg masks: each robot's legs as the bits of one integer (leg i is bit i, see
+    ``bit``), so the robot-level rules are a few bitwise operations on (P,) arrays."""
+
+    bit: np.ndarray      # (N,) each leg's bit
+    full: np.uint8       # every leg's bit
+    up: np.ndarray       # commands: raise, lower, swing to the front, swing back
+    down: np.ndarray
+    front: np.ndarray
+    back: np.ndarray
+    lift: np.ndarray     # the state: raised, swung to the front, planted, disabled
+    swing: np.ndarray
+    contact: np.ndarray
+    dis: np.ndarray
+    live: np.ndarray     # not disabled
+    seals: np.ndarray    # a lowered foot would seal
+
+
+def _masks(state: RobotState, actions: np.ndarray, params: SimParams,
+           rng: np.random.Generator | None, seal_u: np.ndarray | None) -> _Masks:
     n = state.lift.shape[1]
     bit = _leg_bits(n)
     full = np.uint8((1 << n) - 1)
     up, down, front, back = _commands(actions, bit)
-    lift, swing = _pack_legs(state.lift, bit), _pack_legs(state.swing, bit)
-    contact, dis = _pack_legs(state.contact, bit), _pack_legs(state.disabled, bit)
-    live = ~dis & full
-
-    # 1. lift phase
+    dis = _pack_legs(state.disabled, bit)
     if params.seal_failure > 0.0:
         if seal_u is None:
             if rng is None:
@@ -162,27 +182,30 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
         seals = _pack_legs(np.asarray(seal_u) >= params.seal_failure, bit)
     else:
         seals = full
-    if params.veto == "leg":
-        return _transition_leg(state, params, bit, full, up, down, front, back, lift, swing,
-                               contact, dis, live, seals)
-    new_lift = ((lift | (up & live)) & ~(down & live)) | dis
-    lowered = lift & ~new_lift
-    new_contact = ~new_lift & ((lowered & seals) | (~lowered & contact)) & full
+    return _Masks(bit, full, up, down, front, back, _pack_legs(state.lift, bit),
+                  _pack_legs(state.swing, bit), _pack_legs(state.contact, bit), dis,
+                  ~dis & full, seals)
 
+
+def _transition_step(state: RobotState, params: SimParams,
+                     m: _Masks) -> tuple[RobotState, StepOutcome]:
+    """``transition`` with the whole-step veto (the paper's section 3.2)."""
+    bit, full, lift, swing, contact, live = m.bit, m.full, m.lift, m.swing, m.contact, m.live
+    # 1. lift phase
+    new_lift = ((lift | (m.up & live)) & ~(m.down & live)) | m.dis
+    lowered = lift & ~new_lift
+    new_contact = ~new_lift & ((lowered & m.seals) | (~lowered & contact)) & full
     # 2. stability of the planted set
     planted = new_contact
-    stable = np.take(stability_table(n, params.stability), planted)
-
+    stable = np.take(stability_table(len(bit), params.stability), planted)
     # 3. swing phase
     to_front, to_back, power, reverse, any_power, any_reverse, opposed, dragged = _strokes(
-        planted, live, front, back, swing)
-
+        planted, live, m.front, m.back, swing)
     failure = np.where(~stable, UNSTABLE,
                        np.where(opposed, OPPOSED, np.where(dragged, DRAGGED, OK))).astype(np.int8)
     ok = failure == OK
     moved = np.where(ok, any_power.astype(np.int8) - any_reverse.astype(np.int8), 0).astype(np.int8)
     keep = np.where(ok, full, np.uint8(0))  # all legs' bits where the step succeeded
-
     new_state = RobotState(
         lift=_unpack_legs((new_lift & keep) | (lift & ~keep), bit),
         swing=_unpack_legs(swing ^ ((to_front | to_back) & keep), bit),
@@ -193,7 +216,7 @@ def transition(state: RobotState, actions: np.ndarray, params: SimParams,
     outcome = StepOutcome(
         moved=moved, failure=failure, power=_unpack_legs(power & keep, bit),
         ret=_unpack_legs(new_lift & to_front & keep, bit),
-        culprit=_unpack_legs(unstable & live & up & ~lift, bit))
+        culprit=_unpack_legs(unstable & live & m.up & ~lift, bit))
     return new_state, outcome
 
 
@@ -212,14 +235,14 @@ def _strokes(planted: np.ndarray, live: np.ndarray, front: np.ndarray, back: np.
     return to_front, to_back, power, reverse, any_power, any_reverse, opposed, dragged
 
 
-def _transition_leg(state: RobotState, params: SimParams, bit: np.ndarray, full: np.uint8,
-                    up: np.ndarray, down: np.ndarray, front: np.ndarray, back: np.ndarray,
-                    lift: np.ndarray, swing: np.ndarray, contact: np.ndarray, dis: np.ndarray,
-                    live: np.ndarray, seals: np.ndarray) -> tuple[RobotState, StepOutcome]:
-    """``transition`` with the per-leg veto; every argument is a (P,) leg mask as there.
+def _transition_leg(state: RobotState, params: SimParams,
+                    m: _Masks) -> tuple[RobotState, StepOutcome]:
+    """``transition`` with the per-leg veto (docs/model.md).
 
     Every stability rule is monotone (a superset of a stable set is stable), so lowering a foot
     never destabilises and only raises are judged."""
+    bit, full, up, down, front, back = m.bit, m.full, m.up, m.down, m.front, m.back
+    lift, swing, contact, dis, live, seals = m.lift, m.swing, m.contact, m.dis, m.live, m.seals
     n = len(bit)
     table = stability_table(n, params.stability)
     # 1a. lowers always apply; the support before any raise must be stable, else (only possible

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from climber_msgs_py.config import ConfigError, add_arguments, from_args, option, paper_settings
 from climber_sim.options import ModelOptions, RewardOptions, RunOptions
@@ -143,6 +145,13 @@ class RecordConfig:
                                "split)", low=0, alias="-b")
     max_bag_duration: float = option(0.0, "split the bag every this many seconds (0 = no split)",
                                      low=0.0)
+
+    def bag_path(self, cfg: TrainConfig) -> Path:
+        """``bag``, or the default name: the run and the local time it starts."""
+        if self.bag:
+            return Path(self.bag)
+        stamp = time.strftime("%Y%m%d_%H%M%S")
+        return Path("bags") / f"{cfg.algo}_{cfg.legs}legs_s{cfg.seed}_{stamp}"
 
 
 @dataclass

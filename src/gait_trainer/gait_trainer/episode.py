@@ -69,6 +69,15 @@ class EpisodeResult:
     actions: np.ndarray | None = None   # (T, P, N)
     moved: np.ndarray | None = None     # (T, P)
 
+    @classmethod
+    def from_fitness(cls, f: np.ndarray) -> "EpisodeResult":
+        """From the simulator's fitness message: (P, N + 1), each leg's fitness and then the
+        robot's forward moves (its strokes are the fitness less the forward moves)."""
+        f = np.asarray(f, dtype=float)
+        forward = f[:, -1].astype(np.int64)
+        return cls(fitness=f[:, :-1], forward=forward,
+                   strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+
 
 def run_episode(genomes: np.ndarray, sim: SimParams, ep: EpisodeParams,
                 seals: SealDraws | None = None, disabled: np.ndarray | None = None,

@@ -161,6 +161,11 @@ class GARun:
             return bool(last["walks"]) if "walks" in last else last["best_forward"] >= cfg.stop_at
         return False
 
+    def run_to_end(self) -> "GARun":
+        while not self.done():
+            self.step()
+        return self
+
     # --- checkpoints
     def save(self, path: str | Path) -> Path:
         arrays = {"population": self.population, "collaborators": self.collaborators}

@@ -14,7 +14,6 @@ import json
 import os
 import signal
 import sys
-import time
 from pathlib import Path
 from typing import Sequence
 
@@ -107,9 +106,7 @@ def configure(parser: argparse.ArgumentParser, ns: argparse.Namespace):
 def outputs(parser: argparse.ArgumentParser, ns: argparse.Namespace, cfg: TrainConfig,
             rec: RecordConfig) -> tuple[RecordConfig, Path | None]:
     """The bag (its default name from the run) and the JSON summary's path, both checked."""
-    stamp = time.strftime("%Y%m%d_%H%M%S")
-    bag = Path(rec.bag or f"bags/{cfg.algo}_{cfg.legs}legs_s{cfg.seed}_{stamp}") \
-        if rec.record else None
+    bag = rec.bag_path(cfg) if rec.record else None
     json_path = Path(ns.json) if ns.json else (Path(f"{bag}.json") if bag else None)
     try:
         check_outputs(bag, rec.overwrite, json_path, ns.plot, default_bag=not rec.bag)

@@ -19,6 +19,7 @@ import json
 import re
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -56,103 +57,137 @@ def select_topics(info: BagInfo, include: list[str] | None, exclude: list[str] |
     return chosen - set(exclude or [])
 
 
-def play(ns: argparse.Namespace, info: BagInfo) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.node import Node
-    from std_srvs.srv import Trigger
+class Player:
+    """The replay node: a publisher per chosen topic with its recorded QoS, pause/resume
+    services, and ``/clock`` when asked; :meth:`run` publishes the bag's messages on time."""
 
-    from climber_msgs_py.codec import msg_class
-    topics = select_topics(info, ns.topics, ns.exclude_topics, ns.topics_regex)
-    remap = dict(r.split(":=", 1) for r in ns.remap)
-    rclpy.init()
-    node = Node("climber_player")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    pubs = {t.name: node.create_publisher(msg_class(t.type), remap.get(t.name, t.name),
-                                          qos_from_recorded(t.qos))
-            for t in info.topics if t.name in topics}
-    state = {"paused": ns.start_paused}
+    def __init__(self, ns: argparse.Namespace, info: BagInfo) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from std_srvs.srv import Trigger
 
-    def service(value: Any) -> Any:
+        from climber_msgs_py.codec import msg_class
+        self.ns, self.info = ns, info
+        chosen = select_topics(info, ns.topics, ns.exclude_topics, ns.topics_regex)
+        remap = dict(r.split(":=", 1) for r in ns.remap)
+        self.node = Node("climber_player")
+        self.ex = SingleThreadedExecutor()
+        self.ex.add_node(self.node)
+        self.pubs = {t.name: self.node.create_publisher(
+            msg_class(t.type), remap.get(t.name, t.name), qos_from_recorded(t.qos))
+            for t in info.topics if t.name in chosen}
+        self.paused = ns.start_paused
+        for name, value in (("pause", True), ("resume", False), ("toggle_paused", None)):
+            self.node.create_service(Trigger, f"~/{name}", self._pause_service(value))
+        self.clock_pub = None
+        if ns.clock is not None:
+            from rclpy.qos import QoSProfile
+            from rosgraph_msgs.msg import Clock
+            self.clock_pub = self.node.create_publisher(Clock, "/clock", QoSProfile(depth=1))
+        self.t0 = info.start_ns + int(ns.start_offset * 1e9)
+        self.t_end = self.t0 + int(ns.playback_duration * 1e9) \
+            if ns.playback_duration > 0 else None
+        self.sent = 0
+
+    def _pause_service(self, value: bool | None) -> Any:
         def cb(_req: Any, res: Any) -> Any:
-            state["paused"] = (not state["paused"]) if value is None else value
-            res.success, res.message = True, "paused" if state["paused"] else "playing"
+            self.paused = (not self.paused) if value is None else value
+            res.success, res.message = True, "paused" if self.paused else "playing"
             return res
         return cb
-    for name, value in (("pause", True), ("resume", False), ("toggle_paused", None)):
-        node.create_service(Trigger, f"~/{name}", service(value))
-    clock_pub = None
-    if ns.clock is not None:
-        from rosgraph_msgs.msg import Clock
-        from rclpy.qos import QoSProfile
-        clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1))
-    t0 = info.start_ns + int(ns.start_offset * 1e9)
-    t_end = t0 + int(ns.playback_duration * 1e9) if ns.playback_duration > 0 else None
-    sent = 0
-    try:
-        if ns.wait_for_subscribers > 0:
-            deadline = time.monotonic() + ns.wait_for_subscribers
-            while True:
-                unheard = sorted(t for t, p in pubs.items() if p.get_subscription_count() < 1)
-                if not unheard:
-                    break
-                if time.monotonic() > deadline:
-                    print(f"error: no subscriber on {', '.join(unheard)} after "
-                          f"{ns.wait_for_subscribers:g}s", file=sys.stderr)
-                    return 1
-                ex.spin_once(timeout_sec=0.05)
-        time.sleep(ns.delay)
-        while True:
-            wall0: float | None = None
-            paused_for = 0.0
-            next_clock = 0.0
-            for m in iter_messages(info):
-                if m.topic not in pubs or m.log_time < t0:
-                    continue
-                if t_end is not None and m.log_time > t_end:
-                    break
-                if wall0 is None:
-                    # the play clock starts once the first message is read, not before the bag
-                    # is opened: reading and decompressing its first chunk can take a while on a
-                    # busy machine, and the messages due in that time would go out in a burst
-                    wall0 = time.monotonic()
-                due = (m.log_time - t0) / 1e9 / ns.rate
-                while True:
-                    now = time.monotonic()
-                    if state["paused"]:
-                        p0 = now
-                        ex.spin_once(timeout_sec=0.05)
-                        paused_for += time.monotonic() - p0
-                        continue
-                    elapsed = now - wall0 - paused_for
-                    if clock_pub is not None and elapsed >= next_clock:
-                        from rosgraph_msgs.msg import Clock
-                        from rclpy.time import Time
-                        c = Clock()
-                        c.clock = Time(nanoseconds=t0 + int(elapsed * ns.rate * 1e9)).to_msg()
-                        clock_pub.publish(c)
-                        next_clock = elapsed + 1.0 / ns.clock
-                    if elapsed >= due:
-                        break
-                    wait = due - elapsed
-                    if clock_pub is not None:
-                        wait = min(wait, max(0.0, next_clock - elapsed))
-                    ex.spin_once(timeout_sec=min(wait, 0.05))
-                pubs[m.topic].publish(m.data)
-                sent += 1
-            if not ns.loop:
-                break
-        # give late subscribers' reliable queues time to drain
-        end = time.monotonic() + 0.5
+
+    def wait_for_subscribers(self) -> str | None:
+        """With ``--wait-for-subscribers S``: None once every topic has a subscriber, else the
+        error after S seconds."""
+        deadline = time.monotonic() + self.ns.wait_for_subscribers
+        while self.ns.wait_for_subscribers > 0:
+            unheard = sorted(t for t, p in self.pubs.items() if p.get_subscription_count() < 1)
+            if not unheard:
+                return None
+            if time.monotonic() > deadline:
+                return (f"no subscriber on {', '.join(unheard)} after "
+                        f"{self.ns.wait_for_subscribers:g}s")
+            self.ex.spin_once(timeout_sec=0.05)
+        return None
+
+    def run(self) -> None:
+        time.sleep(self.ns.delay)
+        self.play_once()
+        while self.ns.loop:
+            self.play_once()
+        end = time.monotonic() + 0.5  # give late subscribers' reliable queues time to drain
         while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def play_once(self) -> None:
+        """One pass over the chosen span of the bag, on the bag's clock times ``--rate``."""
+        clock: PlayClock | None = None
+        for m in iter_messages(self.info):
+            if m.topic not in self.pubs or m.log_time < self.t0:
+                continue
+            if self.t_end is not None and m.log_time > self.t_end:
+                break
+            # the play clock starts once the first message is read, not before the bag is
+            # opened: reading its first chunk can take a while on a busy machine, and the
+            # messages due in that time would go out in a burst
+            clock = clock or PlayClock(time.monotonic())
+            self.wait_until(clock, (m.log_time - self.t0) / 1e9 / self.ns.rate)
+            self.pubs[m.topic].publish(m.data)
+            self.sent += 1
+
+    def wait_until(self, clock: "PlayClock", due: float) -> None:
+        """Spin (serving pause and /clock) until ``due`` seconds of play time have passed."""
+        while True:
+            now = time.monotonic()
+            if self.paused:
+                self.ex.spin_once(timeout_sec=0.05)
+                clock.paused_for += time.monotonic() - now
+                continue
+            elapsed = now - clock.wall0 - clock.paused_for
+            if self.clock_pub is not None and elapsed >= clock.next_clock:
+                self.publish_clock(elapsed)
+                clock.next_clock = elapsed + 1.0 / self.ns.clock
+            if elapsed >= due:
+                return
+            wait = due - elapsed
+            if self.clock_pub is not None:
+                wait = min(wait, max(0.0, clock.next_clock - elapsed))
+            self.ex.spin_once(timeout_sec=min(wait, 0.05))
+
+    def publish_clock(self, elapsed: float) -> None:
+        from rclpy.time import Time
+        from rosgraph_msgs.msg import Clock
+        c = Clock()
+        c.clock = Time(nanoseconds=self.t0 + int(elapsed * self.ns.rate * 1e9)).to_msg()
+        self.clock_pub.publish(c)
+
+
+@dataclass
+class PlayClock:
+    """One pass's play time: when it started, how long it was paused, the next /clock tick."""
+
+    wall0: float
+    paused_for: float = 0.0
+    next_clock: float = 0.0
+
+
+def play(ns: argparse.Namespace, info: BagInfo) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init()
+    player = Player(ns, info)
+    try:
+        problem = player.wait_for_subscribers()
+        if problem:
+            print(f"error: {problem}", file=sys.stderr)
+            return 1
+        player.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        node.destroy_node()
+        player.node.destroy_node()
         rclpy.try_shutdown()
-    print(f"replayed {sent} messages from {info.path}", file=sys.stderr)
+    print(f"replayed {player.sent} messages from {info.path}", file=sys.stderr)
     return 0
 
 
@@ -187,8 +222,7 @@ def evaluate(info: BagInfo) -> int:
     else:
         from ..q_run import QRun
         run = QRun(cfg)
-        while not run.done():
-            run.step()
+        run.run_to_end()
         if recorded.get("curve_per_100") != run.trace.curve():
             problems.append("forward moves per 100 steps differ from the recorded curve")
         tables = {}

@@ -35,7 +35,7 @@ from ..ga_run import GARun
 from ..q_run import QRun
 
 NODE_MODULES = {"climber_sim.sim_node": "sim", "leg_agent.leg_node": "leg",
-                "gait_trainer.trainer_node": "trainer", "gait_trainer.launch": "launch"}
+                "gait_trainer.graph.trainer_node": "trainer", "gait_trainer.launch": "launch"}
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 #: (source time ns, header) of the bag's control messages, by topic suffix
 Control = dict[str, list[tuple[int, dict[str, int]]]]
@@ -532,8 +532,7 @@ def bench_shards(sz: Sizes, domain_id: int, workdir: Path,
 def _time_q(cfg: TrainConfig) -> float:
     run = QRun(cfg)
     t0 = time.perf_counter()
-    while not run.done():
-        run.step()
+    run.run_to_end()
     return time.perf_counter() - t0
 
 

@@ -3,14 +3,14 @@
 Sections (each a key of the JSON report):
 
 * ``throughput``: robot-steps/s of the batched :func:`~gait_trainer.episode.run_episode` against
-  the per-robot pure-Python baseline (:mod:`gait_trainer.baseline`), side by side in one process,
+  the per-robot pure-Python baseline (:mod:`gait_trainer.bench.baseline`), side by side in one process,
   on the same robots, with a check that both give identical fitness and forward moves;
 * ``scaling``: time per GA generation (:meth:`GARun.step`) over populations and leg counts, with a
   linear fit (seconds per robot and fixed cost) per leg count;
 * ``memory``: resident memory of this process (``VmRSS`` / ``VmHWM``) after each section;
 * ``walking``: the default GA (:class:`TrainConfig` defaults) on a few seeds until the best robot
   of a generation makes 18 or more forward moves of 20, or the generation budget ends;
-* ``graph``: the same work through the ROS 2 graph (:mod:`gait_trainer.bench_graph`): time per
+* ``graph``: the same work through the ROS 2 graph (:mod:`gait_trainer.bench.graph`): time per
   generation against in process, lock-step steps/s and step latency for one robot, each node
   process's memory and CPU time. ``--no-graph`` skips it.
 

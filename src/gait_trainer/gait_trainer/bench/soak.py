@@ -187,8 +187,7 @@ def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
                 row["slope_kB_per_1000_steps"] = row["slope_kB_per_min"] / 60.0 / (
                     rep["steps_per_s"] / 1000.0)
         ref = QRun(cfg)
-        while not ref.done():
-            ref.step()
+        ref.run_to_end()
         rep["curve_matches_in_process"] = s["curve_per_100"] == ref.trace.curve()
         if run["bag"]:
             tables = bag_qtables(run["bag"], ns, legs)

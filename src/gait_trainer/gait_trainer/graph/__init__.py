@@ -1,1 +1,2 @@
-"""The learning runs through the ROS graph: the trainer node, its inbox, shards and the launch plan."""
+"""The learning runs through the ROS graph: the trainer node, its inbox, shards, and the
+launch plan and supervisor."""

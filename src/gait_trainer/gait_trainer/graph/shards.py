@@ -91,3 +91,47 @@ class LegHealth:
         lost = np.flatnonzero(self.lost[shard]).tolist()
         other = np.flatnonzero(~self.lost[shard]).tolist()
         return f"legs lost {lost}" + (f", the others {other} disabled" if other else "")
+
+
+class Evaluation:
+    """One generation's evaluation across shards, without ROS: the episodes each shard runs in
+    turn, numbered in robot order from ``first_episode`` (the same numbering whatever order the
+    shards finish in), and the fitness gathered back in robot order."""
+
+    def __init__(self, population: int, shards: int, batch: int, first_episode: int) -> None:
+        self.todo = plan(population, shards, batch)
+        self.number = {c: first_episode + j for j, c in enumerate(robot_order(self.todo))}
+        self.running: dict[int, Chunk] = {}
+        self.parts: dict[int, np.ndarray] = {}
+
+    @property
+    def episodes(self) -> range:
+        return range(min(self.number.values()), max(self.number.values()) + 1)
+
+    def next(self, shard: int) -> tuple[int, Chunk] | None:
+        """The episode number and robots the shard starts next, or None if it is done."""
+        if not self.todo[shard]:
+            return None
+        c = self.todo[shard].pop(0)
+        self.running[shard] = c
+        return self.number[c], c
+
+    def arrived(self, fitness: dict[int, np.ndarray]) -> list[int]:
+        """Take every running episode whose fitness is in the shard's ``fitness`` (episode ->
+        array, one dict per shard); the shards that finished one."""
+        done = []
+        for k, c in list(self.running.items()):
+            e = self.number[c]
+            if e in fitness[k]:
+                self.parts[c.lo] = fitness[k].pop(e)
+                del self.running[k]
+                done.append(k)
+        return done
+
+    @property
+    def finished(self) -> bool:
+        return not self.running and not any(self.todo)
+
+    def fitness(self) -> np.ndarray:
+        """(P, N + 1) in robot order: each leg's fitness, then the robot's forward moves."""
+        return np.concatenate([self.parts[lo] for lo in sorted(self.parts)]).astype(float)

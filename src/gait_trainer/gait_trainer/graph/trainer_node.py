@@ -1,6 +1,6 @@
 """The ``gait_trainer`` node: runs a GA or Q-learning run through the ROS graph, and records it.
 
-``python -m gait_trainer.trainer_node --ros-args -p algo:=ga -p legs:=4 ...``: every field of
+``python -m gait_trainer.graph.trainer_node --ros-args -p algo:=ga -p legs:=4 ...``: every field of
 :class:`~gait_trainer.config.TrainConfig` and :class:`TrainerNodeConfig` is a parameter. The GA is
 the same :class:`~gait_trainer.ga_run.GARun` as in process, with an evaluator that sends each leg its
 rule sets, starts an episode on the simulator and waits for the fitness; so a run with the same seed
@@ -8,7 +8,7 @@ gives exactly the same statistics and best controller as ``gait_trainer.experime
 
 With ``shards:=K`` (K > 1) it drives K simulators, each with its own legs under
 ``<namespace>/shard_k``: every generation is split into K contiguous slices (see
-:mod:`gait_trainer.shards`), all shards run at once, and the fitness is gathered in robot order,
+:mod:`gait_trainer.graph.shards`), all shards run at once, and the fitness is gathered in robot order,
 so the run is bit-identical to one shard with the same seed.
 """
 from __future__ import annotations
@@ -38,7 +38,7 @@ from ..ga_run import GARun, resumed_config
 from ..q_run import QTrace
 from ..summary import ga_progress_line, summarize_ga, summarize_online
 from .inbox import TrainerInbox
-from .shards import Chunk, LegHealth, plan, robot_order
+from .shards import Chunk, Evaluation, LegHealth
 
 
 
@@ -64,90 +64,32 @@ class TrainerNode(runtime.ContractNode):
         self.resumed: dict[str, Any] | None = None
         if self.node_cfg.resume:
             self.cfg, self.resumed = resumed_config(self.node_cfg.resume, self.cfg)
-        n = self.cfg.legs
-        self.shards = k_all = self.node_cfg.shards
-        if k_all > 1 and self.cfg.online:
-            raise ConfigError("shards", f"{k_all} shards need algo ga; a Q-learning run steps "
-                              "one robot, which cannot be split", parameter=True)
-        S = codec.msg_class
-
-        def sh(name: str, k: int) -> str:
-            return topics.in_shard(name, k, k_all)
-        self.pub_run = [self.create_publisher(S("std_msgs/msg/String"), sh(topics.RUN_CONFIG, k),
-                                              qos.LATCHED) for k in range(k_all)]
-        self.pub_episode = [self.create_publisher(S(layouts.EPISODE.msg_type),
-                                                  sh(topics.EPISODE, k), qos.LATCHED)
-                            for k in range(k_all)]
-        self.pub_genomes = [[self.create_publisher(S(layouts.GENOMES.msg_type),
-                                                   sh(topics.leg_genomes(i), k), qos.LATCHED)
-                             for i in range(n)] for k in range(k_all)]
-        self.pub_stats = self.create_publisher(S(layouts.GA_STATS.msg_type), topics.GA_STATS,
-                                               qos.LATCHED)
-        self.pub_events = self.create_publisher(S("std_msgs/msg/String"), topics.EVENTS,
-                                                qos.LOCKSTEP)
-        from diagnostic_msgs.msg import DiagnosticArray
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
-        #: one inbox per shard (each awaits its own episode); ``inbox`` is shard 0's
-        self.inboxes = [TrainerInbox(n, self.cfg.steps if self.cfg.online else 0,
-                                     observe=self.cfg.observe, q_view=self.cfg.q_view)
-                        for _ in range(k_all)]
-        self.inbox = self.inboxes[0]
-        for k in range(k_all):
-            self.create_subscription(S(layouts.FITNESS.msg_type), sh(topics.FITNESS, k),
-                                     lambda msg, k=k: self.on_fitness(msg, k),
-                                     qos.inbox(qos.LOCKSTEP))
-            self.create_subscription(S("std_msgs/msg/String"), sh(topics.EVENTS, k),
-                                     lambda msg, k=k: self.on_event(msg, k),
-                                     qos.inbox(qos.LOCKSTEP))
-            for i in range(n):
-                self.create_subscription(S("std_msgs/msg/String"),
-                                         sh(topics.leg_configured(i), k),
-                                         lambda msg, k=k, i=i: self.on_configured(msg, k, i),
-                                         qos.inbox(qos.LATCHED))
-        if self.cfg.online:
-            self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
-                                     qos.inbox(qos.LOCKSTEP))
-            for i in range(n):
-                self.create_subscription(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
-                                         lambda msg, i=i: self.on_qtable(msg, i),
-                                         qos.inbox(qos.LATCHED))
-        self.recorder = None
-        #: {topic: messages} the bag must hold at the end of the run (see Recorder.drain)
-        self.bag_expect: dict[str, int] = {}
-        self.bag_path: Path | None = None
+        self.shards = self.node_cfg.shards
+        if self.shards > 1 and self.cfg.online:
+            raise ConfigError("shards", f"{self.shards} shards need algo ga; a Q-learning run "
+                              "steps one robot, which cannot be split", parameter=True)
         if self.node_cfg.json:  # refused now, not after the run
             check_output_file("json", self.node_cfg.json, parameter=True)
-        if self.node_cfg.record:
-            from ..bags.recorder import Recorder
-            self.bag_path = self._bag_path()
-            try:
-                self.recorder = Recorder(self, self.bag_path, topics.catalogue(n, k_all),
-                                         overwrite=self.node_cfg.overwrite,
-                                         compression=self.node_cfg.compression,
-                                         split_bytes=self.node_cfg.max_bag_size,
-                                         split_seconds=self.node_cfg.max_bag_duration)
-            except FileExistsError as exc:
-                raise ConfigError("bag", str(exc), parameter=True) from None
-            except OSError as exc:  # an unwritable or impossible place
-                raise ConfigError("bag", f"cannot create bag {self.bag_path}: {exc.strerror}",
-                                  parameter=True) from None
-            meta = {"config": json.dumps(dataclasses.asdict(self.cfg), sort_keys=True),
-                    "seed": str(self.cfg.seed), "algo": self.cfg.algo,
-                    "versions": json.dumps(_versions(), sort_keys=True)}
-            if self.resumed is not None:
-                meta["resumed_from"] = json.dumps(self.resumed)
-            self.recorder.writer.add_metadata("climber_run", meta)
-        # the recorder takes its messages itself (see gait_trainer.recorder): no callback here
-        # takes the message info, on which the Jazzy EventsExecutor fails
-        self.executor_ = runtime.make_executor(self.node_cfg.executor)
-        self.executor_.add_node(self)
         self.run_id = uuid.uuid4().hex[:12]
         self.token = layouts.run_token(self.run_id)
-        for box in self.inboxes:
-            box.run = self.token
+        #: one inbox per shard (each awaits its own episode); ``inbox`` is shard 0's
+        self.inboxes = [TrainerInbox(self.cfg.legs, self.cfg.steps if self.cfg.online else 0,
+                                     observe=self.cfg.observe, q_view=self.cfg.q_view,
+                                     run=self.token) for _ in range(self.shards)]
+        self.inbox = self.inboxes[0]
+        self._create_publishers()
+        self._create_subscriptions()
+        #: {topic: messages} the bag must hold at the end of the run (see Recorder.drain)
+        self.bag_expect: dict[str, int] = {}
+        self.bag_path = self.node_cfg.bag_path(self.cfg) if self.node_cfg.record else None
+        self.recorder = self._create_recorder() if self.node_cfg.record else None
+        # the recorder takes its messages itself (see gait_trainer.bags.recorder): no callback
+        # here takes the message info, on which the Jazzy EventsExecutor fails
+        self.executor_ = runtime.make_executor(self.node_cfg.executor)
+        self.executor_.add_node(self)
         #: the simulators' events, in arrival order (tagged with the shard when sharded)
         self.events: list[dict[str, Any]] = []
-        self.health = LegHealth(k_all, n)
+        self.health = LegHealth(self.shards, self.cfg.legs)
         self.episode = 0
         self.generation = 0
         self.progress_at = time.monotonic()
@@ -155,19 +97,69 @@ class TrainerNode(runtime.ContractNode):
         self.exit_code = runtime.EXIT_OK
         self.create_timer(1.0, self.on_diagnostics)
 
+    def _in_shard(self, name: str, k: int) -> str:
+        return topics.in_shard(name, k, self.shards)
+
+    def _create_publishers(self) -> None:
+        S, sh, shards = codec.msg_class, self._in_shard, range(self.shards)
+        self.pub_run = [self.create_publisher(S("std_msgs/msg/String"), sh(topics.RUN_CONFIG, k),
+                                              qos.LATCHED) for k in shards]
+        self.pub_episode = [self.create_publisher(S(layouts.EPISODE.msg_type),
+                                                  sh(topics.EPISODE, k), qos.LATCHED)
+                            for k in shards]
+        self.pub_genomes = [[self.create_publisher(S(layouts.GENOMES.msg_type),
+                                                   sh(topics.leg_genomes(i), k), qos.LATCHED)
+                             for i in range(self.cfg.legs)] for k in shards]
+        self.pub_stats = self.create_publisher(S(layouts.GA_STATS.msg_type), topics.GA_STATS,
+                                               qos.LATCHED)
+        self.pub_events = self.create_publisher(S("std_msgs/msg/String"), topics.EVENTS,
+                                                qos.LOCKSTEP)
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, qos.SENSOR)
+
+    def _create_subscriptions(self) -> None:
+        S, sh, sub = codec.msg_class, self._in_shard, self.create_subscription
+        for k in range(self.shards):
+            sub(S(layouts.FITNESS.msg_type), sh(topics.FITNESS, k),
+                lambda msg, k=k: self.on_fitness(msg, k), qos.inbox(qos.LOCKSTEP))
+            sub(S("std_msgs/msg/String"), sh(topics.EVENTS, k),
+                lambda msg, k=k: self.on_event(msg, k), qos.inbox(qos.LOCKSTEP))
+            for i in range(self.cfg.legs):
+                sub(S("std_msgs/msg/String"), sh(topics.leg_configured(i), k),
+                    lambda msg, k=k, i=i: self.on_configured(msg, k, i), qos.inbox(qos.LATCHED))
+        if self.cfg.online:
+            sub(S(layouts.STATE.msg_type), topics.STATE, self.on_state, qos.inbox(qos.LOCKSTEP))
+            for i in range(self.cfg.legs):
+                sub(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
+                    lambda msg, i=i: self.on_qtable(msg, i), qos.inbox(qos.LATCHED))
+
+    def _create_recorder(self) -> Any:
+        """The recorder of every contract topic, with the run's configuration in the bag."""
+        from ..bags.recorder import Recorder
+        nc = self.node_cfg
+        try:
+            recorder = Recorder(self, self.bag_path, topics.catalogue(self.cfg.legs, self.shards),
+                                overwrite=nc.overwrite, compression=nc.compression,
+                                split_bytes=nc.max_bag_size, split_seconds=nc.max_bag_duration)
+        except FileExistsError as exc:
+            raise ConfigError("bag", str(exc), parameter=True) from None
+        except OSError as exc:  # an unwritable or impossible place
+            raise ConfigError("bag", f"cannot create bag {self.bag_path}: {exc.strerror}",
+                              parameter=True) from None
+        meta = {"config": json.dumps(dataclasses.asdict(self.cfg), sort_keys=True),
+                "seed": str(self.cfg.seed), "algo": self.cfg.algo,
+                "versions": json.dumps(_versions(), sort_keys=True)}
+        if self.resumed is not None:
+            meta["resumed_from"] = json.dumps(self.resumed)
+        recorder.writer.add_metadata("climber_run", meta)
+        return recorder
+
     def checkpoint_path(self) -> Path | None:
         if self.node_cfg.checkpoint:
             return Path(self.node_cfg.checkpoint)
         if self.bag_path is not None and not self.cfg.online:
             return self.bag_path.with_name(self.bag_path.name + ".ckpt.npz")
         return None
-
-    def _bag_path(self) -> Path:
-        if self.node_cfg.bag:
-            return Path(self.node_cfg.bag)
-        stamp = time.strftime("%Y%m%d_%H%M%S")
-        c = self.cfg
-        return Path("bags") / f"{c.algo}_{c.legs}legs_s{c.seed}_{stamp}"
 
     def _stopping(self) -> bool:
         """SIGINT (see runtime.run: a request, never an exception raised inside the recorder's
@@ -293,51 +285,41 @@ class TrainerNode(runtime.ContractNode):
     def evaluate(self, population: np.ndarray, disabled: np.ndarray | None) -> EpisodeResult:
         """Evaluate a (P, N, B) population through the graph: each shard its slice, all shards
         at once, ``eval_batch`` robots per episode; the fitness comes back in robot order."""
-        p, n, _ = population.shape
-        mask = np.zeros(n, np.int32) if disabled is None else disabled.astype(np.int32)
-        todo = plan(p, self.shards, self.node_cfg.eval_batch)
-        # episode numbers in robot order: the same numbering whatever order shards finish in
-        number = {c: self.episode + 1 + j for j, c in enumerate(robot_order(todo))}
-        self.episode += len(number)
-        running: dict[int, Chunk] = {}
-        parts: dict[int, np.ndarray] = {}
+        mask = np.zeros(self.cfg.legs, np.int32) if disabled is None \
+            else disabled.astype(np.int32)
+        ev = Evaluation(len(population), self.shards, self.node_cfg.eval_batch, self.episode + 1)
+        self.episode += len(ev.number)
 
         def start(k: int) -> None:
-            c = todo[k].pop(0)
-            e, chunk = number[c], population[c.lo:c.hi]
-            self.inboxes[k].expect(e, c.size, self.cfg.episode_steps)
-            for i in range(n):
-                self.pub_genomes[k][i].publish(codec.encode(
-                    layouts.GENOMES, {"episode": e, "generation": self.generation, "leg": i},
-                    chunk[:, i]))
-            self.pub_episode[k].publish(codec.encode(
-                layouts.EPISODE, {"episode": e, "generation": self.generation,
-                                  "population": c.size, "steps": self.cfg.episode_steps,
-                                  "first": c.lo, "run": self.token},
-                mask))
-            running[k] = c
+            nxt = ev.next(k)
+            if nxt is not None:
+                self.send_episode(k, *nxt, population, mask)
 
         def done() -> bool:
-            for k, c in list(running.items()):
-                e = number[c]
-                if e not in self.inboxes[k].fitness:
-                    continue
-                parts[c.lo] = self.inboxes[k].fitness.pop(e)  # its shape checked by the inbox
-                del running[k]
-                if todo[k]:
-                    start(k)
+            for k in ev.arrived([box.fitness for box in self.inboxes]):
+                start(k)
             self.check_legs(disabled)
-            return not running
+            return ev.finished
 
         for k in range(self.shards):
-            if todo[k]:
-                start(k)
+            start(k)
         self.spin_until(done, f"the fitness of generation {self.generation} (episodes "
-                              f"{min(number.values())}..{max(number.values())})")
-        f = np.concatenate([parts[lo] for lo in sorted(parts)]).astype(float)
-        forward = f[:, -1].astype(np.int64)
-        return EpisodeResult(fitness=f[:, :-1], forward=forward,
-                             strokes=(f[:, :-1] - forward[:, None]).astype(np.int64))
+                              f"{ev.episodes.start}..{ev.episodes.stop - 1})")
+        return EpisodeResult.from_fitness(ev.fitness())
+
+    def send_episode(self, k: int, e: int, c: Chunk, population: np.ndarray,
+                     mask: np.ndarray) -> None:
+        """Shard ``k``'s rule sets for its robots ``c``, then the episode command."""
+        self.inboxes[k].expect(e, c.size, self.cfg.episode_steps)
+        chunk = population[c.lo:c.hi]
+        for i in range(self.cfg.legs):
+            self.pub_genomes[k][i].publish(codec.encode(
+                layouts.GENOMES, {"episode": e, "generation": self.generation, "leg": i},
+                chunk[:, i]))
+        self.pub_episode[k].publish(codec.encode(
+            layouts.EPISODE, {"episode": e, "generation": self.generation, "population": c.size,
+                              "steps": self.cfg.episode_steps, "first": c.lo, "run": self.token},
+            mask))
 
     def publish_stats(self, rec: dict[str, Any]) -> None:
         st = np.array([rec["fitness"]["min"], rec["fitness"]["mean"], rec["fitness"]["max"]]).T

@@ -96,8 +96,7 @@ def drift(cfg, freeze_step: int, window: int = 1000) -> dict[str, Any]:
     out: dict[str, Any] = {"legs": cfg.legs, "seed": cfg.seed, "freeze_step": freeze_step}
     for frozen in (True, False):
         run = QRun(dataclasses.replace(cfg, freeze=frozen, steps=freeze_step + 2 * window + 1))
-        while not run.done():
-            run.step()
+        run.run_to_end()
         m, f = run.trace.moved, freeze_step
         out["with_freeze" if frozen else "without_freeze"] = [
             rate(m, f + 1, f + 1 + window), rate(m, f + 1 + window, f + 1 + 2 * window)]
