@@ -15,6 +15,7 @@ import array
 import json
 import signal
 import sys
+from pathlib import Path
 import time
 
 import numpy as np
@@ -27,6 +28,7 @@ from climber_msgs_py import codec, layouts, qos, topics
 from climber_msgs_py.codec import HEADER, JSON, LAYOUT, LENGTH, LEG_INDEX, NOT_FINITE, \
     OUT_OF_RANGE, CONTENT
 from climber_sim.geometry import neighbours
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, for helpers
 from helpers import default_genome_bits
 
 

@@ -91,5 +91,7 @@ def as_ros_args(cfg: Any, *, only_changed: bool = True) -> list[str]:
             v = UNSET_INT
         text = ("true" if v else "false") if tp is bool else (repr(float(v)) if tp is float
                                                               else str(v))
+        if text == "":  # rcl reads the value as YAML: an empty string must be quoted
+            text = "''"
         out += ["-p", f"{f.name}:={text}"]
     return out

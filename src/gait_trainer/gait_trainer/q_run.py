@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from climber_sim import seeding
+from climber_sim.criteria import ONLINE_WALK
 from climber_sim.model import disable, initial, transition
 from leg_agent.controller import ONLINE_CONTROLLERS, GaitDetector, watch
 from leg_agent.robot_view import robot_views
@@ -122,6 +123,10 @@ class OnlineRun:
 
     def done(self) -> bool:
         return self.t >= self.cfg.steps
+
+    def net_curve(self) -> list[int]:
+        """Net forward moves in each whole window of the online walk criterion."""
+        return ONLINE_WALK.blocks(self.trace.moved[:self.t])
 
     def run_to_end(self) -> "OnlineRun":
         while not self.done():
