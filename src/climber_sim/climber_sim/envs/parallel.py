@@ -22,7 +22,7 @@ from pettingzoo import ParallelEnv
 from climber_sim.model import FAILURE_NAMES
 
 from . import render, spaces
-from .core import EnvConfig, Robots
+from .core import EnvConfig, Robots, StepResult
 
 RENDER_MODES = ("ansi", "rgb_array")
 
@@ -95,7 +95,7 @@ class ClimberParallelEnv(ParallelEnv):
         rewards = {a: float(res.rewards[0, self._index(a)]) for a in acting}
         terminations = {a: a in lost for a in acting}
         truncations = {a: truncated and a not in lost for a in acting}
-        infos = {a: self._info() for a in acting}
+        infos = {a: self._info(res, self._index(a)) for a in acting}
         self.agents = [] if truncated else [a for a in acting if a not in lost]
         return obs, rewards, terminations, truncations, infos
 
@@ -116,11 +116,17 @@ class ClimberParallelEnv(ParallelEnv):
         return {a: spaces.leg_obs(words, moved, self._index(a))
                 for a in (self.agents if agents is None else agents)}
 
-    def _info(self) -> dict:
+    def _info(self, res: StepResult | None = None, leg: int = 0) -> dict:
+        """The robot's step count, move, outcome and distance; after a step also what the
+        leg did: a power stroke, a return stroke, a raise that made the step unstable."""
         moved, failure = self._last
-        return {"step": int(self._robots.t[0]), "moved": moved,
+        info = {"step": int(self._robots.t[0]), "moved": moved,
                 "failure": FAILURE_NAMES[failure],
                 "distance": float(self._robots.state.distance[0])}
+        if res is not None:
+            info.update(power=bool(res.power[0, leg]), ret=bool(res.ret[0, leg]),
+                        culprit=bool(res.culprit[0, leg]))
+        return info
 
     def render(self) -> str | np.ndarray | None:
         if self.render_mode is None:
