@@ -212,3 +212,25 @@ def test_a_bags_actions_replayed_through_the_env_reproduce_its_states(tmp_path):
             leg["ret"], leg["culprit"], np.array([FAILURE_NAMES.index(info["failure"])]))[0])
     assert np.array_equal(np.array(replayed), words)
     assert (words[1:, 0] & 16).any() and (words[400:, 3] & 8).all() and not (words[399, 3] & 8)  # it moved; leg 3 lost
+
+
+def test_the_example_is_the_projects_q_walk():
+    """examples/independent_q.py, through the env, walks at the very step the in-process
+    Q-walk run of the same seed (README, results row 2d) first makes 90 net in 100."""
+    import importlib.util
+    from helpers import ROOT
+    spec = importlib.util.spec_from_file_location("independent_q",
+                                                  ROOT / "examples" / "independent_q.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    seed = 13
+    steps = example.walk(seed)
+    cfg = TrainConfig(algo="q", seed=seed, steps=steps, q_view="robot", q_update="distributed",
+                      exploration="shared", epsilon=0.4, alpha=1.0, freeze=True,
+                      team_epoch=100, team_split="win-stay", team_patience=3,
+                      team_moves="mixed", resume_forget=0.0)
+    ref = QRun(cfg)
+    while not ref.done():
+        ref.step()
+    net = np.convolve(ref.trace.moved, np.ones(100, int), "valid")
+    assert steps is not None and int(np.argmax(net >= 90)) + 100 == steps
