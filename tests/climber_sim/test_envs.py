@@ -176,3 +176,17 @@ def test_first_reset_without_a_seed_draws_one_then_episodes_follow():
     second = contacts(a)
     a.reset(seed=7)
     assert np.array_equal(contacts(a), first) and not np.array_equal(first, second)
+
+
+def test_flattened_for_array_libraries():
+    """What docs/envs.md hands to Stable-Baselines3: one-hot words and movement flag."""
+    from gymnasium.wrappers import FlattenObservation
+    env = FlattenObservation(gym.make("climber/Climber-v0", legs=4, observe="robot",
+                                      max_steps=100))
+    check_env(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (3 + 4 * 512,) and obs in env.observation_space
+    assert np.flatnonzero(obs).tolist() == [1, 3, 3 + 512, 3 + 1024, 3 + 1536]  # moved 0, words 0
+    env.step(np.array([4, 0, 0, 4]))  # the opposite-stance gait's first two steps
+    obs, *_ = env.step(np.array([8, 4, 4, 8]))
+    assert obs[:3].tolist() == [0, 0, 1]  # moved +1
