@@ -110,6 +110,14 @@ def test_bad_actions_are_refused(action, match):
         g.step(np.array([9, 0, 0, 0]))
 
 
+def test_negative_seeds_are_refused():
+    with pytest.raises(ValueError, match="seed must be an integer >= 0"):
+        climber_v0.parallel_env().reset(seed=-3)
+    with pytest.raises(ValueError, match="seed must be an integer >= 0"):
+        gym.make_vec("climber/Climber-v0", num_envs=2,
+                     vectorization_mode="vector_entry_point").reset(seed=[1, -1])
+
+
 def test_ansi_is_the_gait_notation_and_rgb_a_picture():
     env = gym.make("climber/Climber-v0", legs=4, render_mode="ansi")
     env.reset(seed=0)

@@ -156,6 +156,9 @@ class Robots:
         from episode 0 of those seeds, else the next episode of their own seeds."""
         which = np.asarray(which, bool)
         if seeds is not None:
+            bad = [int(x) for x in np.asarray(seeds)[which] if x < 0]
+            if bad:
+                raise ValueError(f"seed must be an integer >= 0, got {bad[0]}")
             self.seeds = np.where(which, np.asarray(seeds, np.int64), self.seeds)
             self.episodes = np.where(which, 0, self.episodes)
         else:
