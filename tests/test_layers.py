@@ -18,6 +18,7 @@ LAYERS = [
     ["climber_msgs_py"],
     ["climber_sim"],
     ["leg_agent"],
+    ["climber_sim.envs"],        # the PettingZoo / Gymnasium wrappers: the model and the legs
     ["gait_trainer"],            # the core: runs, GA, checkpoints, criteria, summaries, plots
     ["gait_trainer.bags"],
     ["gait_trainer.graph", "gait_trainer.studies"],

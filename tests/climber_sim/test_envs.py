@@ -17,8 +17,8 @@ CONFIGS = [dict(legs=4),
            dict(legs=6, observe="full", message="action", reward="ga", seal_failure=0.1,
                 max_steps=30),
            dict(legs=8, observe="robot", reward="q", stability="geometric", veto="leg",
-                disable_leg=3, disable_at=5),
-           dict(legs=4, disable_leg=0, disable_at=0, seal_failure=0.2)]
+                disable_leg=3, at=5),
+           dict(legs=4, disable_leg=0, at=0, seal_failure=0.2)]
 IDS = ["4legs", "6legs-full-ga-seals", "8legs-robot-lost-at-5", "4legs-disabled"]
 
 
@@ -52,7 +52,7 @@ def test_gymnasium_env_checker(kw):
 
 
 def test_lost_leg_terminates_its_agent_only():
-    env = climber_v0.parallel_env(legs=6, disable_leg=4, disable_at=3, max_steps=10)
+    env = climber_v0.parallel_env(legs=6, disable_leg=4, at=3, max_steps=10)
     env.reset(seed=0)
     for t in range(3):
         _, _, term, trunc, _ = env.step({a: 0 for a in env.agents})
@@ -75,16 +75,16 @@ def test_disabled_from_the_start_is_no_agent():
 
 
 @pytest.mark.parametrize("kw, match", [
-    (dict(reward="fitness"), r"reward must be one of \('q', 'net', 'ga'\)"),
-    (dict(legs=5), r"legs must be one of \(4, 6, 8\)"),
-    (dict(observe="word"), "observe must be one of"),
-    (dict(message="posts"), "message must be one of"),
-    (dict(stability="tripod"), "stability must be one of"),
-    (dict(veto="robot"), "veto must be one of"),
-    (dict(stroke_credit="all"), "stroke_credit must be one of"),
-    (dict(seal_failure=1.5), r"seal_failure must be in \[0, 1\]"),
-    (dict(disable_leg=4), "disable_leg must be one of"),
-    (dict(max_steps=0), "max_steps must be an integer >= 1"),
+    (dict(reward="fitness"), "reward: 'fitness' is not allowed; allowed one of q, net, ga"),
+    (dict(legs=5), "legs: 5 is not allowed; allowed one of 4, 6, 8"),
+    (dict(observe="word"), "observe: 'word' is not allowed; allowed one of full, compact, robot"),
+    (dict(message="posts"), "message: 'posts' is not allowed"),
+    (dict(stability="tripod"), "stability: 'tripod' is not allowed"),
+    (dict(veto="robot"), "veto: 'robot' is not allowed"),
+    (dict(stroke_credit="all"), "stroke_credit: 'all' is not allowed"),
+    (dict(seal_failure=1.5), r"seal_failure: 1.5 is out of range; allowed in \[0.0, 1.0\]"),
+    (dict(disable_leg=4), r"disable_leg: 4 is out of range; allowed in \[0, 3\]"),
+    (dict(max_steps=0), "max_steps: 0 is out of range"),
     (dict(legs_count=4), "unknown option 'legs_count'"),
     (dict(render_mode="human"), "render_mode must be one of"),
 ])

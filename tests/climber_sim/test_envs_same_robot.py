@@ -15,7 +15,7 @@ from climber_sim.envs.core import EnvConfig, Robots, seal_draws
 from climber_sim.geometry import leg_names
 from climber_sim.model import FAILURE_NAMES
 from gait_trainer.config import PAPER, TrainConfig
-from gait_trainer.episode import leg_observation
+from leg_agent.observation import leg_observation
 from gait_trainer.q_run import QRun
 from leg_agent.qlearning import QLearner
 from leg_agent.robot_view import robot_view_bits
@@ -38,7 +38,7 @@ def env_options(cfg: TrainConfig) -> dict:
     return dict(legs=cfg.legs, observe="robot" if cfg.q_view == "robot" else cfg.observe,
                 message=cfg.message, reward="q" if cfg.progress == "forward" else "net",
                 stability=cfg.stability, veto=cfg.veto, seal_failure=cfg.seal_failure,
-                disable_leg=cfg.disable_leg, disable_at=cfg.at, max_steps=cfg.steps)
+                disable_leg=cfg.disable_leg, at=cfg.at, max_steps=cfg.steps)
 
 
 def q_through_env(cfg: TrainConfig) -> tuple[dict, np.ndarray]:
@@ -91,7 +91,7 @@ def test_seal_draws_are_the_projects():
 def test_observations_are_the_runs(observe, message):
     """The core's words equal gait_trainer.episode.leg_observation on random states, with a
     disabled leg (silent to its neighbours)."""
-    cfg = EnvConfig(legs=8, observe=observe, message=message, disable_leg=5, disable_at=3)
+    cfg = EnvConfig(legs=8, observe=observe, message=message, disable_leg=5, at=3)
     robots = Robots(cfg, 50)
     robots.reset(np.ones(50, bool), np.arange(50))
     rng = np.random.default_rng(0)
@@ -141,7 +141,7 @@ def write_bag(path, run: RecordedQRun) -> None:
     from rclpy.serialization import serialize_message
     from climber_msgs_py import codec, layouts, topics
     from climber_msgs_py.qos import PROFILES
-    from gait_trainer.bagfile import BagWriter, qos_yaml
+    from gait_trainer.bags.writer import BagWriter, qos_yaml
     legs = run.cfg.legs
     writer = BagWriter(path)
     writer.add_topic("/climber/state", layouts.STATE.msg_type, qos_yaml(PROFILES["lockstep"]))
@@ -170,7 +170,7 @@ def read_bag(path, legs: int) -> tuple[np.ndarray, np.ndarray]:
     import re
     from rclpy.serialization import deserialize_message
     from climber_msgs_py import codec, layouts
-    from gait_trainer.bagread import iter_messages, read_info
+    from gait_trainer.bags.reader import iter_messages, read_info
     states, actions = {}, {}
     for m in iter_messages(read_info(path)):
         if m.topic.endswith("/state"):

@@ -15,7 +15,7 @@ from climber_sim.envs.vector import ClimberVectorEnv
 OPTIONS = [dict(legs=4, max_steps=7),
            dict(legs=6, reward="ga", stroke_credit="cycle", progress="net", seal_failure=0.3,
                 max_steps=5, message="action", observe="full"),
-           dict(legs=8, reward="q", seal_failure=0.1, disable_leg=6, disable_at=3, max_steps=6,
+           dict(legs=8, reward="q", seal_failure=0.1, disable_leg=6, at=3, max_steps=6,
                 veto="leg", observe="robot")]
 
 

@@ -23,11 +23,15 @@ ONLINE = ("q", "lcs")
 
 
 @dataclass
-class RunOptions:
+class LegCount:
+    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
+
+
+@dataclass
+class RunOptions(LegCount):
     algo: str = option("ga", "learning algorithm: GA over classifier systems, Q-learning, or an "
                        "online XCS-style learning classifier system per leg (lcs)",
                        choices=ALGOS)
-    legs: int = option(4, "number of legs", choices=LEG_COUNTS)
     seed: int = option(1, "run seed; every random stream is derived from it", low=0, high=2**32 - 1)
 
     @property
@@ -46,7 +50,7 @@ class ModelOptions:
     disable_leg: Optional[int] = option(None, "leg index to disable during the run", low=0, high=7)
     at: int = option(0, "when to disable it: generation (ga) or step (q)", low=0)
 
-    # (composed with RunOptions, which gives ``legs``)
+    # (composed with LegCount, which gives ``legs``)
     def check_model(self) -> None:
         legs = self.legs
         if self.disable_leg is not None and self.disable_leg >= legs:

@@ -38,17 +38,19 @@ def _mix(z: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
-def counter_uniform(seed: int, *coords: np.ndarray | int) -> np.ndarray:
+def counter_uniform(seed: int | np.ndarray, *coords: np.ndarray | int) -> np.ndarray:
     """Uniform numbers in [0, 1), a pure function of the seed and integer coordinates.
 
     Unlike a generator's stream, the number for (generation, robot, step, leg) does not depend on
     how many numbers were drawn before it, so a population evaluated in one piece, in batches, on
-    several simulators or after a resume sees exactly the same vacuum-seal failures.
+    several simulators or after a resume sees exactly the same vacuum-seal failures. ``seed`` may
+    be an array that broadcasts with the coordinates (robots with seeds of their own).
     """
-    arrays = np.broadcast_arrays(*(np.asarray(c, dtype=np.int64) for c in coords))
+    arrays = np.broadcast_arrays(np.asarray(seed, dtype=np.int64),
+                                 *(np.asarray(c, dtype=np.int64) for c in coords))
+    seeds, arrays = arrays[0], arrays[1:]
     with np.errstate(over="ignore"):
-        h = _mix(np.full(arrays[0].shape, np.uint64(seed) * _GOLDEN + np.uint64(1),
-                         dtype=np.uint64))
+        h = _mix(seeds.astype(np.uint64) * _GOLDEN + np.uint64(1))
         for c in arrays:
             h = _mix(h ^ (c.astype(np.uint64) + _GOLDEN))
     return (h >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))

@@ -1,8 +1,9 @@
 """One lock-step control loop shared by every evaluator: legs observe, decide, post; sim steps.
 
 The same functions run in process here and, split across processes, in the ROS nodes: the
-simulator calls :func:`climber_sim.model.transition`, each leg calls :func:`leg_observation` and
-its controller, and :func:`leg_messages` says what the legs post.
+simulator calls :func:`climber_sim.model.transition`, each leg calls
+:func:`leg_agent.observation.leg_observation` and its controller, and
+:func:`leg_agent.observation.leg_messages` says what the legs post.
 """
 from __future__ import annotations
 
@@ -10,12 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from climber_sim.model import RobotState, SimParams, initial, transition
+from climber_sim.model import SimParams, initial, transition
 from climber_sim.seeding import SealDraws
 from climber_sim.rewards import STROKE_CREDITS, StrokeCounter, ga_step_reward
 from leg_agent.classifier import RuleSets
-from leg_agent.observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, detector,
-                                   obs_bits, observe_all, state_message)
+from leg_agent.observation import (MESSAGE_KINDS, OBSERVATIONS, leg_messages, leg_observation,
+                                   obs_bits)
 
 
 
@@ -41,23 +42,6 @@ class EpisodeParams:
             raise ValueError(f"message must be one of {MESSAGE_KINDS}, got {self.message!r}")
         if self.stroke_credit not in STROKE_CREDITS:
             raise ValueError(f"stroke_credit must be one of {STROKE_CREDITS}")
-
-
-def leg_messages(kind: str, actions: np.ndarray, state: RobotState) -> np.ndarray:
-    """(P, N) messages the legs post after a step (``state`` is the state after it)."""
-    if kind == "action":
-        return action_message(actions)
-    return state_message(state.lift, state.swing, state.contact, state.disabled)
-
-
-def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray,
-                    observe: str = "full") -> np.ndarray:
-    """(P, N) observation words of every leg. A leg that ``state`` marks disabled is silent: its
-    neighbours read 0 from it, whatever it posted before (so a leg lost mid-run reads the same in
-    process and through the graph)."""
-    det = detector(moved, state.lift, state.swing, state.contact)
-    heard = np.where(state.disabled, 0, messages) if state.disabled.any() else messages
-    return observe_all(det, heard, observe)
 
 
 @dataclass

@@ -15,10 +15,10 @@ from climber_sim import seeding
 from climber_sim.criteria import ONLINE_WALK
 from climber_sim.model import disable, initial, transition
 from leg_agent.controller import ONLINE_CONTROLLERS, GaitDetector, watch
+from leg_agent.observation import leg_messages, leg_observation
 from leg_agent.robot_view import robot_views
 
 from .config import TrainConfig
-from .episode import leg_messages, leg_observation
 
 class QTrace:
     """What a Q-learning run did at each step: forward moves, planted feet, strokes."""

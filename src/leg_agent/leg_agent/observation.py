@@ -25,6 +25,7 @@ import numpy as np
 
 from climber_sim.actions import four_key, four_values, unpack
 from climber_sim.geometry import NEIGHBOUR_SLOTS, NO_LEG, neighbours
+from climber_sim.model import RobotState
 
 DETECTOR_BITS = 4
 MESSAGE_BITS = 4
@@ -147,3 +148,23 @@ def observe_all(det: np.ndarray, messages: np.ndarray, observe: str = "full") ->
     dtype, d_mask, _, _ = _slot_layout(observe)
     words = np.take(_slot_table(observe), four_key(m & np.uint8(0xF))).view("<u2").reshape(-1, 4)
     return words | (np.asarray(det).astype(dtype, copy=False) & dtype(d_mask))
+
+
+# --- the whole robot's observations, as the in-process runs and the envs compute them
+
+
+def leg_messages(kind: str, actions: np.ndarray, state: RobotState) -> np.ndarray:
+    """(P, N) messages the legs post after a step (``state`` is the state after it)."""
+    if kind == "action":
+        return action_message(actions)
+    return state_message(state.lift, state.swing, state.contact, state.disabled)
+
+
+def leg_observation(moved: np.ndarray, state: RobotState, messages: np.ndarray,
+                    observe: str = "full") -> np.ndarray:
+    """(P, N) observation words of every leg. A leg that ``state`` marks disabled is silent: its
+    neighbours read 0 from it, whatever it posted before (so a leg lost mid-run reads the same in
+    process and through the graph)."""
+    det = detector(moved, state.lift, state.swing, state.contact)
+    heard = np.where(state.disabled, 0, messages) if state.disabled.any() else messages
+    return observe_all(det, heard, observe)

@@ -7,7 +7,7 @@
 Options (keywords, :class:`climber_sim.envs.core.EnvConfig`): ``legs`` (4, 6, 8), ``observe``
 (compact, full, robot), ``message`` (state, action), ``reward`` (q, net, ga), ``stroke_credit``
 and ``progress`` (of the ga reward), ``stability`` (paper, geometric), ``veto`` (step, leg),
-``seal_failure``, ``disable_leg`` and ``disable_at``, ``max_steps``, and ``render_mode``
+``seal_failure``, ``disable_leg`` and ``at``, ``max_steps``, and ``render_mode``
 (ansi, rgb_array).
 """
 from __future__ import annotations

@@ -19,14 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from climber_msgs_py.config import ConfigError, option, validate
 from climber_sim import seeding
-from climber_sim.geometry import LEG_COUNTS, leg_names
-from climber_sim.model import VETOES, RobotState, SimParams, disable, initial, transition
-from climber_sim.rewards import (PROGRESS, STROKE_CREDITS, StrokeCounter, ga_step_reward,
-                                 leg_rewards)
-from climber_sim.stability import RULES
-from leg_agent.observation import (MESSAGE_KINDS, OBSERVATIONS, action_message, detector,
-                                   obs_bits, observe_all, state_message)
+from climber_sim.geometry import leg_names
+from climber_sim.model import RobotState, disable, initial, transition
+from climber_sim.options import LegCount, ModelOptions, RewardOptions
+from climber_sim.rewards import STEP_REWARDS, StrokeCounter
+from leg_agent.observation import OBSERVATIONS, leg_messages, leg_observation, obs_bits
+from leg_agent.options import LegOptions
 from leg_agent.robot_view import robot_view_bits, robot_views
 
 #: the observation forms: a classifier system's word (``--observe``) or a Q-learner's robot view
@@ -37,47 +37,28 @@ OBSERVES = OBSERVATIONS + ("robot",)
 REWARDS = ("q", "net", "ga")
 
 
-def _choice(name: str, value: object, allowed: tuple) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+@dataclass
+class EnvConfig(LegOptions, RewardOptions, ModelOptions, LegCount):
+    """Every option of the envs: the project's own option groups (the same names, defaults and
+    ranges as the training flags; ``disable_leg`` from step ``at`` of every episode on), and the
+    env's own below. Checked whole on construction."""
 
-
-@dataclass(frozen=True)
-class EnvConfig:
-    """Every option of the envs, checked once; the defaults are the project's walking ones."""
-
-    legs: int = 4
-    observe: str = "compact"
-    message: str = "state"
-    reward: str = "net"
-    #: the "ga" reward's stroke credit and move value (the paper's: any, forward)
-    stroke_credit: str = "any"
-    progress: str = "forward"
-    stability: str = "paper"
-    veto: str = "step"
-    seal_failure: float = 0.0
-    #: a leg held up from step ``disable_at`` of every episode on (None: every leg works)
-    disable_leg: int | None = None
-    disable_at: int = 0
-    max_steps: int = 20
+    observe: str = option("compact", "what an agent sees: a classifier system's word (compact, "
+                          "full) or a Q-learner's robot view (robot)", choices=OBSERVES)
+    reward: str = option("net", "what a step pays each leg: the paper's Q-learning reward (q), "
+                         "the same with -0.5 for a backward move (net), or the GA's per-step "
+                         "fitness (ga)", choices=REWARDS)
+    max_steps: int = option(20, "steps per episode (then every agent is truncated)", low=1,
+                            high=100_000_000)
 
     def __post_init__(self) -> None:
-        _choice("legs", self.legs, LEG_COUNTS)
-        _choice("observe", self.observe, OBSERVES)
-        _choice("message", self.message, MESSAGE_KINDS)
-        _choice("reward", self.reward, REWARDS)
-        _choice("stroke_credit", self.stroke_credit, STROKE_CREDITS)
-        _choice("progress", self.progress, PROGRESS)
-        _choice("stability", self.stability, RULES)
-        _choice("veto", self.veto, VETOES)
-        if not (isinstance(self.seal_failure, (int, float)) and 0.0 <= self.seal_failure <= 1.0):
-            raise ValueError(f"seal_failure must be in [0, 1], got {self.seal_failure!r}")
-        if self.disable_leg is not None:
-            _choice("disable_leg", self.disable_leg, (None,) + tuple(range(self.legs)))
-        if not (isinstance(self.disable_at, (int, np.integer)) and self.disable_at >= 0):
-            raise ValueError(f"disable_at must be an integer >= 0, got {self.disable_at!r}")
-        if not (isinstance(self.max_steps, (int, np.integer)) and self.max_steps >= 1):
-            raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
+        try:
+            validate(self)
+        except ConfigError as exc:
+            raise ValueError(f"{exc.option}: {exc.detail}") from None
+
+    def check(self) -> None:
+        self.check_model()
 
     @classmethod
     def of(cls, **kwargs: object) -> "EnvConfig":
@@ -87,10 +68,6 @@ class EnvConfig:
             if key not in known:
                 raise ValueError(f"unknown option {key!r}; allowed: {known}")
         return cls(**kwargs)
-
-    def sim_params(self) -> SimParams:
-        return SimParams(legs=self.legs, stability=self.stability,
-                         seal_failure=float(self.seal_failure), veto=self.veto)
 
     def word_bits(self) -> int:
         """Bits of one leg's observation word."""
@@ -106,17 +83,9 @@ class EnvConfig:
 def seal_draws(seeds: np.ndarray, episodes: np.ndarray, steps: np.ndarray,
                legs: int) -> np.ndarray:
     """(P, N) seal uniforms of robots with their own seeds, episodes and steps: row ``j`` equals
-    ``SealDraws(seeds[j], episodes[j]).at(steps[j], 1, legs)[0]`` (a test checks it), in one
-    vectorised pass of the same counter hash instead of P calls."""
-    g = seeding._GOLDEN
-    coords = (episodes[:, None], np.zeros((len(seeds), 1), np.int64), steps[:, None],
-              np.arange(legs)[None])
-    with np.errstate(over="ignore"):
-        h = seeding._mix(np.asarray(seeds, np.uint64)[:, None] * g + np.uint64(1))
-        h = np.broadcast_to(h, (len(seeds), legs))
-        for c in coords:
-            h = seeding._mix(h ^ (np.asarray(c, np.int64).astype(np.uint64) + g))
-    return (h >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+    ``SealDraws(seeds[j], episodes[j]).at(steps[j], 1, legs)[0]`` (a test checks it)."""
+    return seeding.counter_uniform(np.asarray(seeds)[:, None], np.asarray(episodes)[:, None], 0,
+                                   np.asarray(steps)[:, None], np.arange(legs)[None])
 
 
 @dataclass
@@ -148,7 +117,7 @@ class Robots:
         self.seeds = np.zeros(p, np.int64)
         self.episodes = np.zeros(p, np.int64)
         self._start_disabled = np.zeros(n, bool)
-        if cfg.disable_leg is not None and cfg.disable_at == 0:
+        if cfg.disable_leg is not None and cfg.at == 0:
             self._start_disabled[cfg.disable_leg] = True
 
     def reset(self, which: np.ndarray, seeds: np.ndarray | None = None) -> None:
@@ -183,10 +152,7 @@ class Robots:
         s = self.state
         if self.cfg.observe == "robot":
             return robot_views(self.moved, s.lift, s.swing).astype(np.int64)
-        det = detector(self.moved, s.lift, s.swing, s.contact)
-        heard = np.where(s.disabled, 0, self.messages).astype(np.uint8) if s.disabled.any() \
-            else self.messages
-        return observe_all(det, heard, self.cfg.observe).astype(np.int64)
+        return leg_observation(self.moved, s, self.messages, self.cfg.observe).astype(np.int64)
 
     def step(self, actions: np.ndarray) -> StepResult:
         """Step every robot with (P, N) actions 0..8 (a disabled leg's are ignored)."""
@@ -206,26 +172,25 @@ class Robots:
                           culprit=out.culprit)
 
     def _rewards(self, out: object) -> np.ndarray:
+        """The project's own per-step reward (climber_sim.rewards.STEP_REWARDS): the GA's, or the
+        Q-learners' with every forward move (q) or the net move (net) paid."""
         cfg = self.cfg
         if cfg.reward == "ga":
-            return ga_step_reward(self.counter, out.moved, out.power, out.ret,
-                                  cfg.progress).astype(float)
-        return leg_rewards(out.moved, out.culprit, "forward" if cfg.reward == "q" else "net")
+            return STEP_REWARDS["ga"](self.counter, out, cfg).astype(float)
+        spec = dataclasses.replace(cfg, progress="forward" if cfg.reward == "q" else "net")
+        return STEP_REWARDS["q"](self.counter, out, spec)
 
     def _messages(self, actions: np.ndarray) -> np.ndarray:
         """What the legs post after a step (the state is the one after it)."""
-        if self.cfg.message == "action":
-            return action_message(actions)
-        s = self.state
-        return state_message(s.lift, s.swing, s.contact, s.disabled)
+        return leg_messages(self.cfg.message, actions, self.state)
 
     def _disable_if_due(self) -> np.ndarray:
-        """``disable_leg`` from step ``disable_at`` on: (P, N) the legs lost by this step."""
+        """``disable_leg`` from step ``at`` on: (P, N) the legs lost by this step."""
         cfg = self.cfg
         lost = np.zeros(self.state.disabled.shape, bool)
-        if cfg.disable_leg is None or cfg.disable_at == 0:
+        if cfg.disable_leg is None or cfg.at == 0:
             return lost
-        due = self.t == cfg.disable_at
+        due = self.t == cfg.at
         if due.any():
             lost[due, cfg.disable_leg] = True
             self.state = disable(self.state, lost)

@@ -3,8 +3,8 @@
 Every step all live legs act at once (``Discrete(9)``), the model steps the robot once, and each
 leg gets its own observation (:mod:`climber_sim.envs.spaces`) and reward (``reward``: ``q``,
 ``net`` or ``ga``, :mod:`climber_sim.envs.core`). An episode lasts ``max_steps`` steps, then every
-agent is truncated. A leg disabled at step ``disable_at`` (``disable_leg``) is terminated by the
-step that reaches it and leaves ``agents``; with ``disable_at=0`` it is never in ``agents``
+agent is truncated. A leg disabled at step ``at`` (``disable_leg``) is terminated by the
+step that reaches it and leaves ``agents``; with ``at=0`` it is never in ``agents``
 (nor in ``possible_agents``, which otherwise names every leg). Actions must be given for
 exactly the live agents.
 
@@ -46,7 +46,7 @@ class ClimberParallelEnv(ParallelEnv):
         self.cfg = EnvConfig.of(**options)
         self.render_mode = check_render_mode(render_mode)
         # a leg disabled from the start never acts, so it is no possible agent
-        start_dead = self.cfg.disable_leg if self.cfg.disable_at == 0 else None
+        start_dead = self.cfg.disable_leg if self.cfg.at == 0 else None
         self.possible_agents = [a for i, a in enumerate(self.cfg.names) if i != start_dead]
         self.agents: list[str] = []
         self._robots = Robots(self.cfg, 1)
