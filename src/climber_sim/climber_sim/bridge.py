@@ -9,7 +9,12 @@ would fail. So the model's rules are the robot's safety interlock.
 
 :class:`ModelledDriver` is a second, independent implementation of a driver (pistons that settle,
 vacuum feet that fail to seal with a probability, a distance sensor), used to prove that legs and
-trainer run unchanged against hardware.
+trainer run unchanged against hardware. :class:`climber_sim.modbus_driver.ModbusDriver` drives a
+real robot over Modbus TCP.
+
+A driver that cannot go on safely (a lost connection, a piston that never reached its end stop, a
+reading out of range) raises :class:`DriverFault`, after putting the robot in its safe state: the
+step in progress is never completed, so it is never counted.
 """
 from __future__ import annotations
 
@@ -21,6 +26,11 @@ import numpy as np
 from . import seeding
 from .actions import BACKWARD, DOWN, FORWARD, NONE, UP, pack, unpack
 from .model import OK, UNSTABLE, RobotState, SimParams, StepOutcome, transition
+
+
+class DriverFault(RuntimeError):
+    """The robot cannot go on: the message names the leg, the piston or the register and why.
+    The driver has already put the valves to hold (no foot released) where it still could."""
 
 
 class RobotDriver(abc.ABC):
@@ -56,6 +66,13 @@ class RobotDriver(abc.ABC):
     def write_swing(self, commands: np.ndarray) -> None:
         """Drive the swing pistons (0 none, 1 forward, 2 back) and wait until they settle."""
 
+    def mark(self, generation: int, robot: int, step: int) -> None:
+        """Where the run is (step -1: homing). Hardware ignores it; a test rig keys its random
+        vacuum-seal draws by it, the way the simulator does."""
+
+    def close(self) -> None:
+        """Leave the robot safe (valves to hold, no foot released) and let go of it."""
+
 
 class BridgePlant:
     """A plant of population 1 backed by a :class:`RobotDriver`."""
@@ -69,6 +86,8 @@ class BridgePlant:
         self.params = dataclasses.replace(params, seal_failure=0.0)  # the wall decides seals
         self.driver = driver
         self._disabled = np.zeros(params.legs, bool)
+        self._key = (0, 0)  # (generation, first robot) of the episode
+        self.t = 0
 
     def _read(self, distance0: float | None = None) -> RobotState:
         lift, swing = self.driver.read_pistons()
@@ -82,6 +101,8 @@ class BridgePlant:
         if population != 1:
             raise ValueError(f"a hardware bridge drives one robot, not a population of "
                              f"{population} (use --eval-batch 1)")
+        self._key, self.t = (generation, first), 0
+        self.driver.mark(generation, first, -1)
         self.driver.home()
         self._disabled = np.asarray(disabled, bool).copy()
         return self.disable(self._read(), self._disabled)
@@ -98,6 +119,8 @@ class BridgePlant:
         lift_cmd, swing_cmd = unpack(np.asarray(actions)[0])
         live = ~self._disabled
         lift_cmd, swing_cmd = np.where(live, lift_cmd, NONE), np.where(live, swing_cmd, NONE)
+        self.driver.mark(*self._key, self.t)
+        self.t += 1
         before = self._read()
         # 1. lift phase on the robot, then read which feet really sealed
         self.driver.write_lift(lift_cmd)
