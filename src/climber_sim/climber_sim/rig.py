@@ -30,7 +30,8 @@ import dataclasses
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -200,9 +201,11 @@ class EmulatedRobot:
         ok, moved = self._body_rule(planted, swing_dir, moving_swing)
         free = moving_swing & (~planted | ok)
         step = dt / self.cfg.travel_s
-        if ok and moved:
-            self.distance += moved * self.cfg.stroke_m * step
+        before_swing = self.swing
         self.swing = np.clip(self.swing + np.where(free, swing_dir * step, 0.0), 0.0, 1.0)
+        if ok and moved:  # the body goes as far as the planted cylinders travelled
+            pushed = np.abs(self.swing - before_swing)[planted & free]
+            self.distance += moved * self.cfg.stroke_m * float(pushed.max())
         moving_lift = ((lift_dir > 0) & (self.lift < 1)) | ((lift_dir < 0) & (self.lift > 0))
         before = self.lift.copy()
         self.lift = np.clip(self.lift + np.where(moving_lift, lift_dir * step, 0.0), 0.0, 1.0)
@@ -386,6 +389,18 @@ class Rig:
             self.stopped.set()
 
 
+def write_rig_map(src: str | Path, dst: str | Path, rig_key: int = 100,
+                  **timing: float) -> RegisterMap:
+    """Copy the map ``src`` to ``dst`` with the rig key wired at holding register ``rig_key``
+    (so the rig draws the simulator's seal failures) and ``timing`` entries replaced; checked."""
+    import yaml
+    doc = yaml.safe_load(Path(src).read_text())
+    doc["rig_key"] = rig_key
+    doc.setdefault("timing", {}).update(timing)
+    Path(dst).write_text(yaml.safe_dump(doc, sort_keys=False))
+    return load_map(dst)
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     d = RigConfig()
     ap = argparse.ArgumentParser(prog="python -m climber_sim.rig", description=(
@@ -401,6 +416,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--fault", action="append", default=[], help="KIND:STEP[:ARG], see the "
                     "module docstring: stop:STEP, slow:STEP:SECONDS, garbage:STEP:LEG, "
                     "jam:STEP:LEG")
+    ap.add_argument("--write-rig-map", metavar="PATH", help="write a copy of --map with the rig "
+                    "key wired (holding registers 100-105) to PATH, and exit")
     ap.add_argument("--duration", type=float, default=0.0,
                     help="stop after this many seconds (0 = until Ctrl-C)")
     return ap.parse_args(argv)
@@ -409,6 +426,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     ns = parse_args(argv)
     try:
+        if ns.write_rig_map:
+            write_rig_map(ns.map, ns.write_rig_map)
+            print(f"[rig] wrote {ns.write_rig_map}", flush=True)
+            return 0
         regmap = load_map(ns.map, ns.legs)
         faults = tuple(Fault.parse(f) for f in ns.fault)
         cfg = RigConfig(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(RigConfig)})

@@ -39,6 +39,12 @@ class SimNodeConfig:
                         "through the hardware bridge", choices=PLANTS)
     driver: str = option("climber_sim.bridge:ModelledDriver", "bridge only: module:Class of the "
                          "RobotDriver")
+    driver_map: str = option("", "bridge only, for a driver that takes a register map (Modbus): "
+                             "its YAML file ('' = the shipped example)")
+    driver_host: str = option("127.0.0.1", "bridge only: the robot's Modbus TCP server")
+    driver_port: int = option(502, "bridge only: its TCP port", low=1, high=65535)
+    driver_timeout: float = option(0.5, "bridge only: seconds the robot may take to answer one "
+                                   "request before the run stops", low=0.001, high=60.0)
     executor: str = option("events", "rclpy executor", choices=("single", "events"))
 
 
@@ -62,8 +68,12 @@ class SimNode(runtime.ContractNode):
     def __init__(self) -> None:
         super().__init__("climber_sim")
         self.cfg = declare(self, SimNodeConfig)
+        #: the hardware driver's fault that stopped the run (the node then exits 1)
+        self.fault: str | None = None
+        self.driver: Any = None
         if self.cfg.plant == "bridge":
-            load_driver(self.cfg.driver)  # refuse a driver that is not there at start, not later
+            # refuse a driver (or its register map) that is not there at start, not later
+            self.check_driver(load_driver(self.cfg.driver))
         n = self.cfg.legs
         self.pub_state = self.create_publisher(codec.msg_class(layouts.STATE.msg_type),
                                                topics.STATE, qos.LOCKSTEP)
@@ -100,26 +110,84 @@ class SimNode(runtime.ContractNode):
         self.get_logger().info(f"simulator ready: {n} legs, plant {self.cfg.plant}, "
                                f"leg timeout {self.cfg.leg_timeout}s")
 
+    def driver_options(self, driver_cls: type, run: SimRun | None = None) -> dict[str, Any]:
+        """What a driver takes besides the leg count: a simulated one the run's seed and seal
+        failure probability, a fieldbus one its register map, address and response timeout."""
+        c = self.cfg
+        offer: dict[str, Any] = {"map_path": c.driver_map, "host": c.driver_host,
+                                 "port": c.driver_port, "timeout": c.driver_timeout}
+        if run is not None:
+            offer.update(seed=run.seed, seal_failure=run.sim_params().seal_failure)
+        accepted = inspect.signature(driver_cls).parameters
+        return {k: v for k, v in offer.items() if k in accepted}
+
+    def check_driver(self, driver_cls: type) -> None:
+        check = getattr(driver_cls, "check", None)
+        if callable(check):
+            try:
+                check(self.cfg.legs, **self.driver_options(driver_cls))
+            except ValueError as exc:
+                raise ConfigError("driver_map", str(exc), parameter=True) from None
+
     def make_plant(self, run: SimRun) -> Any:
         params = run.sim_params()
         if self.cfg.plant == "model":
             return ModelPlant(params, run.seed)
         from .bridge import BridgePlant
         driver_cls = load_driver(self.cfg.driver)
-        # a driver takes the leg count; a simulated one may also take the run's seed and seal
-        # failure probability
-        accepted = inspect.signature(driver_cls).parameters
-        extra = {k: v for k, v in (("seed", run.seed), ("seal_failure", params.seal_failure))
-                 if k in accepted}
-        driver = driver_cls(params.legs, **extra)
-        return BridgePlant(params, driver)
+        if self.driver is not None:
+            self.driver.close()
+            self.driver = None
+        self.driver = driver_cls(params.legs, **self.driver_options(driver_cls, run))
+        return BridgePlant(params, self.driver)
+
+    def guarded(self, what: str, call: Any, *args: Any) -> list[Out] | None:
+        """``call(*args)``; a DriverFault stops the run instead (see :meth:`on_fault`)."""
+        from .bridge import DriverFault
+        if self.fault is not None:
+            return None
+        try:
+            return call(*args)
+        except DriverFault as exc:
+            self.on_fault(what, str(exc))
+            return None
+
+    def on_fault(self, what: str, message: str) -> None:
+        """The robot stopped (the driver left it safe): report it on /diagnostics and on
+        ``events`` (both recorded in the bag), wait until they are delivered, then leave."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+        self.fault = message
+        s = self.server
+        where = {"episode": s.ep.episode, "step": s.ep.t} \
+            if s is not None and s.ep is not None else {}
+        self.get_logger().error(f"robot fault while {what}: {message}; the run stops")
+        self.pub_events.publish(codec.encode_json({"source": "driver", "event": "driver_fault",
+                                                   "message": message, "while": what,
+                                                   "run": self.run_id, **where}))
+        values = {"run": self.run_id, "fault": message, "while": what, **where}
+        self.pub_diag.publish(runtime.diagnostic_array(self, DiagnosticStatus.ERROR,
+                                                       f"robot fault: {message}", values))
+        from rclpy.duration import Duration
+        for pub in (self.pub_events, self.pub_diag):
+            pub.wait_for_all_acked(Duration(seconds=2.0))
+
+    def run(self) -> None:
+        """Spin until stopped, or until a robot fault: then exit 1 naming it."""
+        ex = runtime.make_executor(self.cfg.executor)
+        ex.add_node(self)
+        while self.fault is None and not runtime.stop_requested() and self.context.ok():
+            ex.spin_once(timeout_sec=0.5)
+        if self.fault is not None:
+            raise runtime.NodeFailure(f"robot fault: {self.fault}")
 
     def on_run_config(self, msg: Any) -> None:
         try:
             run = parse_run(codec.decode_json(msg), self.cfg.legs)
             if run.run_id == self.run_id:
                 return  # the same run again
-            plant = self.make_plant(run)
+            plant = self.guarded("connecting to the robot", self.make_plant, run)
+            if plant is None:
+                return
         except codec.CodecError as exc:
             self.reject(topics.RUN_CONFIG, exc)
             return
@@ -146,13 +214,13 @@ class SimNode(runtime.ContractNode):
 
     def start_episode(self, head: dict[str, int], mask: np.ndarray) -> None:
         try:
-            outs = self.server.start_episode(head["episode"], head["generation"],
-                                             head["population"], head["steps"], mask != 0,
-                                             head["first"])
+            outs = self.guarded("homing the robot", self.server.start_episode, head["episode"],
+                                head["generation"], head["population"], head["steps"],
+                                mask != 0, head["first"])
         except codec.CodecError as exc:
             self.reject(topics.EPISODE, exc)
             return
-        self.send(outs)
+        self.send(outs or [])
 
     def on_action(self, msg: Any, leg: int) -> None:
         topic = topics.leg_action(leg)
@@ -163,16 +231,16 @@ class SimNode(runtime.ContractNode):
                                        f"topic of leg {leg}", codec.LEG_INDEX)
             if self.server is None:
                 return
-            outs = self.server.on_action(head["episode"], head["step"], leg, actions,
-                                         head["sender"], head["run"])
+            outs = self.guarded("stepping the robot", self.server.on_action, head["episode"],
+                                head["step"], leg, actions, head["sender"], head["run"])
         except codec.CodecError as exc:
             self.reject(topic, exc)
             return
-        self.send(outs)
+        self.send(outs or [])
 
     def on_poll(self) -> None:
         if self.server is not None:
-            self.send(self.server.poll())
+            self.send(self.guarded("stepping the robot", self.server.poll) or [])
 
     def send(self, outs: list[Out]) -> None:
         for o in outs:
@@ -210,10 +278,16 @@ class SimNode(runtime.ContractNode):
                 text = "stepping"
             if s.dead.any():
                 level, text = DiagnosticStatus.WARN, f"legs lost: {values['lost_legs']}"
+        if self.fault is not None:
+            values["fault"] = self.fault
+            level, text = DiagnosticStatus.ERROR, f"robot fault: {self.fault}"
         self.pub_diag.publish(runtime.diagnostic_array(self, level, text, values))
 
     def close(self) -> None:
-        """Say what the lock-step server counted (the bench's soak and the tests read it)."""
+        """Leave the robot safe; say what the lock-step server counted (the bench's soak and
+        the tests read it)."""
+        if self.driver is not None:
+            self.driver.close()
         s = self.server
         if s is not None:
             counts = {**vars(s.counters), "rejected": sum(self.rejected.values()),
