@@ -140,9 +140,8 @@ class ModbusDriver(RobotDriver):
                 rr = c.write_coils(address, values, device_id=unit)
             else:
                 rr = c.write_registers(address, values, device_id=unit)
-        except ConnectionException as exc:
-            self._fail(f"lost the connection to {self.where} while {what}: "
-                       f"{str(exc).split(': ')[-1]}", can_write=False)
+        except ConnectionException:
+            self._fail(f"lost the connection to {self.where} while {what}", can_write=False)
         except ModbusException:
             self._fail(f"no answer from {self.where} within {self.timeout} s while {what}",
                        can_write=False)

@@ -382,6 +382,10 @@ class Rig:
             await self.server.serving
         try:
             self.loop.run_until_complete(serve())
+            pending = asyncio.all_tasks(self.loop)  # requests held back by a fault
+            for task in pending:
+                task.cancel()
+            self.loop.run_until_complete(asyncio.gather(*pending, return_exceptions=True))
         except BaseException as exc:  # noqa: BLE001 - reported by start()
             self._error = exc
             self._ready.set()
