@@ -85,6 +85,12 @@ def _dirs(on_a: np.ndarray, on_b: np.ndarray) -> np.ndarray:
     return on_a.astype(int) - on_b.astype(int)
 
 
+def _settle(x: np.ndarray) -> np.ndarray:
+    """Positions in [0, 1], exactly at an end once within rounding of it."""
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(x < 1e-9, 0.0, np.where(x > 1 - 1e-9, 1.0, x))
+
+
 class EmulatedRobot:
     """The robot's physics, advanced lazily to the time of each request (thread-safe)."""
 
@@ -180,46 +186,54 @@ class EmulatedRobot:
 
     # --- physics
     def _advance(self, now: float) -> None:
-        dt_max = min(self.cfg.travel_s, self.cfg.vacuum_s) / 20.0
+        """Bring the physics to ``now``: piecewise linear, one piece per event (an end stop
+        reached, a seal threshold crossed, a pressure settled), so exact and cheap."""
         while self.t < now:
-            dt = min(dt_max, now - self.t)
-            if not self._tick(dt):
-                self.t = now  # nothing moves: jump
+            used = self._tick(now - self.t)
+            if used is None:
+                self.t = now  # nothing moves
                 return
-            self.t += dt
+            self.t += used
 
-    def _tick(self, dt: float) -> bool:
-        """Advance ``dt`` seconds; False if nothing moved or changed."""
+    def _tick(self, limit: float) -> float | None:
+        """Advance to the next event, at most ``limit`` s; the time used (None: all at rest)."""
         lift_dir = _dirs(self._on("lift_raise"), self._on("lift_lower"))
         swing_dir = _dirs(self._on("swing_forward"), self._on("swing_back"))
         jam = self.active("jam")
         if jam is not None:
             lift_dir[int(jam.arg)] = 0
-        down = self.lift <= 0
-        planted = down & (self.pressure >= self.map.seal_kpa)
+        seal = self.map.seal_kpa
+        planted = (self.lift <= 0) & (self.pressure >= seal)
         moving_swing = ((swing_dir > 0) & (self.swing < 1)) | ((swing_dir < 0) & (self.swing > 0))
         ok, moved = self._body_rule(planted, swing_dir, moving_swing)
         free = moving_swing & (~planted | ok)
-        step = dt / self.cfg.travel_s
-        before_swing = self.swing
-        self.swing = np.clip(self.swing + np.where(free, swing_dir * step, 0.0), 0.0, 1.0)
+        moving_lift = ((lift_dir > 0) & (self.lift < 1)) | ((lift_dir < 0) & (self.lift > 0))
+        target = np.where(self.lift <= 0, np.where(self._on("vacuum"), np.where(
+            self.seal_ok, self.cfg.vacuum_kpa, self.cfg.leak_kpa), 0.0), 0.0)
+        p_moving = self.pressure != target
+        if not (free.any() or moving_lift.any() or p_moving.any()):
+            return None
+        v, rate = 1.0 / self.cfg.travel_s, self.cfg.vacuum_kpa / self.cfg.vacuum_s
+        times = [limit]
+        times += list(np.where(swing_dir > 0, 1 - self.swing, self.swing)[free] / v)
+        times += list(np.where(lift_dir > 0, 1 - self.lift, self.lift)[moving_lift] / v)
+        times += list(np.abs(target - self.pressure)[p_moving] / rate)
+        rising = (self.pressure < seal) & (target >= seal)
+        times += list((seal - self.pressure)[rising] / rate)
+        dt = max(min(times), 0.0)
+        before_swing, before_lift = self.swing, self.lift
+        self.swing = _settle(self.swing + np.where(free, swing_dir * v * dt, 0.0))
         if ok and moved:  # the body goes as far as the planted cylinders travelled
             pushed = np.abs(self.swing - before_swing)[planted & free]
             self.distance += moved * self.cfg.stroke_m * float(pushed.max())
-        moving_lift = ((lift_dir > 0) & (self.lift < 1)) | ((lift_dir < 0) & (self.lift > 0))
-        before = self.lift.copy()
-        self.lift = np.clip(self.lift + np.where(moving_lift, lift_dir * step, 0.0), 0.0, 1.0)
-        self._contacts(before)
-        target = np.where(self.lift <= 0,
-                          np.where(self._on("vacuum"),
-                                   np.where(self.seal_ok, self.cfg.vacuum_kpa, self.cfg.leak_kpa),
-                                   0.0), 0.0)
-        rate = self.cfg.vacuum_kpa / self.cfg.vacuum_s * dt
-        new_p = np.where(self.pressure < target, np.minimum(self.pressure + rate, target),
-                         np.maximum(self.pressure - rate, target))
-        changed = not np.array_equal(new_p, self.pressure)
-        self.pressure = new_p
-        return bool(moving_lift.any() or free.any() or changed)
+        self.lift = _settle(self.lift + np.where(moving_lift, lift_dir * v * dt, 0.0))
+        self._contacts(before_lift)
+        step = rate * dt
+        p = np.where(self.pressure < target, np.minimum(self.pressure + step, target),
+                     np.maximum(self.pressure - step, target))
+        self.pressure = np.where(np.abs(p - target) < 1e-9, target,
+                                 np.where(np.abs(p - seal) < 1e-9, seal, p))
+        return dt
 
     def _body_rule(self, planted: np.ndarray, swing_dir: np.ndarray,
                    moving: np.ndarray) -> tuple[bool, int]:
