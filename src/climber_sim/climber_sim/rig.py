@@ -39,6 +39,7 @@ import numpy as np
 from . import seeding
 from .actions import BACKWARD, FORWARD, NONE, pack
 from .model import OK, RobotState, SimParams, transition
+from .stability import RULES
 from .register_map import KEY_REGISTERS, MapError, RegisterMap, load_map, shipped_map
 
 FAULTS = ("stop", "slow", "garbage", "jam")
@@ -57,6 +58,17 @@ class RigConfig:
     stroke_m: float = 0.05
     start_m: float = 20.0       # the body's height on the wall at start
     stability: str = "paper"
+
+
+RIG_HELP = {"travel_s": "seconds a cylinder takes end to end",
+            "vacuum_s": "seconds a sealed foot takes from 0 to --vacuum-kpa",
+            "vacuum_kpa": "vacuum of a good seal, kPa below ambient",
+            "leak_kpa": "vacuum of a failed seal",
+            "seal_failure": "probability that a foot being lowered fails to seal",
+            "seed": "seed of the seal draws (the run's seed reproduces its simulated run)",
+            "stroke_m": "metres the body moves per power stroke",
+            "start_m": "the body's height on the wall at start, metres",
+            "stability": "the model's stability rule, for which strokes jam"}
 
 
 @dataclass(frozen=True)
@@ -429,8 +441,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--legs", type=int, default=None, help="check the map has this many legs")
     for f in dataclasses.fields(RigConfig):
         flag = "--" + f.name.replace("_", "-")
-        ap.add_argument(flag, type=type(f.default), default=f.default,
-                        help=f"(default {f.default})")
+        choices = RULES if f.name == "stability" else None
+        ap.add_argument(flag, type=type(f.default), default=f.default, choices=choices,
+                        help=f"{RIG_HELP[f.name]} (default {f.default})")
     ap.add_argument("--fault", action="append", default=[], help="KIND:STEP[:ARG], see the "
                     "module docstring: stop:STEP, slow:STEP:SECONDS, garbage:STEP:LEG, "
                     "jam:STEP:LEG")
@@ -455,11 +468,14 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--seal-failure {cfg.seal_failure} is outside [0, 1]")
         if cfg.travel_s <= 0 or cfg.vacuum_s <= 0:
             raise ValueError("--travel-s and --vacuum-s must be above 0")
+        for f in faults:
+            if f.kind in ("garbage", "jam") and f.arg not in range(len(regmap.legs)):
+                raise ValueError(f"--fault {f.kind}: no leg {f.arg:g} (0..{len(regmap.legs) - 1})")
+        say = lambda msg: print(msg, flush=True)  # noqa: E731
+        rig = Rig(regmap, ns.host, ns.port, cfg, faults, log=say)
     except (MapError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return 2
-    say = lambda msg: print(msg, flush=True)  # noqa: E731
-    rig = Rig(regmap, ns.host, ns.port, cfg, faults, log=say)
     try:
         rig.start()
     except RuntimeError as exc:
