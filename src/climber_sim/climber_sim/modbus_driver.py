@@ -218,8 +218,8 @@ class ModbusDriver(RobotDriver):
                     self._fail(f"{leg.name} {name} is between its end stops")
         return up, front
 
-    def _scaled(self, kind: str, scales: list[Any], unit: str, label: Callable[[int], str]
-                ) -> np.ndarray:
+    def _scaled(self, scales: list[Any], unit: str, label: Callable[[int], str]) -> np.ndarray:
+        """Read and scale the registers of ``scales``; a reading out of range is a fault."""
         raw = self._read("register", (s.register for s in scales))
         out = np.empty(len(scales))
         for i, s in enumerate(scales):
@@ -232,11 +232,11 @@ class ModbusDriver(RobotDriver):
 
     def read_foot_pressure(self) -> np.ndarray:
         legs = self.map.legs
-        return self._scaled("pressure", [leg.pressure for leg in legs], "kPa",
+        return self._scaled([leg.pressure for leg in legs], "kPa",
                             lambda i: f"{legs[i].name} foot pressure")
 
     def read_distance(self) -> float:
-        return float(self._scaled("distance", [self.map.distance], "m",
+        return float(self._scaled([self.map.distance], "m",
                                   lambda _i: "distance sensor")[0])
 
     def write_lift(self, commands: np.ndarray) -> None:
@@ -309,7 +309,7 @@ class ModbusDriver(RobotDriver):
         down again, one leg at a time so that the others hold the robot."""
         self._write_coils({leg.coils[c]: False for leg in self.map.legs for c in CYLINDER_COILS})
         n = self.legs
-        up, down, front, back = self._end_stops()
+        _, down, _, back = self._end_stops()
         sealed = down & (self.read_foot_pressure() >= self.seal_threshold_kpa)
         self._seat(~sealed)
         for i in np.flatnonzero(~back):

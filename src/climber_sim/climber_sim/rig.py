@@ -39,8 +39,8 @@ import numpy as np
 from . import seeding
 from .actions import BACKWARD, FORWARD, NONE, pack
 from .model import OK, RobotState, SimParams, transition
-from .stability import RULES
 from .register_map import KEY_REGISTERS, MapError, RegisterMap, load_map, shipped_map
+from .stability import RULES
 
 FAULTS = ("stop", "slow", "garbage", "jam")
 
@@ -124,7 +124,7 @@ class EmulatedRobot:
         self.key_regs = [0] * KEY_REGISTERS
         self.steps_seen = 0
         self.rng = seeding.rng(cfg.seed, "sim", 8)  # draws when no rig key is wired
-        for i, leg in enumerate(regmap.legs):
+        for leg in regmap.legs:
             self.coil[leg.coils["vacuum"]] = True
         self.t = clock()
         self._rules: dict[bytes, tuple[int, int]] = {}
