@@ -177,6 +177,11 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], *, required: Sequence[st
     return validate(cls(**kwargs))
 
 
+def group_of(cls: type[T], cfg: Any) -> T:
+    """The ``cls`` group of a composed configuration: its fields' values taken from ``cfg``."""
+    return cls(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cls)})
+
+
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain JSON-ready dict of a config."""
     return dataclasses.asdict(cfg)

@@ -17,6 +17,8 @@ from .model import VETOES, SimParams
 from .rewards import LCS_REWARDS, PROGRESS, STROKE_CREDITS
 from .stability import RULES
 
+#: what stands behind the contract: the model, or a robot driver through the hardware bridge
+PLANTS = ("model", "bridge")
 #: the learning algorithms; the online ones learn while one robot steps (lock-step)
 ALGOS = ("ga", "q", "lcs")
 ONLINE = ("q", "lcs")
@@ -40,9 +42,16 @@ class RunOptions(LegCount):
 
 
 @dataclass
-class ModelOptions:
+class Physics:
+    """The robot's own rules: which supports stand, how often a foot fails to seal (the model's,
+    and the emulated robot's behind the Modbus rig)."""
+
     stability: str = option("paper", "stability rule", choices=RULES)
     seal_failure: float = option(0.0, "probability a lowered foot fails to seal", low=0.0, high=1.0)
+
+
+@dataclass
+class ModelOptions(Physics):
     veto: str = option("step", "what a failed rule ignores: the whole robot's step (step, the "
                        "paper's section 3.2) or only the offending legs' outputs (leg: a raise "
                        "that would destabilise, the planted feet's swings when their strokes "
@@ -73,3 +82,32 @@ class RewardOptions:
                              "Q-learning: q), or the GA's fitness per step (the move plus the "
                              "leg's own strokes under --stroke-credit) with the same -0.3 for "
                              "an unstable raise (fitness)", choices=LCS_REWARDS)
+
+
+@dataclass
+class PlantOptions:
+    """What the simulator node drives (docs/hardware.md): the simulator node's parameters and
+    the launcher's flags."""
+
+    plant: str = option("model", "what stands behind the contract: the model, or a robot driver "
+                        "through the hardware bridge", choices=PLANTS)
+    driver: str = option("climber_sim.bridge:ModelledDriver", "bridge only: module:Class of the "
+                         "RobotDriver (climber_sim.modbus_driver:ModbusDriver for a Modbus TCP "
+                         "valve terminal)")
+    driver_map: str = option("", "bridge only, for a driver that takes a register map (Modbus): "
+                             "its YAML file ('' = the shipped example)")
+    driver_host: str = option("127.0.0.1", "bridge only: the robot's Modbus TCP server")
+    driver_port: int = option(502, "bridge only: its TCP port", low=1, high=65535)
+    driver_timeout: float = option(0.5, "bridge only: seconds the robot may take to answer one "
+                                   "request before the run stops", low=0.001, high=60.0)
+
+
+@dataclass
+class LegTimeouts:
+    """When the simulator gives up on a silent leg (the simulator node's parameters and the
+    launcher's flags)."""
+
+    leg_timeout: float = option(5.0, "seconds a live leg may take to answer a step before it is "
+                                "treated as lost (disabled)", low=0.01, high=3600.0)
+    startup_timeout: float = option(30.0, "the same for a leg not heard from yet in this run "
+                                    "(still starting up)", low=0.01, high=3600.0)

@@ -163,3 +163,12 @@ class CheckpointConfig:
     checkpoint_every: int = option(1, "GA: generations between checkpoints", low=1)
     resume: str = option("", "GA: continue the run saved in this checkpoint; its settings are "
                          "used, and --generations only if larger ('' = a new run)")
+
+
+@dataclass
+class EvalBatch:
+    """How the trainer splits a generation into episodes (the trainer node's parameter and the
+    launcher's flag)."""
+
+    eval_batch: int = option(0, "robots per episode when evaluating a generation (0 = the whole "
+                             "population in one episode; 1 for a hardware bridge)", low=0)

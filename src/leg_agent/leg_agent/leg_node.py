@@ -26,15 +26,15 @@ from typing import Any, Callable
 from climber_msgs_py import codec, layouts, qos, runtime, topics
 from climber_msgs_py.config import ExecutorOption, option
 from climber_msgs_py.ros_params import declare
-from climber_sim.geometry import LEG_COUNTS, NO_LEG, leg_name
+from climber_sim.geometry import NO_LEG, leg_name
+from climber_sim.options import LegCount
 
 from .agent import LegAgent
 
 
 @dataclass
-class LegNodeConfig(ExecutorOption):
+class LegNodeConfig(ExecutorOption, LegCount):
     leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)
-    legs: int = option(4, "number of legs of the robot", choices=LEG_COUNTS)
     neighbour_wait: float = option(15.0, "seconds to wait for every neighbour's action "
                                    "publisher before taking rule sets anyway", low=0.0,
                                    high=3600.0)

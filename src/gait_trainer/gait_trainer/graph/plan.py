@@ -15,22 +15,19 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from climber_msgs_py.config import ConfigError, ExecutorOption, option
+from climber_msgs_py.config import ConfigError, ExecutorOption, option, group_of
+from climber_sim.options import LegTimeouts, PlantOptions
 from climber_msgs_py.ros_params import as_ros_args
 
-from ..config import CheckpointConfig, RecordConfig, TrainConfig
+from ..config import CheckpointConfig, EvalBatch, RecordConfig, TrainConfig
 
 DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 
 @dataclass
-class LaunchConfig(ExecutorOption):
+class LaunchConfig(EvalBatch, LegTimeouts, PlantOptions, ExecutorOption):
     namespace: str = option("/climber", "namespace of the robot's graph")
     domain_id: int = option(-1, "ROS_DOMAIN_ID for every node (-1 = inherit)", low=-1, high=232)
-    leg_timeout: float = option(5.0, "seconds before a silent leg is treated as lost",
-                                low=0.01, high=3600.0)
-    plant: str = option("model", "what the simulator node drives", choices=("model", "bridge"))
-    eval_batch: int = option(0, "robots per episode (0 = whole population)", low=0)
     sigint_grace: float = option(5.0, "seconds between SIGINT and SIGTERM at shutdown",
                                  low=0.0, high=600.0)
     sigterm_grace: float = option(3.0, "seconds between SIGTERM and SIGKILL", low=0.0,
@@ -184,8 +181,7 @@ def node_command(part: Part, cfg: TrainConfig, lc: LaunchConfig, trainer_params:
     name = part.name(lc.shards)
     if part.role == "sim":
         return Command(name, [py, "-m", "climber_sim.sim_node", *common,
-                              "-p", f"leg_timeout:={lc.leg_timeout}", "-p", f"plant:={lc.plant}"],
-                       env)
+                              *as_ros_args(group_of(PlantOptions, lc)), *as_ros_args(group_of(LegTimeouts, lc))], env)
     if part.role == "leg":
         return Command(name, [py, "-m", "leg_agent.leg_node", *common,
                               "-r", f"__node:=leg_{part.leg}", "-p", f"leg:={part.leg}"], env)

@@ -32,7 +32,7 @@ from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
 
 from .. import leg_fault
-from ..config import CheckpointConfig, RecordConfig, TrainConfig
+from ..config import CheckpointConfig, EvalBatch, RecordConfig, TrainConfig
 from ..episode import EpisodeResult
 from ..ga_run import GARun, resumed_config
 from ..q_run import QTrace
@@ -43,14 +43,12 @@ from .shards import Chunk, Evaluation, LegHealth
 
 
 @dataclass
-class TrainerNodeConfig(ExecutorOption, CheckpointConfig, RecordConfig):
+class TrainerNodeConfig(EvalBatch, ExecutorOption, CheckpointConfig, RecordConfig):
     json: str = option("", "write the JSON summary here ('' = none)")
     ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
                                   "appear", low=0.1, high=3600.0)
     sim_timeout: float = option(40.0, "seconds without any progress from the simulator before "
                                 "the run is abandoned", low=0.1, high=3600.0)
-    eval_batch: int = option(0, "robots per episode when evaluating a generation (0 = the whole "
-                             "population in one episode; 1 for a hardware bridge)", low=0)
     shards: int = option(1, "GA: simulator + leg groups to split each generation among, under "
                          "<namespace>/shard_0 .. (1 = the unsharded graph in <namespace>)",
                          low=1, high=64)
