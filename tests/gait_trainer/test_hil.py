@@ -62,7 +62,7 @@ def start_graph(tmp, env, port, mapfile, train, sim_timeout=40.0):
                              "-p", "legs:=4", "-p", f"leg:={i}"], env, tmp) for i in range(4)]
     for p in [sim, *legs]:
         p.wait_for("ready", timeout=60)
-    trainer = Proc("trainer", ["-m", "gait_trainer.trainer_node", *ROS, *params(
+    trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ROS, *params(
         {**train, "eval_batch": 1, "bag": str(tmp / "bag"), "json": str(tmp / "s.json"),
          "sim_timeout": sim_timeout})], env, tmp)
     return sim, legs, trainer
