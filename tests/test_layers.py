@@ -39,6 +39,8 @@ def modules() -> dict[str, Path]:
     out = {}
     for path in SRC.glob("*/*/**/*.py"):
         rel = path.relative_to(SRC).parts[1:]
+        if rel[0] != path.relative_to(SRC).parts[0]:  # not the package (a launch file, ...)
+            continue
         name = ".".join(rel)[:-3]
         out[name.removesuffix(".__init__")] = path
     return out

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-from climber_msgs_py.config import ConfigError, option
+from climber_msgs_py.config import ConfigError, ExecutorOption, option
 
 from .geometry import LEG_COUNTS
 from .model import VETOES, SimParams
@@ -111,3 +111,11 @@ class LegTimeouts:
                                 "treated as lost (disabled)", low=0.01, high=3600.0)
     startup_timeout: float = option(30.0, "the same for a leg not heard from yet in this run "
                                     "(still starting up)", low=0.01, high=3600.0)
+
+
+@dataclass
+class SimNodeConfig(LegTimeouts, PlantOptions, ExecutorOption, LegCount):
+    """The simulator node's parameters."""
+
+    viz_rate: float = option(10.0, "Hz of joint_states, range and markers of robot 0 (0 = off)",
+                             low=0.0, high=1000.0)

@@ -1,6 +1,7 @@
 """The ``climber_sim`` node: the lock-step server around the model (or a hardware bridge).
 
-``python -m climber_sim.sim_node --ros-args -p legs:=4`` (parameters: see :class:`SimNodeConfig`).
+``python -m climber_sim.sim_node --ros-args -p legs:=4`` (parameters: see
+:class:`climber_sim.options.SimNodeConfig`).
 """
 from __future__ import annotations
 
@@ -9,25 +10,18 @@ import inspect
 import json
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ConfigError, ExecutorOption, option
+from climber_msgs_py.config import ConfigError
 from climber_msgs_py.ros_params import declare
 
 from . import viz
-from .options import LegCount, LegTimeouts, PlantOptions
+from .options import SimNodeConfig
 from .lockstep import LockstepServer, Out, SimRun, check_episode, parse_run
 from .plant import ModelPlant
-
-
-@dataclass
-class SimNodeConfig(LegTimeouts, PlantOptions, ExecutorOption, LegCount):
-    viz_rate: float = option(10.0, "Hz of joint_states, range and markers of robot 0 (0 = off)",
-                             low=0.0, high=1000.0)
 
 
 def load_driver(spec: str) -> type:

@@ -9,7 +9,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from climber_msgs_py.config import ConfigError, add_arguments, from_args, option, paper_settings
+from climber_msgs_py.config import (ConfigError, ExecutorOption, add_arguments, from_args, option,
+                                    paper_settings)
 from climber_sim.options import ModelOptions, RewardOptions, RunOptions
 from leg_agent.lcs import LCSParams
 from leg_agent.options import DetectorOptions, LCSOptions, LegOptions, QOptions
@@ -172,3 +173,24 @@ class EvalBatch:
 
     eval_batch: int = option(0, "robots per episode when evaluating a generation (0 = the whole "
                              "population in one episode; 1 for a hardware bridge)", low=0)
+
+
+@dataclass
+class Shards:
+    """How many simulator + leg groups a GA generation is split among (the trainer node's
+    parameter and the launcher's flag; docs/deployment.md)."""
+
+    shards: int = option(1, "GA: simulator + leg groups to split each generation among, under "
+                         "<namespace>/shard_0 .. (1 = the unsharded graph in <namespace>)",
+                         low=1, high=64)
+
+
+@dataclass
+class TrainerNodeConfig(Shards, EvalBatch, ExecutorOption, CheckpointConfig, RecordConfig):
+    """The trainer node's own parameters (the run's are :class:`TrainConfig`)."""
+
+    json: str = option("", "write the JSON summary here ('' = none)")
+    ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
+                                  "appear", low=0.1, high=3600.0)
+    sim_timeout: float = option(40.0, "seconds without any progress from the simulator before "
+                                "the run is abandoned", low=0.1, high=3600.0)

@@ -20,30 +20,14 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any, Callable
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ExecutorOption, option
 from climber_msgs_py.ros_params import declare
 from climber_sim.geometry import NO_LEG, leg_name
-from climber_sim.options import LegCount
 
 from .agent import LegAgent
-
-
-@dataclass
-class LegNodeConfig(ExecutorOption, LegCount):
-    leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)
-    neighbour_wait: float = option(15.0, "seconds to wait for every neighbour's action "
-                                   "publisher before taking rule sets anyway", low=0.0,
-                                   high=3600.0)
-
-    def check(self) -> None:
-        from climber_msgs_py.config import ConfigError
-        if self.leg >= self.legs:
-            raise ConfigError("leg", f"{self.leg} is out of range; allowed in [0, "
-                              f"{self.legs - 1}] for {self.legs} legs")
+from .options import LegNodeConfig
 
 
 class LegNode(runtime.ContractNode):

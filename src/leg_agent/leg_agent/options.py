@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from climber_msgs_py.config import option
+from climber_msgs_py.config import ConfigError, ExecutorOption, option
+from climber_sim.options import LegCount
 
 from .classifier import MATCHING
 from .lcs import EXPLORE_GROUPS, EXPLORE_SCHEDULES
@@ -116,3 +117,18 @@ class DetectorOptions:
     gait_window: int = option(20, "steps the gait detector looks back over", low=1, high=10_000)
     gait_threshold: float = option(0.9, "forward fraction in the window that counts as a gait",
                                    low=0.0, high=1.0)
+
+
+@dataclass
+class LegNodeConfig(ExecutorOption, LegCount):
+    """A leg node's parameters."""
+
+    leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)
+    neighbour_wait: float = option(15.0, "seconds to wait for every neighbour's action "
+                                   "publisher before taking rule sets anyway", low=0.0,
+                                   high=3600.0)
+
+    def check(self) -> None:
+        if self.leg >= self.legs:
+            raise ConfigError("leg", f"{self.leg} is out of range; allowed in [0, "
+                              f"{self.legs - 1}] for {self.legs} legs")

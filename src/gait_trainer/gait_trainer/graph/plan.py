@@ -19,21 +19,19 @@ from climber_msgs_py.config import ConfigError, ExecutorOption, option, group_of
 from climber_sim.options import LegTimeouts, PlantOptions
 from climber_msgs_py.ros_params import as_ros_args
 
-from ..config import CheckpointConfig, EvalBatch, RecordConfig, TrainConfig
+from ..config import CheckpointConfig, EvalBatch, RecordConfig, Shards, TrainConfig
 
 DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 
 @dataclass
-class LaunchConfig(EvalBatch, LegTimeouts, PlantOptions, ExecutorOption):
+class LaunchConfig(Shards, EvalBatch, LegTimeouts, PlantOptions, ExecutorOption):
     namespace: str = option("/climber", "namespace of the robot's graph")
     domain_id: int = option(-1, "ROS_DOMAIN_ID for every node (-1 = inherit)", low=-1, high=232)
     sigint_grace: float = option(5.0, "seconds between SIGINT and SIGTERM at shutdown",
                                  low=0.0, high=600.0)
     sigterm_grace: float = option(3.0, "seconds between SIGTERM and SIGKILL", low=0.0,
                                   high=600.0)
-    shards: int = option(1, "GA: independent simulator + leg groups, under <namespace>/shard_k, "
-                         "that the trainer splits each generation among", low=1, high=64)
     only: str = option("", "start only these parts of the graph on this machine, comma-"
                        "separated: trainer, sim, legs, leg_<i>, shard_<k>, shard_<k>/sim, "
                        "shard_<k>/legs, shard_<k>/leg_<i> ('' = all)")

@@ -1,7 +1,7 @@
 """The ``gait_trainer`` node: runs a GA or Q-learning run through the ROS graph, and records it.
 
 ``python -m gait_trainer.graph.trainer_node --ros-args -p algo:=ga -p legs:=4 ...``: every field of
-:class:`~gait_trainer.config.TrainConfig` and :class:`TrainerNodeConfig` is a parameter. The GA is
+:class:`~gait_trainer.config.TrainConfig` and :class:`~gait_trainer.config.TrainerNodeConfig` is a parameter. The GA is
 the same :class:`~gait_trainer.ga_run.GARun` as in process, with an evaluator that sends each leg its
 rule sets, starts an episode on the simulator and waits for the fitness; so a run with the same seed
 gives exactly the same statistics and best controller as ``gait_trainer.experiment``.
@@ -18,7 +18,6 @@ import json
 import sys
 import time
 import uuid
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +25,13 @@ import numpy as np
 from rclpy.executors import ExternalShutdownException
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ConfigError, ExecutorOption, check_output_file, option
+from climber_msgs_py.config import ConfigError, check_output_file
 from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
 
 from .. import leg_fault
-from ..config import CheckpointConfig, EvalBatch, RecordConfig, TrainConfig
+from ..config import TrainConfig, TrainerNodeConfig
 from ..episode import EpisodeResult
 from ..ga_run import GARun, resumed_config
 from ..q_run import QTrace
@@ -40,18 +39,6 @@ from ..summary import ga_progress_line, summarize_ga, summarize_online
 from .inbox import TrainerInbox
 from .shards import Chunk, Evaluation, LegHealth
 
-
-
-@dataclass
-class TrainerNodeConfig(EvalBatch, ExecutorOption, CheckpointConfig, RecordConfig):
-    json: str = option("", "write the JSON summary here ('' = none)")
-    ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
-                                  "appear", low=0.1, high=3600.0)
-    sim_timeout: float = option(40.0, "seconds without any progress from the simulator before "
-                                "the run is abandoned", low=0.1, high=3600.0)
-    shards: int = option(1, "GA: simulator + leg groups to split each generation among, under "
-                         "<namespace>/shard_0 .. (1 = the unsharded graph in <namespace>)",
-                         low=1, high=64)
 
 
 class TrainerNode(runtime.ContractNode):
