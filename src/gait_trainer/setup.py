@@ -1,4 +1,6 @@
 """ament_python package gait_trainer; also installs with plain pip."""
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "gait_trainer"
@@ -7,9 +9,14 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=[PACKAGE, PACKAGE + ".*"]),
+    # the presets ship inside the package (read with --paper), and where ROS tools look for
+    # them; the launch file is where `ros2 launch gait_trainer climber.launch.py` finds it
+    package_data={PACKAGE: ["presets/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob(PACKAGE + "/presets/*.yaml")),
+        ("share/" + PACKAGE + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools", "numpy"],
     zip_safe=True,

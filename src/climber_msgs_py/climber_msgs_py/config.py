@@ -16,8 +16,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence, TypeVar
 
 T = TypeVar("T")
-#: ``option(paper=...)`` not given: the default is the paper's value (or the paper is silent)
-NOT_PAPER = object()
 
 
 class ConfigError(ValueError):
@@ -32,20 +30,12 @@ class ConfigError(ValueError):
 
 def option(default: Any, help: str, *, choices: Sequence[Any] | None = None,
            low: float | None = None, high: float | None = None,
-           alias: str | None = None, paper: Any = NOT_PAPER) -> Any:
-    """A dataclass field carrying its help text, choices and inclusive numeric range, a short
-    ``alias`` flag such as ``-b``, and the paper's value where the default departs from it
-    (see :func:`paper_settings`)."""
+           alias: str | None = None) -> Any:
+    """A dataclass field carrying its help text, choices and inclusive numeric range, and a
+    short ``alias`` flag such as ``-b``."""
     meta = {"help": help, "choices": tuple(choices) if choices is not None else None,
-            "low": low, "high": high, "alias": alias, "paper": paper}
+            "low": low, "high": high, "alias": alias}
     return dataclasses.field(default=default, metadata=meta)
-
-
-def paper_settings(cls: type) -> dict[str, Any]:
-    """{field: the paper's value} for every field of ``cls`` whose default departs from the
-    paper: the one place a departure is declared is its option."""
-    return {f.name: f.metadata["paper"] for f in dataclasses.fields(cls)
-            if f.metadata.get("paper", NOT_PAPER) is not NOT_PAPER}
 
 
 def _base_type(tp: Any) -> type:
@@ -127,7 +117,8 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
-def add_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: Sequence[str] = ()) -> None:
+def add_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: Sequence[str] = (),
+                  paper: Mapping[str, Any] | None = None) -> None:
     """Add one ``--flag`` per field of ``cls`` (defaults left unset so they can be layered). A
     boolean flag alone means true (``--overwrite``), or takes a value (``--freeze false``)."""
     for f, tp, optional in field_specs(cls):
@@ -139,12 +130,13 @@ def add_arguments(parser: argparse.ArgumentParser, cls: type, *, skip: Sequence[
         parser.add_argument(*flags, dest=f.name, type=_parse_bool if tp is bool else tp,
                             default=None, metavar=f.name.upper() if tp is not bool else "BOOL",
                             help=f"{f.metadata.get('help', '')} ({allowed(f)}; default "
-                            f"{f.default}{_paper_note(f)})", **extra)
+                            f"{f.default}{_paper_note(f, paper or {})})", **extra)
 
 
-def _paper_note(f: dataclasses.Field) -> str:
-    paper = f.metadata.get("paper", NOT_PAPER)
-    return "" if paper is NOT_PAPER else f"; paper: {paper}"
+def _paper_note(f: dataclasses.Field, paper: Mapping[str, Any]) -> str:
+    """``; paper: X`` where the paper's value departs from the default."""
+    value = paper.get(f.name, f.default)
+    return "" if value == f.default else f"; paper: {value}"
 
 
 def from_args(cls: type[T], ns: argparse.Namespace, **overrides: Any) -> T:

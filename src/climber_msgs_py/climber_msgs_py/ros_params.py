@@ -8,11 +8,12 @@ child process. An optional integer field is the parameter value -1 when unset.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, TypeVar
+from typing import Any, Sequence, TypeVar
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
+from . import params_file
 from .config import ConfigError, allowed, check_value, field_specs, validate
 
 T = TypeVar("T")
@@ -41,17 +42,56 @@ _TYPE_WORDS = {bool: "true or false", int: "an integer", float: "a floating-poin
                "(e.g. 5.0)", str: "a string"}
 
 
+#: the ``--params-file`` files of this process's node (set by runtime.run from its arguments)
+FILES: list[str] = []
+
+
+def files_in(args: Sequence[str] | None) -> list[str]:
+    """The ``--params-file FILE`` arguments among a node's command-line arguments."""
+    args = list(args or [])
+    return [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--params-file"]
+
+
+def _from_file(node: Any, name: str) -> str:
+    """`` (from FILE)`` if a parameter file gives this node ``name``, else ''."""
+    fqn = node.get_fully_qualified_name()
+    for path in reversed(FILES):  # the last file that sets it is the one that counts
+        try:
+            if name in params_file.node_parameters(path, fqn):
+                return f" (from {path})"
+        except params_file.ParamsFileError:
+            continue
+    return ""
+
+
+def check_files(node: Any) -> None:
+    """Refuse a parameter that a file names for exactly this node (no wildcard) but the node
+    does not have: a typo, or a parameter meant for another node. Wildcard sections (``/**``)
+    serve many nodes, so they are checked by the launcher against every node's parameters."""
+    fqn = node.get_fully_qualified_name()
+    declared = set(node._parameters)
+    for path in FILES:
+        for name, params in params_file.read(path):
+            if "*" in name or name != fqn:
+                continue
+            unknown = sorted(set(params) - declared)
+            if unknown:
+                raise ConfigError(unknown[0], f"{fqn} has no such parameter (from {path})",
+                                  parameter=True)
+
+
 def _refused(node: Any, f: dataclasses.Field, tp: type, optional: bool) -> ConfigError:
     """The ConfigError for a parameter value rclpy refused (wrong type, outside the range)."""
     given = getattr(node, "_parameter_overrides", {}).get(f.name)  # what --ros-args -p gave
     value = getattr(given, "value", None)
     if optional and value == UNSET_INT:
         value = None
+    where = _from_file(node, f.name)
     try:
         check_value(f, tp, optional, value)
     except ConfigError as exc:
-        return ConfigError(f.name, exc.detail, parameter=True)
-    return ConfigError(f.name, f"{value!r} is not {_TYPE_WORDS[tp]}; allowed {allowed(f)}",
+        return ConfigError(f.name, exc.detail + where, parameter=True)
+    return ConfigError(f.name, f"{value!r} is not {_TYPE_WORDS[tp]}; allowed {allowed(f)}{where}",
                        parameter=True)
 
 
@@ -77,21 +117,34 @@ def declare(node: Any, cls: type[T]) -> T:
     try:
         return validate(cls(**kwargs))
     except ConfigError as exc:
-        raise ConfigError(exc.option, exc.detail, parameter=True) from None
+        raise ConfigError(exc.option, exc.detail + _from_file(node, exc.option),
+                          parameter=True) from None
+
+
+def changed(cfg: Any, *, only_changed: bool = True) -> dict[str, Any]:
+    """``{name: value}`` of the fields of ``cfg`` (those that differ from the default)."""
+    out = {}
+    for f, tp, _opt in field_specs(type(cfg)):
+        v = getattr(cfg, f.name)
+        if not only_changed or v != f.default:  # typed as declared: rcl types by the text
+            out[f.name] = v if v is None else tp(v)
+    return out
+
+
+def params_args(params: dict[str, Any]) -> list[str]:
+    """``-p name:=value`` pairs, as rcl reads them (an unset optional integer is -1)."""
+    out = []
+    for name, v in params.items():
+        if v is None:
+            v = UNSET_INT
+        text = ("true" if v else "false") if isinstance(v, bool) else (
+            repr(float(v)) if isinstance(v, float) else str(v))
+        if text == "":  # rcl reads the value as YAML: an empty string must be quoted
+            text = "''"
+        out += ["-p", f"{name}:={text}"]
+    return out
 
 
 def as_ros_args(cfg: Any, *, only_changed: bool = True) -> list[str]:
     """``-p name:=value`` pairs for the fields of ``cfg`` (those that differ from the default)."""
-    out = []
-    for f, tp, optional in field_specs(type(cfg)):
-        v = getattr(cfg, f.name)
-        if only_changed and v == f.default:
-            continue
-        if v is None:
-            v = UNSET_INT
-        text = ("true" if v else "false") if tp is bool else (repr(float(v)) if tp is float
-                                                              else str(v))
-        if text == "":  # rcl reads the value as YAML: an empty string must be quoted
-            text = "''"
-        out += ["-p", f"{f.name}:={text}"]
-    return out
+    return params_args(changed(cfg, only_changed=only_changed))

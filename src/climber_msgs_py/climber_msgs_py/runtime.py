@@ -17,6 +17,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from . import params_file, ros_params
 from .config import ConfigError
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
@@ -90,6 +91,13 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
     signal.signal(signal.SIGINT, _SIGINT)  # before rclpy.init, whose handler calls this one
     # a launcher starts nodes with SIGINT blocked, so a Ctrl-C during start-up waits for here
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    ros_params.FILES[:] = ros_params.files_in(args)
+    try:  # a file rcl cannot parse fails in rclpy.init with a traceback: say what is wrong
+        for path in ros_params.FILES:
+            params_file.read(path)
+    except params_file.ParamsFileError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        return EXIT_USAGE
     rclpy.init(args=args)
     node = None
     code = EXIT_OK
@@ -97,6 +105,7 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         if _SIGINT.requested:  # came while rclpy was starting
             raise ExternalShutdownException()
         node = make_node()
+        ros_params.check_files(node)
         runner = getattr(node, "run", None)
         if callable(runner):
             runner()
@@ -105,7 +114,7 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
             ex.add_node(node)
             spin(ex)
         code = int(getattr(node, "exit_code", EXIT_OK))
-    except ConfigError as exc:
+    except (ConfigError, params_file.ParamsFileError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_USAGE
     except (KeyboardInterrupt, ExternalShutdownException):

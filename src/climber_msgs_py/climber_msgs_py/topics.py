@@ -34,6 +34,25 @@ MARKERS = "markers"
 DIAGNOSTICS = "/diagnostics"
 
 
+#: the nodes' names (a leg node is ``leg_<i>``, see :func:`leg_node`)
+SIM_NODE = "climber_sim"
+TRAINER_NODE = "gait_trainer"
+
+
+#: the graph's namespace unless told otherwise (``--namespace``)
+NAMESPACE = "/climber"
+
+
+def node_fqn(namespace: str, node: str) -> str:
+    """A node's fully qualified name: ``/climber`` and ``gait_trainer`` give
+    ``/climber/gait_trainer``."""
+    return f"{namespace.rstrip('/')}/{node}"
+
+
+def leg_node(leg: int) -> str:
+    return f"leg_{leg}"
+
+
 def leg_action(leg: int) -> str:
     """Leg ``leg``'s action for a step: leg -> simulator, its neighbours."""
     return f"leg_{leg}/action"

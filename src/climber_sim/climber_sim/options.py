@@ -75,9 +75,9 @@ class ModelOptions(Physics):
 class RewardOptions:
     stroke_credit: str = option("cycle", "which strokes pay a leg: every one, a return only "
                                 "after the leg's own power stroke (alternating), strokes only in "
-                                "turn (cycle), or none", choices=STROKE_CREDITS, paper="any")
+                                "turn (cycle), or none", choices=STROKE_CREDITS)
     progress: str = option("net", "what a move is worth: every forward move, or forward minus "
-                           "backward moves", choices=PROGRESS, paper="forward")
+                           "backward moves", choices=PROGRESS)
     lcs_reward: str = option("fitness", "LCS: payoff per step: the Q-learners' reward (paper's "
                              "Q-learning: q), or the GA's fitness per step (the move plus the "
                              "leg's own strokes under --stroke-credit) with the same -0.3 for "

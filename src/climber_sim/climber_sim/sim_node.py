@@ -42,7 +42,7 @@ def load_driver(spec: str) -> type:
 
 class SimNode(runtime.ContractNode):
     def __init__(self) -> None:
-        super().__init__("climber_sim")
+        super().__init__(topics.SIM_NODE)
         self.cfg = declare(self, SimNodeConfig)
         #: the hardware driver's fault that stopped the run (the node then exits 1)
         self.fault: str | None = None

@@ -8,9 +8,12 @@ import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from climber_msgs_py.config import (ConfigError, ExecutorOption, add_arguments, from_args, option,
-                                    paper_settings)
+from climber_msgs_py import params_file, topics
+from climber_msgs_py.config import (ConfigError, ExecutorOption, add_arguments, check_value,
+                                    check_output_file, field_specs, from_args, option,
+                                    to_dict)
 from climber_sim.options import ModelOptions, RewardOptions, RunOptions
 from leg_agent.lcs import LCSParams
 from leg_agent.options import DetectorOptions, LCSOptions, LegOptions, QOptions
@@ -29,29 +32,25 @@ STOP_TESTS = ("episode", "sealed")
 class GAOptions:
     """The GA's own options (the model's, the rewards' and the legs' are their packages')."""
 
-    population: int = option(300, "robots per generation", low=2, high=1_000_000, paper=2000)
-    generations: int = option(2000, "generation budget", low=1, high=1_000_000, paper=100)
+    population: int = option(300, "robots per generation", low=2, high=1_000_000)
+    generations: int = option(2000, "generation budget", low=1, high=1_000_000)
     stop_at: int = option(18, "GA: stop once the best robot makes at least this many forward moves "
-                          "in its episode (0 = spend the whole budget)", low=0, high=10_000,
-                          paper=0)
+                          "in its episode (0 = spend the whole budget)", low=0, high=10_000)
     stop_test: str = option("episode", "GA: what --stop-at judges: the best robot's own training "
                             "episode, or that robot re-run once with every seal holding (sealed: "
                             "a gait, not a lucky draw, when --seal-failure > 0)",
                             choices=STOP_TESTS)
     episode_steps: int = option(20, "time steps per evaluation episode", low=1, high=10_000)
-    selection: str = option("tournament", "parent selection", choices=SELECTIONS,
-                            paper="roulette")
+    selection: str = option("tournament", "parent selection", choices=SELECTIONS)
     tournament_size: int = option(3, "entrants per tournament", low=2, high=100)
-    mutation_rate: float = option(0.005, "per-bit mutation probability", low=0.0, high=1.0,
-                                  paper=0.001)
+    mutation_rate: float = option(0.005, "per-bit mutation probability", low=0.0, high=1.0)
     crossover_rate: float = option(0.01, "per-bit parent-switch probability (multi-point)",
                                    low=0.0, high=1.0)
-    elite: int = option(1, "best individuals copied unchanged into the next generation", low=0,
-                        paper=0)
+    elite: int = option(1, "best individuals copied unchanged into the next generation", low=0)
     structure: str = option("joint", "one population per leg (paper), or one joint genome",
-                            choices=STRUCTURES, paper="per-leg")
+                            choices=STRUCTURES)
     sharing: str = option("pointer", "rule sets: each leg its own, or each leg's genome names "
-                          "the leg whose rule set it runs", choices=SHARINGS, paper="none")
+                          "the leg whose rule set it runs", choices=SHARINGS)
     restart_after: int = option(0, "restart the population (keeping the best so far) after this "
                                 "many generations without a better best; 0 = never", low=0)
     disable_pick: str = option("given", "GA: which leg to disable: the one --disable-leg names, or "
@@ -114,23 +113,113 @@ class TrainConfig(DetectorOptions, LCSOptions, QOptions, OnlineRunOptions, GAOpt
         return LCSParams.from_settings(dataclasses.asdict(self))
 
 
-#: the paper's settings, for ``--paper`` (explicit flags still win): each option's own ``paper``
-PAPER = paper_settings(TrainConfig)
+def preset(name: str) -> Path:
+    """A shipped parameter file of ``gait_trainer/presets`` (``paper``, ``walking``)."""
+    return Path(__file__).with_name("presets") / f"{name}.yaml"
+
+
+#: the paper's settings, for ``--paper`` (explicit flags still win): the shipped paper file,
+#: whose every line that differs from the walking file is a departure (``diff`` them)
+PAPER = {k: v for k, v in params_file.node_parameters(
+    preset("paper"), topics.node_fqn(topics.NAMESPACE, topics.TRAINER_NODE)).items() if k in TrainConfig.__dataclass_fields__}
+
+
+# --- parameter files (docs/configuration.md): the nodes read them themselves (rclpy's
+# --params-file); the launcher and the in-process experiment take the same files
+
+
+def node_parameter_names() -> set[str]:
+    """Every parameter of every climber node: what a wildcard section may name."""
+    from climber_sim.options import SimNodeConfig
+    from leg_agent.options import LegNodeConfig
+    return {f.name for cls in (TrainConfig, TrainerNodeConfig, SimNodeConfig, LegNodeConfig)
+            for f in dataclasses.fields(cls)}
+
+
+def file_layer(path: str | None, node: str, *classes: type) -> dict[str, Any]:
+    """The values a parameter file gives node ``node`` (a fully qualified name) for the fields
+    of ``classes``, each checked like a flag; ConfigError naming the file and the parameter for
+    a value out of range, or a name no climber node has."""
+    if not path:
+        return {}
+    try:
+        sections = params_file.read(path)
+        given = params_file.node_parameters(path, node)
+    except params_file.ParamsFileError as exc:
+        raise ConfigError("params_file", str(exc)) from None
+    known = node_parameter_names()
+    for name, params in sections:
+        for key in params:
+            if key not in known:
+                raise ConfigError(key, f"is not a parameter of any climber node (in {path}, "
+                                  f"section {name})", parameter=True)
+    out: dict[str, Any] = {}
+    for cls in classes:
+        for f, tp, optional in field_specs(cls):
+            if f.name in given:
+                value = given[f.name]
+                if optional and value == -1:  # the ROS parameters' unset integer
+                    value = None
+                try:
+                    check_value(f, tp, optional, value)
+                except ConfigError as exc:
+                    raise ConfigError(f.name, f"{exc.detail} (from {path})",
+                                      parameter=True) from None
+                out[f.name] = value if value is None else tp(value)
+    return out
+
+
+def check_save_config(path: str | None) -> None:
+    """Refuse, before the run, a ``--save-config`` path that exists (nothing already written is
+    replaced) or cannot be written."""
+    if path and (Path(path).exists() or Path(path).is_symlink()):
+        raise ConfigError("save_config", f"{path} already exists; give a new file")
+    if path:
+        check_output_file("save_config", path)
+
+
+def save_config(path: str, sections: dict[str, Any]) -> None:
+    """Write ``{node name: config or {name: value}}`` as a parameter file (``--save-config``)."""
+    out = {name: (to_dict(v) if dataclasses.is_dataclass(v) else dict(v))
+           for name, v in sections.items()}
+    Path(path).write_text(params_file.dump(out))
+
+
+#: parameters that say where a run's results go, not how it runs: a saved configuration leaves
+#: them out, so running it again does not collide with the first run's bag and files
+OUTPUTS = ("bag", "overwrite", "json", "checkpoint", "resume")
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
-    """One flag per TrainConfig field, and ``--paper``."""
-    add_arguments(parser, TrainConfig)
+    """One flag per TrainConfig field, ``--paper``, ``--params-file`` and ``--save-config``."""
+    add_arguments(parser, TrainConfig, paper=PAPER)
+    parser.add_argument("--params-file", metavar="FILE",
+                        help="a ROS 2 parameter file (the trainer node's section and /**) to "
+                        "start from; flags given explicitly still apply")
+    parser.add_argument("--save-config", metavar="FILE",
+                        help="write the run's full configuration to FILE as a ROS 2 parameter "
+                        "file (without the output paths) before the run")
     parser.add_argument("--paper", action="store_true",
                         help="start from the paper's settings (every option whose default departs "
                         "from the paper); flags given explicitly still apply")
 
 
-def train_config_from_args(ns: argparse.Namespace) -> TrainConfig:
-    """The run configuration from parsed flags, layered on ``PAPER`` with ``--paper``."""
-    base = dict(PAPER) if getattr(ns, "paper", False) else {}
-    return from_args(TrainConfig, argparse.Namespace(**{**base, **{
+def layered(cls: type, ns: argparse.Namespace, *layers: dict[str, Any]) -> Any:
+    """A ``cls`` from parsed flags over ``layers`` (later ones win; flags given win over all)."""
+    base: dict[str, Any] = {}
+    for layer in layers:
+        base.update(layer)
+    return from_args(cls, argparse.Namespace(**{**base, **{
         k: v for k, v in vars(ns).items() if v is not None}}))
+
+
+def train_config_from_args(ns: argparse.Namespace,
+                           node: str = topics.node_fqn(topics.NAMESPACE, topics.TRAINER_NODE)
+                           ) -> TrainConfig:
+    """The run configuration from parsed flags over the parameter file (``--params-file``, the
+    trainer node's values) over ``PAPER`` (``--paper``)."""
+    return layered(TrainConfig, ns, dict(PAPER) if getattr(ns, "paper", False) else {},
+                   file_layer(getattr(ns, "params_file", None), node, TrainConfig))
 
 
 @dataclass

@@ -13,11 +13,13 @@ from pathlib import Path
 from typing import Sequence
 
 
+from climber_msgs_py import topics
 from climber_msgs_py.config import ConfigError, add_arguments, check_output_file, \
-    check_readable_file, from_args
+    check_readable_file, to_dict
 
 from . import plots
-from .config import CheckpointConfig, add_train_arguments, train_config_from_args
+from .config import (OUTPUTS, CheckpointConfig, add_train_arguments, file_layer, layered,
+                     check_save_config, save_config, train_config_from_args)
 from .ga_run import GARun
 from .inprocess import RUNS, progress, run_ga, run_online
 from .summary import summarize_ga
@@ -37,8 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     ns = parser.parse_args(argv)
+    trainer = topics.node_fqn(topics.NAMESPACE, topics.TRAINER_NODE)
     try:
-        ck = from_args(CheckpointConfig, ns)
+        ck = layered(CheckpointConfig, ns, file_layer(ns.params_file, trainer, CheckpointConfig))
         if ck.resume:
             check_readable_file("resume", ns.resume, "checkpoint file")
             try:
@@ -57,8 +60,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         for flag in ("json", "plot", "checkpoint"):
             if getattr(ns, flag):
                 check_output_file(flag, getattr(ns, flag))
+        check_save_config(ns.save_config)
     except ConfigError as exc:
         parser.error(str(exc))
+    if ns.save_config:
+        save_config(ns.save_config, {trainer: {
+            k: v for k, v in {**to_dict(cfg), **to_dict(ck)}.items() if k not in OUTPUTS}})
     if cfg.algo == "ga" and cfg.disable_after_walk:
         if ns.checkpoint:
             parser.error("--checkpoint: not available with --disable-after-walk")

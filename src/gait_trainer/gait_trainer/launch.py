@@ -17,15 +17,20 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from climber_msgs_py.config import (ConfigError, add_arguments, check_output_file,
-                                    check_writable_dir, from_args)
+from climber_msgs_py import topics
+from climber_msgs_py.config import (ConfigError, ExecutorOption, add_arguments,
+                                    check_output_file, check_writable_dir, from_args, group_of,
+                                    to_dict)
+from climber_sim.options import LegTimeouts, PlantOptions
 
 from . import plots
 from .bags.writer import check_replaceable
-from .config import (CheckpointConfig, RecordConfig, TrainConfig, add_train_arguments,
+from .config import (OUTPUTS, CheckpointConfig, EvalBatch, RecordConfig, Shards, TrainConfig,
+                     add_train_arguments, check_save_config, file_layer, layered, save_config,
                      train_config_from_args)
 from .graph import supervisor
-from .graph.plan import (LaunchConfig, discovery_env, plan, select_parts, trainer_params)
+from .graph.plan import (LaunchConfig, NodeSpec, Run, discovery_env, node_specs, plan,
+                         select_parts)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -85,9 +90,7 @@ def configure(parser: argparse.ArgumentParser, ns: argparse.Namespace):
     """The validated run, launch, recording and checkpoint configurations; a bad flag is a
     usage error (exit 2) that names it."""
     try:
-        cfg = train_config_from_args(ns)
-        lc = from_args(LaunchConfig, ns)
-        rec, ck = from_args(RecordConfig, ns), from_args(CheckpointConfig, ns)
+        cfg, lc, rec, ck = resolve(ns)
         if ck.resume:
             cfg = resumed(cfg, ck, ns.generations is not None)
         if ck.checkpoint and not Path(ck.checkpoint).resolve().parent.is_dir():
@@ -98,9 +101,41 @@ def configure(parser: argparse.ArgumentParser, ns: argparse.Namespace):
             raise ConfigError("shards", f"{lc.shards} shards need --algo ga; a Q-learning run "
                               "steps one robot, which cannot be split")
         parts = select_parts(lc.only, cfg.legs, lc.shards)
+        check_save_config(ns.save_config)
     except ConfigError as exc:
         parser.error(str(exc))
     return cfg, lc, rec, ck, parts
+
+
+def resolve(ns: argparse.Namespace) -> tuple[TrainConfig, LaunchConfig, RecordConfig,
+                                              CheckpointConfig]:
+    """The configurations from the flags over the parameter file (``--params-file``: the
+    trainer's and the simulator's sections, as those nodes read them)."""
+    namespace = from_args(LaunchConfig, ns).namespace  # a launch option, never in a file
+    trainer = topics.node_fqn(namespace, topics.TRAINER_NODE)
+    sim = topics.node_fqn(namespace, topics.SIM_NODE)
+    f = ns.params_file
+    lc = layered(LaunchConfig, ns, file_layer(f, sim, PlantOptions, LegTimeouts),
+                 file_layer(f, trainer, EvalBatch, Shards, ExecutorOption))
+    return (train_config_from_args(ns, trainer), lc,
+            layered(RecordConfig, ns, file_layer(f, trainer, RecordConfig)),
+            layered(CheckpointConfig, ns, file_layer(f, trainer, CheckpointConfig)))
+
+
+def saved_sections(run: Run) -> dict[str, dict]:
+    """The run's full configuration as parameter-file sections: the trainer's (the run, its
+    recording and checkpoints, the batch and shards) and the simulators' (what they drive)."""
+    trainer = {**to_dict(run.cfg), **to_dict(run.rec), **to_dict(run.ck),
+               **to_dict(group_of(EvalBatch, run.lc)), **to_dict(group_of(Shards, run.lc)),
+               **to_dict(group_of(ExecutorOption, run.lc))}
+    sim = {**to_dict(group_of(PlantOptions, run.lc)), **to_dict(group_of(LegTimeouts, run.lc)),
+           **to_dict(group_of(ExecutorOption, run.lc))}
+    ns = run.lc.namespace
+    sims = [ns] if run.lc.shards == 1 else [f"{ns.rstrip('/')}/{topics.shard_namespace(k)}"
+                                            for k in range(run.lc.shards)]
+    return {topics.node_fqn(ns, topics.TRAINER_NODE): {k: v for k, v in trainer.items()
+                                                if k not in OUTPUTS},
+            **{topics.node_fqn(s, topics.SIM_NODE): sim for s in sims}}
 
 
 def outputs(parser: argparse.ArgumentParser, ns: argparse.Namespace, cfg: TrainConfig,
@@ -155,6 +190,28 @@ def report(codes: dict[str, int], with_trainer: bool, interrupt: supervisor.Inte
     return 0
 
 
+def launch_arguments() -> list[tuple[str, str]]:
+    """(name, help) of every flag, the launch file's arguments (``legs:=6`` is ``--legs 6``)."""
+    out = []
+    for action in build_parser()._actions:
+        flags = [o for o in action.option_strings if o.startswith("--")]
+        if flags and action.dest not in ("help", "plot") and flags[0] != "--no-record":
+            out.append((flags[0][2:].replace("-", "_"), action.help or ""))
+    return out
+
+
+def node_specs_for(given: dict[str, str]) -> list[NodeSpec]:
+    """The nodes ``python -m gait_trainer.launch`` would start with these flags (``{name:
+    value}``), as data: what the ROS launch file starts. A bad value exits 2 as a flag does."""
+    parser = build_parser()
+    argv = [x for name, value in given.items() for x in (f"--{name.replace('_', '-')}", value)]
+    ns = parser.parse_args(argv)
+    cfg, lc, rec, ck, parts = configure(parser, ns)
+    rec, json_path = outputs(parser, ns, cfg, rec) if any(p.role == "trainer" for p in parts) \
+        else (rec, None)
+    return node_specs(Run(cfg, lc, rec, ck, json_path), parts)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     interrupt = supervisor.Interrupt()
     interrupt.install()
@@ -168,8 +225,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     env = discovery_env({**os.environ, "PYTHONUNBUFFERED": "1"}, lc)
     if lc.serve_discovery >= 0 and not env.get("ROS_DISCOVERY_SERVER"):
         parser.error("--serve-discovery: needs --discovery-server (or ROS_DISCOVERY_SERVER)")
+    run = Run(cfg, lc, rec, ck, json_path)
+    if ns.save_config:
+        save_config(ns.save_config, saved_sections(run))
+    files = [str(Path(ns.params_file).resolve())] if ns.params_file else []
     try:
-        commands = plan(cfg, lc, parts, env, trainer_params(cfg, lc, rec, ck, json_path))
+        commands = plan(run, parts, env, files)
     except ConfigError as exc:
         parser.error(str(exc))
     children = supervisor.start(commands, interrupt)

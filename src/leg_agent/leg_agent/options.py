@@ -21,10 +21,10 @@ from .team_explore import EXPLORE_WHEN, TEAM_MOVES, TEAM_SPLITS
 @dataclass
 class LegOptions:
     message: str = option("state", "what a leg posts on its neighbours' message list",
-                          choices=MESSAGE_KINDS, paper="action")
+                          choices=MESSAGE_KINDS)
     observe: str = option("compact", "what a leg's rules see: the full 16-bit word, or a compact "
                           "9-bit one (moved, own up/front, each neighbour's first two message "
-                          "bits)", choices=OBSERVATIONS, paper="full")
+                          "bits)", choices=OBSERVATIONS)
     matching: str = option("exact", "rule choice when no rule matches: do nothing (paper), or the "
                            "closest rule", choices=MATCHING)
 
@@ -91,18 +91,18 @@ class LCSOptions:
                                     "pairs, tripods) explore together, the same action on the "
                                     "same steps (group); or the robot decides when to explore "
                                     "and whether one group or both do (robot)",
-                                    choices=EXPLORE_GROUPS, paper="independent")
+                                    choices=EXPLORE_GROUPS)
     lcs_explore_schedule: str = option("progress", "LCS: exploration probability fixed (plain "
                                        "XCS), or --lcs-explore x (1 - f)^2 with f the robot's "
                                        "recent net progress (averaged over about "
                                        "--lcs-progress-window steps)",
-                                       choices=EXPLORE_SCHEDULES, paper="fixed")
+                                       choices=EXPLORE_SCHEDULES)
     lcs_progress_window: int = option(100, "LCS: steps the progress average of the exploration "
                                       "schedule looks back over", low=1, high=1_000_000)
     lcs_restart_after: int = option(15000, "LCS: a leg starts afresh (empty population) after "
                                     "this many steps without the robot walking (its progress "
                                     "average reaching the online walk rate); 0 = never "
-                                    "(plain XCS)", low=0, high=100_000_000, paper=0)
+                                    "(plain XCS)", low=0, high=100_000_000)
     lcs_p_init: float = option(0.0, "LCS: initial prediction of a covering classifier",
                                low=-100.0, high=100.0)
 

@@ -14,10 +14,12 @@ import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+from climber_msgs_py import topics
 from climber_msgs_py.config import ConfigError, ExecutorOption, option, group_of
 from climber_sim.options import LegTimeouts, PlantOptions
-from climber_msgs_py.ros_params import as_ros_args
+from climber_msgs_py.ros_params import changed, params_args
 
 from ..config import CheckpointConfig, EvalBatch, RecordConfig, Shards, TrainConfig
 
@@ -26,7 +28,7 @@ DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 @dataclass
 class LaunchConfig(Shards, EvalBatch, LegTimeouts, PlantOptions, ExecutorOption):
-    namespace: str = option("/climber", "namespace of the robot's graph")
+    namespace: str = option(topics.NAMESPACE, "namespace of the robot's graph")
     domain_id: int = option(-1, "ROS_DOMAIN_ID for every node (-1 = inherit)", low=-1, high=232)
     sigint_grace: float = option(5.0, "seconds between SIGINT and SIGTERM at shutdown",
                                  low=0.0, high=600.0)
@@ -152,6 +154,20 @@ def discovery_env(env: dict[str, str], lc: "LaunchConfig") -> dict[str, str]:
     return env
 
 
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of the graph as data: its part's name, the console script that runs it
+    (``ros2 run PACKAGE EXECUTABLE``, or ``python -m MODULE``), where it lives, and its
+    parameters. The launcher renders it as a command line, the ROS launch file as a
+    ``launch_ros`` Node."""
+
+    name: str
+    package: str
+    executable: str
+    module: str
+    namespace: str
+    node_name: str
+    params: dict[str, Any]
 
 
 @dataclass(frozen=True)
@@ -165,47 +181,73 @@ class Command:
     ours: bool = True
 
 
+@dataclass(frozen=True)
+class Run:
+    """What the launch decided: the run, the launch, recording and checkpoints, and the summary
+    file (None: none)."""
+
+    cfg: TrainConfig
+    lc: LaunchConfig
+    rec: RecordConfig
+    ck: CheckpointConfig
+    json_path: Path | None = None
+
+
 def _namespace(lc: LaunchConfig, shard: int) -> str:
     return lc.namespace if lc.shards == 1 else f"{lc.namespace.rstrip('/')}/shard_{shard}"
 
 
-def node_command(part: Part, cfg: TrainConfig, lc: LaunchConfig, trainer_params: list[str],
-                 env: dict[str, str]) -> Command:
-    """The command of one part of the graph; ``trainer_params`` are the trainer's ``-p`` pairs
-    (:func:`trainer_params`)."""
-    py = sys.executable
-    common = ["--ros-args", "-r", f"__ns:={_namespace(lc, part.shard)}",
-              "-p", f"legs:={cfg.legs}", "-p", f"executor:={lc.executor}"]
-    name = part.name(lc.shards)
+def node_spec(part: Part, run: Run) -> NodeSpec:
+    """The node of one part of the graph. Every node gets the leg count and the executor; the
+    simulator what it drives and when it gives up on a leg; the trainer the run, its recording
+    and checkpoints, the evaluation batch and the shards."""
+    lc, name = run.lc, part.name(run.lc.shards)
+    common = {"legs": run.cfg.legs, "executor": lc.executor}
+    ns = _namespace(lc, part.shard)
     if part.role == "sim":
-        return Command(name, [py, "-m", "climber_sim.sim_node", *common,
-                              *as_ros_args(group_of(PlantOptions, lc)), *as_ros_args(group_of(LegTimeouts, lc))], env)
+        return NodeSpec(name, "climber_sim", "sim_node", "climber_sim.sim_node", ns,
+                        topics.SIM_NODE, {**common, **changed(group_of(PlantOptions, lc)),
+                                   **changed(group_of(LegTimeouts, lc))})
     if part.role == "leg":
-        return Command(name, [py, "-m", "leg_agent.leg_node", *common,
-                              "-r", f"__node:=leg_{part.leg}", "-p", f"leg:={part.leg}"], env)
+        return NodeSpec(name, "leg_agent", "leg_node", "leg_agent.leg_node", ns,
+                        topics.leg_node(part.leg), {**common, "leg": part.leg})
+    return NodeSpec(name, "gait_trainer", "trainer_node", "gait_trainer.graph.trainer_node",
+                    lc.namespace, topics.TRAINER_NODE, trainer_params(run))
+
+
+def trainer_params(run: Run) -> dict[str, Any]:
+    return {**changed(run.cfg), **changed(run.rec, only_changed=False), **changed(run.ck),
+            "eval_batch": run.lc.eval_batch, "executor": run.lc.executor,
+            "shards": run.lc.shards,
+            **({"json": str(run.json_path)} if run.json_path is not None else {})}
+
+
+def command(spec: NodeSpec, env: dict[str, str], params_files: list[str]) -> Command:
+    """The command line of a node: ``python -m MODULE --ros-args`` with its namespace, its name,
+    the parameter files (``--params-file``), then its parameters (which win over the files)."""
+    argv = [sys.executable, "-m", spec.module, "--ros-args", "-r", f"__ns:={spec.namespace}",
+            "-r", f"__node:={spec.node_name}"]
+    for path in params_files:
+        argv += ["--params-file", path]
+    argv += params_args(spec.params)
     # with a discovery server a client hears only of endpoints it matches; the trainer checks
     # every leg's and simulator's, so it sees everything
-    tenv = {**env, "ROS_SUPER_CLIENT": "TRUE"} if env.get("ROS_DISCOVERY_SERVER") else env
-    return Command(name, [py, "-m", "gait_trainer.graph.trainer_node", "--ros-args",
-                          "-r", f"__ns:={lc.namespace}", *trainer_params], tenv)
+    if spec.package == "gait_trainer" and env.get("ROS_DISCOVERY_SERVER"):
+        env = {**env, "ROS_SUPER_CLIENT": "TRUE"}
+    return Command(spec.name, argv, env)
 
 
-def trainer_params(cfg: TrainConfig, lc: LaunchConfig, rec: RecordConfig,
-                   ck: CheckpointConfig, json_path: Path | None) -> list[str]:
-    """The trainer's ``-p`` pairs: the run, its recording and checkpoints, and what the launch
-    decides for every node (executor, evaluation batch, shards)."""
-    return [*as_ros_args(cfg), *as_ros_args(rec, only_changed=False), *as_ros_args(ck),
-            "-p", f"eval_batch:={lc.eval_batch}", "-p", f"executor:={lc.executor}",
-            "-p", f"shards:={lc.shards}",
-            *(["-p", f"json:={json_path}"] if json_path is not None else [])]
+def node_specs(run: Run, parts: list[Part]) -> list[NodeSpec]:
+    return [node_spec(p, run) for p in parts]
 
 
-def plan(cfg: TrainConfig, lc: LaunchConfig, parts: list[Part], env: dict[str, str],
-         params: list[str]) -> list[Command]:
+def plan(run: Run, parts: list[Part], env: dict[str, str],
+         params_files: list[str] = ()) -> list[Command]:
     """Every process of the launch in start order: the discovery server first (so the nodes
     find it when they start), then each part."""
     out = []
-    if lc.serve_discovery >= 0:
-        argv, extra = discovery_server_command(env["ROS_DISCOVERY_SERVER"], lc.serve_discovery)
+    if run.lc.serve_discovery >= 0:
+        argv, extra = discovery_server_command(env["ROS_DISCOVERY_SERVER"],
+                                               run.lc.serve_discovery)
         out.append(Command("discovery", argv, {**env, **extra}, ours=False))
-    return out + [node_command(p, cfg, lc, params, env) for p in parts]
+    return out + [command(s, env, list(params_files)) for s in node_specs(run, parts)]

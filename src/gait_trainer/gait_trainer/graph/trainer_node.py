@@ -24,14 +24,14 @@ from typing import Any
 import numpy as np
 from rclpy.executors import ExternalShutdownException
 
-from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ConfigError, check_output_file
+from climber_msgs_py import codec, layouts, params_file, qos, runtime, topics
+from climber_msgs_py.config import ConfigError, check_output_file, to_dict
 from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
 
 from .. import leg_fault
-from ..config import TrainConfig, TrainerNodeConfig
+from ..config import OUTPUTS, TrainConfig, TrainerNodeConfig
 from ..episode import EpisodeResult
 from ..ga_run import GARun, resumed_config
 from ..q_run import QTrace
@@ -43,7 +43,7 @@ from .shards import Chunk, Evaluation, LegHealth
 
 class TrainerNode(runtime.ContractNode):
     def __init__(self) -> None:
-        super().__init__("gait_trainer")
+        super().__init__(topics.TRAINER_NODE)
         self.cfg = declare(self, TrainConfig)
         self.node_cfg = declare(self, TrainerNodeConfig)
         self.resumed: dict[str, Any] | None = None
@@ -132,6 +132,10 @@ class TrainerNode(runtime.ContractNode):
             raise ConfigError("bag", f"cannot create bag {self.bag_path}: {exc.strerror}",
                               parameter=True) from None
         meta = {"config": json.dumps(dataclasses.asdict(self.cfg), sort_keys=True),
+                # the run as a parameter file: `python -m gait_trainer.bag config BAG` prints it
+                "params": params_file.dump({self.get_fully_qualified_name(): {
+                    k: v for k, v in {**to_dict(self.cfg), **to_dict(self.node_cfg)}.items()
+                    if k not in OUTPUTS}}),
                 "seed": str(self.cfg.seed), "algo": self.cfg.algo,
                 "versions": json.dumps(_versions(), sort_keys=True)}
         if self.resumed is not None:

@@ -1,0 +1,63 @@
+# The walking defaults: every option of a run (TrainConfig) as the project sets it.
+# `diff paper.yaml walking.yaml` shows every departure from the paper's settings.
+# Use: python -m gait_trainer.launch --params-file walking.yaml (the same as no file).
+/**/gait_trainer:
+  ros__parameters:
+    stability: paper
+    seal_failure: 0.0
+    veto: step
+    at: 0
+    stroke_credit: cycle
+    progress: net
+    lcs_reward: fitness
+    message: state
+    observe: compact
+    matching: exact
+    population: 300
+    generations: 2000
+    stop_at: 18
+    stop_test: episode
+    episode_steps: 20
+    selection: tournament
+    tournament_size: 3
+    mutation_rate: 0.005
+    crossover_rate: 0.01
+    elite: 1
+    structure: joint
+    sharing: pointer
+    restart_after: 0
+    disable_pick: given
+    disable_after_walk: false
+    adapt_generations: 0
+    steps: 20000
+    lcs_stop: true
+    alpha: 0.2
+    gamma: 0.9
+    temperature: 0.1
+    hysteresis: 1.0
+    q_init: 0.0
+    q_update: plain
+    exploration: boltzmann
+    epsilon: 0.05
+    team_epoch: 200
+    team_split: random
+    team_patience: 1
+    team_moves: relative
+    explore_when: always
+    q_view: local
+    lcs_population: 2000
+    lcs_beta: 0.2
+    lcs_eps0: 0.01
+    lcs_theta_ga: 25
+    lcs_mutation: 0.0
+    lcs_p_hash: 0.0
+    lcs_explore: 0.3
+    lcs_explore_group: group
+    lcs_explore_schedule: progress
+    lcs_progress_window: 100
+    lcs_restart_after: 15000
+    lcs_p_init: 0.0
+    freeze: false
+    resume_forget: 1.0
+    gait_window: 20
+    gait_threshold: 0.9
