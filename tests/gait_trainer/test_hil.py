@@ -151,9 +151,11 @@ def test_a_robot_fault_stops_the_run_safely_and_is_recorded(tmp_path, rig_map, c
     with ros_domain() as dom:
         env = ros_env(dom)
         rig = start_rig(tmp_path, env, port, rig_map, 3, 0.0, faults)
-        sim, legs, trainer = start_graph(tmp_path, env, port, driver_map, GA, sim_timeout=4.0)
+        # the trainer stops on the fault's event, long before it would give up on silence
+        sim, legs, trainer = start_graph(tmp_path, env, port, driver_map, GA, sim_timeout=60.0)
         assert sim.p.wait(60) == 1, sim.output()[-3000:]
-        assert trainer.p.wait(60) == 1, trainer.output()[-3000:]
+        assert trainer.p.wait(30) == 1, trainer.output()[-3000:]
+        assert f"the robot stopped: " in trainer.output() and words in trainer.output()
         codes = {p.name: p.stop() for p in legs}
         rig.stop()
     assert set(codes.values()) == {0}, codes
@@ -163,7 +165,9 @@ def test_a_robot_fault_stops_the_run_safely_and_is_recorded(tmp_path, rig_map, c
     events = [json.loads(m.data) for m in bag.get(f"{NS}/events", [])]
     faults_seen = [e for e in events if e.get("event") == "driver_fault"]
     assert len(faults_seen) == 1 and words in faults_seen[0]["message"], events
-    diags = [s for m in bag["/diagnostics"] for s in m.status if "climber_sim" in s.name]
+    # the simulator's status (best effort: it may come too late for the bag) or the trainer's,
+    # which names the fault that ended its run
+    diags = [s for m in bag["/diagnostics"] for s in m.status]
     assert any(s.level in (2, b"\x02") and words in s.message for s in diags), \
         [s.message for s in diags]
     # no step counted that the robot did not make: the faulted step has no reward, its

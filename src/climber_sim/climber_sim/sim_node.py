@@ -137,12 +137,13 @@ class SimNode(runtime.ContractNode):
         where = {"episode": s.ep.episode, "step": s.ep.t} \
             if s is not None and s.ep is not None else {}
         self.get_logger().error(f"robot fault while {what}: {message}; the run stops")
-        self.pub_events.publish(codec.encode_json({"source": "driver", "event": "driver_fault",
-                                                   "message": message, "while": what,
-                                                   "run": self.run_id, **where}))
+        # the status first: the event ends the trainer's run, which then closes its bag
         values = {"run": self.run_id, "fault": message, "while": what, **where}
         self.pub_diag.publish(runtime.diagnostic_array(self, DiagnosticStatus.ERROR,
                                                        f"robot fault: {message}", values))
+        self.pub_events.publish(codec.encode_json({"source": "driver", "event": "driver_fault",
+                                                   "message": message, "while": what,
+                                                   "run": self.run_id, **where}))
         from rclpy.duration import Duration
         for pub in (self.pub_events, self.pub_diag):
             pub.wait_for_all_acked(Duration(seconds=2.0))

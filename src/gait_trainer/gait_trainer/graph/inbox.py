@@ -40,6 +40,8 @@ class TrainerInbox:
         self.q_states = 2 ** (robot_view_bits(legs) if q_view == "robot" else obs_bits(observe))
         #: this run's token (climber_msgs_py.layouts.run_token)
         self.run = run
+        #: the hardware driver's fault, once the simulator reports one (the run then stops)
+        self.fault: str | None = None
         self.legs, self.q_steps = legs, q_steps
         #: (episode, robots, steps) of the fitness the trainer is waiting for
         self.awaiting: tuple[int, int, int] | None = None
@@ -127,6 +129,10 @@ class TrainerInbox:
         source = ev.get("source")
         if not isinstance(source, str):
             raise CodecError(f"events: no source in {sorted(ev)}", CONTENT)
+        if source == "driver" and ev.get("event") == "driver_fault":
+            # the robot stopped safely and the simulator is leaving: the run cannot go on
+            self.fault = str(ev.get("message", "a robot fault"))
+            return None
         if source != "simulator":
             return None
         if ev.get("event") not in SIM_EVENTS:

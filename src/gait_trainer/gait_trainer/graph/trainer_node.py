@@ -205,8 +205,17 @@ class TrainerNode(runtime.ContractNode):
         except codec.CodecError as exc:
             self.reject(topics.in_shard(topics.leg_configured(leg), shard, self.shards), exc)
 
+    def check_fault(self) -> None:
+        """Give up when a shard's robot stopped on a fault (its simulator is leaving)."""
+        for k, box in enumerate(self.inboxes):
+            if box.fault is not None:
+                where = f" of shard {k}" if self.shards > 1 else ""
+                raise NodeFailure(f"the robot{where} stopped: {box.fault}")
+
     def check_legs(self, run_disabled: np.ndarray | None = None) -> None:
-        """Give up when a shard has no leg left (the policy in :class:`LegHealth`)."""
+        """Give up when a shard's robot stopped on a fault, or has no leg left (the policy in
+        :class:`LegHealth`)."""
+        self.check_fault()
         dead = self.health.dead_shards(run_disabled)
         if dead:
             where = ", ".join(
@@ -222,10 +231,15 @@ class TrainerNode(runtime.ContractNode):
                    for key in vars(self.inbox.counters)}, **self.rejection_values()}
 
     def on_diagnostics(self) -> None:
+        """The training's status; ERROR naming the fault once a robot stopped on one (so the
+        bag holds it even if the simulator's own best-effort status was not recorded)."""
         from diagnostic_msgs.msg import DiagnosticStatus
-        level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
-        self.pub_diag.publish(runtime.diagnostic_array(self, level, "training",
-                                                       self.diagnostic_values()))
+        fault = next((box.fault for box in self.inboxes if box.fault is not None), None)
+        level = DiagnosticStatus.ERROR if fault else (
+            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK)
+        self.pub_diag.publish(runtime.diagnostic_array(
+            self, level, f"robot fault: {fault}" if fault else "training",
+            self.diagnostic_values()))
 
     # --- the run
     def spin_until(self, done: Any, what: str, timeout: float | None = None) -> None:
@@ -264,6 +278,7 @@ class TrainerNode(runtime.ContractNode):
                                 if self.recorder.publisher_count(sh(t)) < 1]
             if not missing:
                 return
+            self.check_fault()
             if time.monotonic() > deadline:
                 raise NodeFailure(f"not on the graph after {self.node_cfg.ready_timeout:.0f}s: "
                                   f"{', '.join(missing)}")
@@ -398,6 +413,8 @@ class TrainerNode(runtime.ContractNode):
         try:
             body, _planted = self.run_ga() if not cfg.online else self.run_q()
         except NodeFailure:
+            if self.context.ok():
+                self.on_diagnostics()  # the final status, with the fault if there was one
             if self.recorder is not None and self.context.ok():
                 # the event that ended the run reached the inbox in a spin that may have left
                 # the recorder's copy of it untaken, and the graph may have been quiet for
