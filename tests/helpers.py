@@ -243,3 +243,15 @@ def descendant_with(root, *words):
             found.append(pid)
     assert len(found) == 1, f"{len(found)} processes under {root} have {words}: {found}"
     return found[0]
+
+
+def assert_q_run_matches(summary, bag, ns, ref):
+    """A Q run through the graph (its summary and bag) equals the in-process run ``ref`` (run
+    to its end): the curve, the last episode's fitness, and every leg's final Q-table."""
+    import numpy as np
+    assert summary["curve_per_100"] == ref.trace.curve()
+    assert summary["best_fitness_per_leg"] == ref.trace.last_episode_fitness()
+    for i, learner in enumerate(ref.learners):
+        msg = bag[f"{ns}/leg_{i}/qtable"][-1]
+        table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
+        np.testing.assert_array_equal(table, learner.table[0].astype(np.float32))

@@ -74,7 +74,7 @@ def test_unreadable_and_broken_files_are_named(tmp_path):
         load_map(tmp_path / "nothere.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("unit: 1\nlegs: [unclosed\n")
-    with pytest.raises(MapError, match=r"bad.yaml: not YAML at line \d"):
+    with pytest.raises(MapError, match=r"bad.yaml: not valid YAML at line \d"):
         load_map(bad)
 
 

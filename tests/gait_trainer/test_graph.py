@@ -9,7 +9,8 @@ from climber_msgs_py import topics
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
-from helpers import Proc, read_bag, ros_domain, ros_env, run_cli, start_sim_and_legs
+from helpers import (Proc, assert_q_run_matches, read_bag, ros_domain, ros_env, run_cli,
+                     start_sim_and_legs)
 
 pytestmark = pytest.mark.graph
 
@@ -70,15 +71,9 @@ def test_q_learning_through_the_graph_equals_in_process(tmp_path, legs, extra):
                    "--seal-failure", 0.05, *flags)
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads((tmp_path / "s.json").read_text())
-    ref = QRun(cfg)
-    ref.run_to_end()
-    assert summary["curve_per_100"] == ref.trace.curve()
-    assert summary["best_fitness_per_leg"] == ref.trace.last_episode_fitness()
+    ref = QRun(cfg).run_to_end()
     bag = read_bag(tmp_path / "bag")
-    for i, learner in enumerate(ref.learners):
-        msg = bag[f"/climber/leg_{i}/qtable"][-1]
-        table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
-        np.testing.assert_array_equal(table, learner.table[0].astype(np.float32))
+    assert_q_run_matches(summary, bag, "/climber", ref)
     if extra.get("veto") == "leg":
         # the simulator node used the per-leg veto: the step veto learns other tables
         step = QRun(dataclasses.replace(cfg, veto="step"))

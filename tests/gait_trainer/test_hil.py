@@ -14,8 +14,8 @@ from climber_sim.register_map import shipped_map
 from climber_sim.rig import write_rig_map
 from gait_trainer.config import PAPER, TrainConfig
 from gait_trainer.q_run import QRun
-from helpers import (Proc, generation_fitness, in_process_ga_robots, read_bag, ros_domain,
-                     ros_env)
+from helpers import (Proc, assert_q_run_matches, generation_fitness, in_process_ga_robots,
+                     read_bag, ros_domain, ros_env)
 
 pytest.importorskip("pymodbus")
 pytestmark = pytest.mark.graph
@@ -111,16 +111,9 @@ def test_a_q_run_against_the_rig_equals_the_in_process_run(tmp_path, rig_map):
         codes = {p.name: p.stop() for p in [sim, *legs, rig]}
     assert set(codes.values()) == {0}, codes
     summary = json.loads((tmp_path / "s.json").read_text())
-    ref = QRun(cfg)
-    while not ref.done():
-        ref.step()
-    assert summary["curve_per_100"] == ref.trace.curve()
-    assert summary["best_fitness_per_leg"] == ref.trace.last_episode_fitness()
+    ref = QRun(cfg).run_to_end()
     bag = read_bag(tmp_path / "bag")
-    for i, learner in enumerate(ref.learners):
-        msg = bag[f"{NS}/leg_{i}/qtable"][-1]
-        table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
-        np.testing.assert_array_equal(table, learner.table[0].astype(np.float32))
+    assert_q_run_matches(summary, bag, NS, ref)
     dry = QRun(dataclasses.replace(cfg, seal_failure=0.0))
     while not dry.done():
         dry.step()
@@ -155,7 +148,7 @@ def test_a_robot_fault_stops_the_run_safely_and_is_recorded(tmp_path, rig_map, c
         sim, legs, trainer = start_graph(tmp_path, env, port, driver_map, GA, sim_timeout=60.0)
         assert sim.p.wait(60) == 1, sim.output()[-3000:]
         assert trainer.p.wait(30) == 1, trainer.output()[-3000:]
-        assert f"the robot stopped: " in trainer.output() and words in trainer.output()
+        assert "the robot stopped: " in trainer.output() and words in trainer.output()
         codes = {p.name: p.stop() for p in legs}
         rig.stop()
     assert set(codes.values()) == {0}, codes

@@ -60,20 +60,28 @@ def _pattern(name: str) -> re.Pattern[str]:
     return re.compile("".join(parts) + "$")
 
 
-def read(path: str | Path) -> list[tuple[str, dict[str, Any]]]:
-    """Every section of a parameter file, in file order; ParamsFileError naming the problem."""
+def read_yaml(path: str | Path, error: type[Exception] = ValueError,
+              where: str | None = None) -> Any:
+    """A YAML file's document; ``error`` with one line naming the file (``where``) and the
+    line for a file that cannot be read or is not YAML."""
     p = Path(path)
+    where = str(p) if where is None else where
     try:
-        tree = yaml.safe_load(p.read_text())
+        return yaml.safe_load(p.read_text())
     except OSError as exc:
-        raise ParamsFileError(f"{p}: cannot read it: {exc.strerror}") from None
+        raise error(f"{where}: cannot read it: {exc.strerror or exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ParamsFileError(f"{p}: not valid YAML{at}") from None
+        raise error(f"{where}: not valid YAML{at}: {getattr(exc, 'problem', exc)}") from None
+
+
+def read(path: str | Path) -> list[tuple[str, dict[str, Any]]]:
+    """Every section of a parameter file, in file order; ParamsFileError naming the problem."""
+    tree = read_yaml(path, ParamsFileError)
     if tree is None:
         return []
-    return list(_sections(tree, "", str(p)))
+    return list(_sections(tree, "", str(path)))
 
 
 def node_parameters(path: str | Path, node: str) -> dict[str, Any]:

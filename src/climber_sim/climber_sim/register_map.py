@@ -103,18 +103,9 @@ def shipped_map() -> Path:
 
 def load_map(path: str | Path, legs: int | None = None) -> RegisterMap:
     """Read and check the map at ``path`` (for a robot of ``legs`` legs, if given)."""
-    import yaml
-    p = Path(path)
-    where = p.name
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise MapError(f"{where}: cannot read: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" at line {mark.line + 1}" if mark is not None else ""
-        raise MapError(f"{where}: not YAML{line}: {getattr(exc, 'problem', exc)}") from None
-    return parse_map(doc, where, legs)
+    from climber_msgs_py.params_file import read_yaml
+    where = Path(path).name
+    return parse_map(read_yaml(path, MapError, where), where, legs)
 
 
 def parse_map(doc: Any, where: str = "map", legs: int | None = None) -> RegisterMap:
