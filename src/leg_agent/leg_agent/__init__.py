@@ -1,1 +1,2 @@
-"""leg_agent: per-leg controllers (classifier system, Q-table) as pure numpy code."""
+"""leg_agent: one leg's controllers (the GA's classifier system, Q-learning, an online XCS) behind
+one interface (``leg_agent.controller``), what a leg observes, and the leg node."""
