@@ -1,4 +1,4 @@
-"""Multi-seed GA studies in process: ``python -m gait_trainer.study --seeds 1-10 [experiment flags]``.
+"""Multi-seed GA studies: ``python -m gait_trainer.study --seeds 1-10 [experiment flags]``.
 
 Runs the in-process GA of :mod:`gait_trainer.experiment` once per seed (every other flag is the
 experiment's), prints one row per seed and a summary (success rate, median and max budget to
@@ -7,12 +7,17 @@ median and interquartile band over seeds (``--plot``). ``--eval-seal-failure`` a
 seed's final best controller over many vacuum-seal draws at each listed failure probability;
 with ``--disable-after-walk`` each row holds the forward rates before, just after and after
 adapting to the lost leg, and the recovery time.
+
+The seeds run one after the other here (``--jobs 1``), in J local processes (``--jobs J``) or on
+a Dask cluster (``--cluster tcp://HOST:PORT`` or ``--cluster local:N``, docs/cluster.md), with
+the same rows in the same order; seeds that a cluster re-ran after losing a worker are listed
+under ``reruns`` in the summary.
 """
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -29,6 +34,7 @@ from ..config import TrainConfig, add_train_arguments, train_config_from_args
 from ..inprocess import run_ga
 from ..summary import summarize_ga
 from ..ga_run import GARun
+from .runner import add_runner_arguments, runner_from_args
 from .seeds import parse_seeds
 
 def parse_probabilities(text: str) -> list[float]:
@@ -188,8 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 description="Run the in-process GA experiment over many seeds.")
     add_train_arguments(p)
     p.add_argument("--seeds", required=True, metavar="SPEC", help="seeds, e.g. 1-10 or 1,4,7-9")
-    p.add_argument("--jobs", type=int, default=1, metavar="J",
-                   help="seeds run in parallel processes (default 1: the machine is shared)")
+    add_runner_arguments(p)
     p.add_argument("--eval-seal-failure", metavar="P,P,...",
                    help="also evaluate each final best controller at these seal-failure "
                    "probabilities, over --eval-draws episodes each")
@@ -211,8 +216,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         seeds = parse_seeds(ns.seeds)
     except ValueError as exc:
         parser.error(f"--seeds: {exc}")
-    if ns.jobs < 1:
-        parser.error(f"--jobs: {ns.jobs} is out of range; allowed >= 1")
     if ns.eval_draws < 1:
         parser.error(f"--eval-draws: {ns.eval_draws} is out of range; allowed >= 1")
     try:
@@ -241,14 +244,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"gen {row['walk_generation']} in {row['wall_s']:.1f}s", file=sys.stderr,
                   flush=True)
 
-    if ns.jobs == 1:
-        for cfg in cfgs:
-            done(run_seed(cfg, seal, ns.eval_draws))
-    else:
-        with concurrent.futures.ProcessPoolExecutor(ns.jobs) as pool:
-            for row in pool.map(run_seed, cfgs, [seal] * len(cfgs), [ns.eval_draws] * len(cfgs)):
-                done(row)
+    with runner_from_args(parser, ns) as runner:
+        for row in runner.map(functools.partial(run_seed, eval_seal=seal,
+                                                eval_draws=ns.eval_draws),
+                              cfgs, [f"seed {c.seed}" for c in cfgs]):
+            done(row)
     summary = summarize(rows)
+    if runner.reruns:
+        summary["reruns"] = [{"seed": cfgs[r.index].seed, "worker": r.worker}
+                             for r in runner.reruns]
     report = {"command": "python -m gait_trainer.study " + " ".join(
         sys.argv[1:] if argv is None else argv), "config": dataclasses.asdict(base),
         "summary": summary, "rows": rows, "wall_s": time.perf_counter() - t0}

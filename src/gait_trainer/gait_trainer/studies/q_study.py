@@ -1,4 +1,4 @@
-"""Q-learning over many seeds, in process: does it walk, when, and what freezing and a lost leg do.
+"""Q-learning over many seeds: does it walk, when, and what freezing and a lost leg do.
 
 ``python -m gait_trainer.q_study --legs 4 6 8 --seeds 1-10 [TRAIN FLAGS]`` runs one Q run per
 (legs, seed) with the given training flags (``--paper`` too) and prints one JSON line per run and
@@ -13,11 +13,17 @@ seed (its own stream) is disabled; the run goes on for ``--after`` more steps an
 reports the net forward moves per 100 over the 500 and the 100 steps before, the first 100 and
 500 steps after, and the last 500, and the recovery time: steps from the disable to the end of
 the first window after it that walks again (None if it never recovers).
+
+The runs go one after the other here (``--jobs 1``), in J local processes (``--jobs J``) or on a
+Dask cluster (``--cluster tcp://HOST:PORT`` or ``--cluster local:N``, docs/cluster.md), with the
+same lines in the same order; runs that a cluster re-ran after losing a worker are listed under
+``reruns`` in their leg count's summary.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import sys
 from typing import Any, Sequence
@@ -30,6 +36,7 @@ from climber_sim.model import disable
 
 from ..config import add_train_arguments, train_config_from_args
 from ..q_run import QRun
+from .runner import add_runner_arguments, runner_from_args
 from .seeds import parse_seeds
 
 def rate(moved: np.ndarray, lo: int, hi: int) -> float:
@@ -103,6 +110,14 @@ def drift(cfg, freeze_step: int, window: int = 1000) -> dict[str, Any]:
     return out
 
 
+def seed_job(cfg, disable_random: bool = False, after: int = 5000, after_walk: int | None = None,
+             with_drift: bool = False) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """One (legs, seed) of the study: its row and, with ``with_drift`` and a run that froze,
+    its drift comparison (a pure function of the configuration and its seed)."""
+    row = study_run(cfg, disable_random, after, after_walk)
+    return row, drift(cfg, row["frozen_at"]) if with_drift and "frozen_at" in row else None
+
+
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     walked = [r for r in rows if r["walked"]]
     s: dict[str, Any] = {"runs": len(rows), "walked": len(walked),
@@ -137,27 +152,45 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--after", type=int, default=5000, help="steps to run after the disable")
     p.add_argument("--after-walk", type=int, default=None, metavar="N",
                    help="stop N steps after the walk (default: run the whole budget)")
+    add_runner_arguments(p)
     p.add_argument("--drift", action="store_true",
                    help="for each run that freezes, also run it without --freeze and compare "
                    "the net moves per 100 in the 2 x 1000 steps after the freeze step")
     ns = p.parse_args(argv)
     ns.algo = "q"
-    summaries = {}
+    try:
+        seeds = parse_seeds(ns.seeds)
+    except ValueError as exc:
+        p.error(f"--seeds: {exc}")
+    cfgs = []
     for legs in ns.legs_list:
-        rows = []
-        for seed in parse_seeds(ns.seeds):
+        for seed in seeds:
             ns.legs, ns.seed = legs, seed
             try:
-                cfg = train_config_from_args(ns)
+                cfgs.append(train_config_from_args(ns))
             except ConfigError as exc:
                 p.error(str(exc))
-            row = study_run(cfg, ns.disable_random, ns.after, ns.after_walk)
-            rows.append(row)
-            print(json.dumps(row), flush=True)
-            if ns.drift and "frozen_at" in row:
-                print(json.dumps({"drift": drift(cfg, row["frozen_at"])}), flush=True)
-        summaries[legs] = summarize(rows)
-        print(json.dumps({"summary": legs, **summaries[legs]}), flush=True)
+    job = functools.partial(seed_job, disable_random=ns.disable_random, after=ns.after,
+                            after_walk=ns.after_walk, with_drift=ns.drift)
+    summaries = {}
+    with runner_from_args(p, ns) as runner:
+        results = runner.map(job, cfgs, [f"legs {c.legs} seed {c.seed}" for c in cfgs])
+        # results come in the order of cfgs: leg count by leg count, seed by seed
+        for k, legs in enumerate(ns.legs_list):
+            rows = []
+            for _ in seeds:
+                row, drifted = next(results)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+                if drifted is not None:
+                    print(json.dumps({"drift": drifted}), flush=True)
+            summaries[legs] = summarize(rows)
+            group = range(k * len(seeds), (k + 1) * len(seeds))
+            reruns = [{"legs": legs, "seed": cfgs[r.index].seed, "worker": r.worker}
+                      for r in runner.reruns if r.index in group]
+            if reruns:
+                summaries[legs]["reruns"] = reruns
+            print(json.dumps({"summary": legs, **summaries[legs]}), flush=True)
     return 0
 
 
