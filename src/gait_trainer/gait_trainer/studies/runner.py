@@ -46,6 +46,13 @@ CONNECT_TIMEOUT_S = 10.0
 #: events of each started attempt go to this topic plus the study's id
 TOPIC_PREFIX = "climber-seeds-"
 
+#: Dask's nannies start each worker with MALLOC_TRIM_THRESHOLD_=65536, which also fixes glibc's
+#: mmap threshold at 128 KiB: every large numpy temporary of a run is then a fresh mmap, and a seed
+#: runs about 1.5 times slower than in ``--jobs``'s processes (measured, docs/cluster.md). The
+#: local cluster's workers keep glibc's defaults, as the other engines do; docs/cluster.md says
+#: how to do the same on the workers of a cluster of several machines.
+LOCAL_WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
 _ADDRESS = re.compile(r"^(?:(tcp|tls)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
 
 
@@ -120,12 +127,14 @@ class DaskRunner(SeedRunner):
     def __init__(self, address: str | None = None, local_workers: int | None = None,
                  connect_timeout: float | None = None) -> None:
         super().__init__()
+        import dask
         from dask.distributed import Client, LocalCluster
         self.cluster = None
         if local_workers is not None:
-            self.cluster = LocalCluster(n_workers=local_workers, processes=True,
-                                        threads_per_worker=1, host="127.0.0.1",
-                                        scheduler_port=0, dashboard_address=None)
+            with dask.config.set(LOCAL_WORKER_CONFIG):
+                self.cluster = LocalCluster(n_workers=local_workers, processes=True,
+                                            threads_per_worker=1, host="127.0.0.1",
+                                            scheduler_port=0, dashboard_address=None)
             try:
                 self.client = Client(self.cluster, set_as_default=False)
             except BaseException:
