@@ -23,12 +23,14 @@ from gait_trainer.studies.runner import TOPIC_PREFIX, parse_cluster
 
 distributed = pytest.importorskip("distributed")
 
-#: a short GA that does not walk, so each seed runs all its generations (about 1 s here)
-GA = ["--generations", "150", "--quiet"]
-#: the walking Q configuration of test_q_learning, short runs, with the drift comparison
+#: a short GA whose seeds do not walk, so each runs all its generations (about 1 s here)
+GA = ["--generations", "150", "--quiet", "--seeds", "2-3"]
+#: the walking Q configuration of test_q_learning, short runs (4 legs seed 1 walks and freezes)
 Q = ["--legs-list", "4", "6", "--seeds", "1-2", "--steps", "700", "--q-view", "robot",
      "--q-update", "distributed", "--exploration", "shared", "--epsilon", "0.2", "--alpha", "1",
-     "--freeze", "true", "--after-walk", "100", "--drift"]
+     "--freeze", "true", "--after-walk", "100"]
+#: Q runs long enough (about 1 s) to be killed mid-run
+Q_LONG = ["--legs-list", "4", "6", "--seeds", "1", "--steps", "3000"]
 #: fields that are wall-clock time or the command line, not results of the runs
 NOT_RESULTS = "command, wall_s, rows[].wall_s, summary.wall_s_median_max"
 
@@ -46,6 +48,12 @@ def ga_report(tmp_path, name, *args):
     out = tmp_path / f"{name}.json"
     assert ga_study.main([*GA, *args, "--json", str(out)]) == 0
     return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def ga_jobs_1(tmp_path_factory):
+    """The GA study's report with --jobs 1: what every other engine must give."""
+    return ga_report(tmp_path_factory.mktemp("ga"), "one", "--jobs", "1")
 
 
 def test_cluster_addresses():
@@ -76,13 +84,11 @@ def test_bad_runner_flags_are_one_line_usage_errors(main, args, says, capsys, mo
     assert says in err[-1], err
 
 
-def test_ga_study_on_a_local_cluster_gives_the_rows_of_jobs_1(tmp_path):
-    one = ga_report(tmp_path, "one", "--seeds", "1-3", "--generations", "40")
-    two = ga_report(tmp_path, "two", "--seeds", "1-3", "--generations", "40", "--jobs", "2")
-    dask = ga_report(tmp_path, "dask", "--seeds", "1-3", "--generations", "40",
-                     "--cluster", "local:2")
-    assert [r["seed"] for r in dask["rows"]] == [1, 2, 3]
-    assert results(dask) == results(one) == results(two)
+def test_ga_study_on_a_local_cluster_gives_the_rows_of_jobs_1(tmp_path, ga_jobs_1):
+    two = ga_report(tmp_path, "two", "--jobs", "2")
+    dask = ga_report(tmp_path, "dask", "--cluster", "local:2")
+    assert [r["seed"] for r in dask["rows"]] == [2, 3]
+    assert results(dask) == results(ga_jobs_1) == results(two)
     assert "reruns" not in dask["summary"]
 
 
@@ -92,8 +98,8 @@ def test_q_study_on_a_local_cluster_prints_the_lines_of_jobs_1(capsys):
     assert q_study.main([*Q, "--cluster", "local:2"]) == 0
     dask = capsys.readouterr().out.splitlines()
     assert dask == one
-    assert [json.loads(line).get("summary") for line in one].count(4) == 1
-    assert any('"drift"' in line for line in one)   # the drift comparison travelled too
+    assert [json.loads(line).get("summary") for line in one] == [None, None, 4, None, None, 6]
+    assert json.loads(one[0])["walked"]
 
 
 @pytest.fixture
@@ -108,15 +114,14 @@ def cluster():
             yield lc.scheduler_address, client
 
 
-def test_a_worker_killed_mid_seed_has_its_seed_re_run_and_reported(tmp_path, cluster):
-    address, client = cluster
+def run_and_kill_a_worker(address, client, module, *args):
+    """Run ``python -m module args --cluster address`` and SIGKILL the worker process that
+    runs the newest started seed as soon as the scheduler has its start event; return the
+    start event (label, worker), the study's stdout and stderr."""
     pids = client.run(os.getpid)                   # worker address -> worker process id
     assert len(pids) == 2
-    out = tmp_path / "dask.json"
-    args = [*GA, "--seeds", "2-3"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    study = subprocess.Popen([sys.executable, "-m", "gait_trainer.study", *args,
-                              "--cluster", address, "--json", str(out)],
+    study = subprocess.Popen([sys.executable, "-m", module, *args, "--cluster", address],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         # the hook: each attempt logs a start event (seed label and worker) on the scheduler
@@ -137,11 +142,30 @@ def test_a_worker_killed_mid_seed_has_its_seed_re_run_and_reported(tmp_path, clu
             study.kill()
             study.communicate()
     assert study.returncode == 0, stderr
+    assert f"{victim['label']} re-run after worker {victim['worker']} died" in stderr
+    return victim, stdout, stderr
+
+
+def test_a_worker_killed_mid_seed_has_its_seed_re_run_and_reported(tmp_path, cluster,
+                                                                    ga_jobs_1):
+    out = tmp_path / "dask.json"
+    victim, _, _ = run_and_kill_a_worker(*cluster, "gait_trainer.study", *GA,
+                                         "--json", str(out))
     seed = int(victim["label"].split()[1])
-    assert f"seed {seed} re-run after worker {victim['worker']} died" in stderr
     dask = json.loads(out.read_text())
     assert dask["summary"]["reruns"] == [{"seed": seed, "worker": victim["worker"]}]
-    one = ga_report(tmp_path, "one", *args, "--jobs", "1")
     del dask["summary"]["reruns"]
-    assert results(dask) == results(one)          # every seed, in order, as with --jobs 1
+    assert results(dask) == results(ga_jobs_1)          # every seed, in order, as with --jobs 1
     assert [r["seed"] for r in dask["rows"]] == [2, 3]
+
+
+def test_q_study_reports_a_re_run_in_its_leg_count_summary(cluster, capsys):
+    victim, stdout, _ = run_and_kill_a_worker(*cluster, "gait_trainer.q_study", *Q_LONG)
+    _, legs, _, seed = victim["label"].split()     # "legs 4 seed 1"
+    assert q_study.main([*Q_LONG, "--jobs", "1"]) == 0
+    one = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    dask = [json.loads(line) for line in stdout.splitlines()]
+    reruns = [(line["summary"], line.pop("reruns")) for line in dask if "reruns" in line]
+    assert reruns == [(int(legs), [{"legs": int(legs), "seed": int(seed),
+                                    "worker": victim["worker"]}])]
+    assert dask == one

@@ -174,8 +174,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                             after_walk=ns.after_walk, with_drift=ns.drift)
     summaries = {}
     with runner_from_args(p, ns) as runner:
-        results = runner.map(job, cfgs, [f"legs {c.legs} seed {c.seed}" for c in cfgs])
         # results come in the order of cfgs: leg count by leg count, seed by seed
+        results = iter(runner.map(job, cfgs, [f"legs {c.legs} seed {c.seed}" for c in cfgs]))
         for k, legs in enumerate(ns.legs_list):
             rows = []
             for _ in seeds:
@@ -191,6 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if reruns:
                 summaries[legs]["reruns"] = reruns
             print(json.dumps({"summary": legs, **summaries[legs]}), flush=True)
+        next(results, None)   # past the last result: ends the runner's iteration and clean-up
     return 0
 
 

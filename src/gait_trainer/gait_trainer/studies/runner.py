@@ -247,6 +247,6 @@ def runner_from_args(parser: argparse.ArgumentParser, ns: argparse.Namespace) ->
         if kind == "local":
             return DaskRunner(local_workers=value)
         return DaskRunner(address=value)
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, RuntimeError) as exc:   # RuntimeError: a nanny that failed
         what = "start a local cluster" if kind == "local" else f"reach a scheduler at {value}"
         parser.error(f"--cluster: cannot {what}: {' '.join(str(exc).split()) or type(exc).__name__}")
