@@ -21,7 +21,6 @@ import pytest
 from gait_trainer.studies import ga_study, q_study, runner as runner_mod
 from gait_trainer.studies.runner import TOPIC_PREFIX, parse_cluster
 
-distributed = pytest.importorskip("distributed")
 
 #: a short GA whose seeds do not walk, so each runs all its generations (about 1 s here)
 GA = ["--generations", "150", "--quiet", "--seeds", "2-3"]
