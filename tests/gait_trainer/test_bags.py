@@ -154,6 +154,20 @@ def test_evaluate_reproduces_the_recorded_run(recorded, tmp_path):
     assert r.returncode == 1 and "forward_moves: recorded 17" in r.stderr, r.stderr
 
 
+def test_one_mcap_file_of_a_bag_is_a_bag_for_info_and_replay(recorded):
+    """``ros2 bag info`` takes a single file; so do ``bag info`` and ``replay`` (the same
+    topics and counts as the directory, and the recorded run still reproduces)."""
+    for bag in ("ga", "q"):
+        whole = run_cli("gait_trainer.bag", "info", recorded / bag)
+        one = run_cli("gait_trainer.bag", "info", recorded / bag / f"{bag}_0.mcap")
+        assert one.returncode == 0, one.stderr
+        pick = lambda out: [l for l in out.splitlines() if l.startswith(("Messages", "ROS"))
+                            or "Topic:" in l]
+        assert pick(one.stdout) == pick(whole.stdout) and "Count: " in one.stdout
+        r = run_cli("gait_trainer.replay", recorded / bag / f"{bag}_0.mcap", "--evaluate")
+        assert r.returncode == 0 and "reproduces" in r.stdout, r.stderr
+
+
 def replay_to_probe(bag, topic_spec, *replay_args):
     """Replay ``bag`` to a probe subscriber on a fresh domain, once the player's publishers have
     matched the probe (a fixed 3 s delay was sometimes too short under load: the first messages
@@ -218,16 +232,18 @@ def test_replay_at_double_rate_keeps_order_content_and_timing(recorded):
 
 
 def _digest(path):
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(Path(path).iterdir())}
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else _digest(p)
+            for p in sorted(Path(path).iterdir())}
 
 
 @pytest.mark.parametrize("kind", ["empty", "garbage", "truncated", "file"])
 def test_bad_bags_give_a_clear_error_and_are_not_modified(recorded, tmp_path, kind):
+    """``file``: one truncated .mcap file given on its own (a complete one is a bag, below)."""
     bag = tmp_path / "bad"
     bag.mkdir()
     src = (recorded / "ga" / "ga_0.mcap").read_bytes()
     content = {"empty": b"", "garbage": b"this is not a bag\n" * 10,
-               "truncated": src[:len(src) // 2], "file": src}[kind]
+               "truncated": src[:len(src) // 2], "file": src[:len(src) // 2]}[kind]
     (bag / "bad_0.mcap").write_bytes(content)
     if kind == "truncated":
         (bag / "metadata.yaml").write_text((recorded / "ga" / "metadata.yaml").read_text()
@@ -334,3 +350,125 @@ def test_an_existing_bag_is_not_overwritten(tmp_path):
         BagWriter(tmp_path / "exists")
     r = run_cli("gait_trainer.launch", "--bag", tmp_path / "exists")
     assert r.returncode == 2 and "already exists" in r.stderr
+
+
+# --- bad input to the bag CLIs: one line in the user's terms, nothing recorded changed
+PYTHON_WORDS = ("Traceback", "TypeError", "KeyError", "AttributeError", "NoneType",
+                "string indices", "Error:")
+
+
+def one_line_error(r, code, *words):
+    """``r`` failed with ``code`` and a single ``error: ...`` line holding ``words`` and no
+    Python internals."""
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == code, (r.returncode, r.stderr)
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    assert not any(w in lines[0] for w in PYTHON_WORDS), lines[0]
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+def small_bag(path, close=True, **kw):
+    """A five-message bag written without a graph; ``close=False`` leaves it as a killed
+    recorder does (chunks flushed, no summary, no metadata.yaml)."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+    from climber_msgs_py.qos import SENSOR
+    from gait_trainer.bags.writer import qos_yaml
+    w = BagWriter(path, **kw)
+    w.add_topic("/t", "std_msgs/msg/String", qos_yaml(SENSOR))
+    for i in range(5):
+        w.write("/t", serialize_message(String(data=f"m{i}")), 1_000 + i)
+    if close:
+        w.close()
+    else:
+        w.flush()
+        w._fh.flush()
+    return path
+
+
+def test_a_metadata_yaml_that_is_a_directory_is_named_and_left_alone(tmp_path):
+    bag = small_bag(tmp_path / "b")
+    (bag / "metadata.yaml").unlink()
+    (bag / "metadata.yaml").mkdir()
+    (bag / "metadata.yaml" / "notes.txt").write_text("kept\n")
+    before = _digest(bag / "metadata.yaml"), _digest(bag)
+    for cmd in ("info", "reindex"):
+        one_line_error(run_cli("gait_trainer.bag", cmd, bag), 1,
+                       "metadata.yaml: is a directory")
+    one_line_error(run_cli("gait_trainer.replay", bag, "--evaluate"), 1, "is a directory")
+    assert (_digest(bag / "metadata.yaml"), _digest(bag)) == before
+
+
+MALFORMED = [
+    ("rosbag2_bagfile_information: [1\n", "YAML syntax error at line 2"),
+    ("just a string\n", "no top-level key rosbag2_bagfile_information"),
+    ("other: 1\n", "no top-level key rosbag2_bagfile_information"),
+    ("", "no top-level key rosbag2_bagfile_information"),
+    ("rosbag2_bagfile_information:\n", "rosbag2_bagfile_information is not a mapping"),
+    ("rosbag2_bagfile_information: {storage_identifier: sqlite3}\n", "'sqlite3' is not mcap"),
+    ("rosbag2_bagfile_information: {storage_identifier: mcap}\n",
+     "relative_file_paths is missing"),
+    ("rosbag2_bagfile_information: {storage_identifier: mcap, relative_file_paths: [b_0.mcap],"
+     " topics_with_message_count: [{topic_metadata: 3}]}\n",
+     "topics_with_message_count[0].topic_metadata is 3, not a mapping"),
+    ("REPLACE message_count: 5", "message_count is 'five', not an integer"),
+]
+
+
+@pytest.mark.parametrize("text, words", MALFORMED, ids=[w for _t, w in MALFORMED])
+def test_a_malformed_metadata_yaml_is_one_line_naming_what_is_wrong(tmp_path, text, words):
+    bag = small_bag(tmp_path / "b")
+    meta = bag / "metadata.yaml"
+    if text.startswith("REPLACE "):
+        good = text.split(" ", 1)[1]
+        text = meta.read_text().replace(good, good.replace("5", "five"))
+        assert text != meta.read_text()
+    meta.write_text(text)
+    before = _digest(bag)
+    for cmd in (["gait_trainer.bag", "info", bag], ["gait_trainer.replay", bag],
+                ["gait_trainer.replay", bag, "--evaluate"]):
+        one_line_error(run_cli(*cmd), 1, f"{meta}: not a rosbag2 metadata file", words)
+    assert _digest(bag) == before
+    # reindex rebuilds it from the MCAP files, which it leaves as they were
+    mcap = (bag / "b_0.mcap").read_bytes()
+    r = run_cli("gait_trainer.bag", "reindex", bag)
+    assert r.returncode == 0, r.stderr
+    assert (bag / "b_0.mcap").read_bytes() == mcap
+    assert "Messages:          5" in run_cli("gait_trainer.bag", "info", bag).stdout
+
+
+def test_reindex_of_a_file_or_an_unknown_file_is_one_line(tmp_path):
+    bag = small_bag(tmp_path / "b")
+    before = _digest(bag)
+    one_line_error(run_cli("gait_trainer.bag", "reindex", bag / "b_0.mcap"), 1,
+                   "give the directory that holds this file")
+    one_line_error(run_cli("gait_trainer.bag", "info", bag / "metadata.yaml"), 1,
+                   "not a bag", "one .mcap file")
+    assert _digest(bag) == before
+
+
+def rosbag2_records(path):
+    from mcap.reader import make_reader
+    with open(path, "rb") as fh:
+        return [yaml.safe_load(m.metadata["serialized_metadata"])
+                for m in make_reader(fh).iter_metadata() if m.name == "rosbag2"]
+
+
+def test_a_reindexed_mcap_file_has_its_rosbag2_record(tmp_path):
+    """As rosbag2 writes it: the bag metadata of the file, with the ROS distro and the custom
+    data the recorder gave, so a repaired file still says what wrote it."""
+    bag = small_bag(tmp_path / "k", close=False, custom_data={"climber": "yes"})
+    assert not (bag / "metadata.yaml").exists()
+    r = run_cli("gait_trainer.bag", "reindex", bag)
+    assert r.returncode == 0 and "repaired k_0.mcap" in r.stdout, r.stderr
+    [record] = rosbag2_records(bag / "k_0.mcap")
+    assert record["ros_distro"] == "jazzy" and record["message_count"] == 5
+    assert record["custom_data"] == {"climber": "yes"}
+    assert [t["topic_metadata"]["name"] for t in record["topics_with_message_count"]] == ["/t"]
+    assert record["relative_file_paths"] == ["k_0.mcap"]
+    doc = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert doc["custom_data"] == {"climber": "yes"} and doc["ros_distro"] == "jazzy"
+    assert (bag / "k_0.mcap.orig").exists()
+    info = run_cli("gait_trainer.bag", "info", bag / "k_0.mcap")
+    assert info.returncode == 0 and "ROS Distro:        jazzy" in info.stdout, info.stderr

@@ -1,9 +1,11 @@
 """``python -m gait_trainer.bag {info,reindex} BAG``: what ``ros2 bag info`` / ``reindex`` do.
 
 ``info`` prints the bag's files, size, duration, start and end, message count and topics (type,
-count, serialization format). ``reindex`` rebuilds ``metadata.yaml`` (and the MCAP summary of a
-file a killed recorder left incomplete) from what is on disk. A bad bag gives a clear message and
-exit code 1; nothing is modified unless ``reindex`` can repair it.
+count, serialization format), for a bag directory or a single ``.mcap`` file. ``reindex`` rebuilds
+a bag directory's ``metadata.yaml`` (and the MCAP summary of a file a killed recorder left
+incomplete) from what is on disk. A bad bag gives one line, ``error: ...`` naming the file and the
+problem, and exit code 1; a path that does not exist is a usage error (exit code 2). Nothing is
+modified unless ``reindex`` can repair it, and it keeps every original it rewrites.
 """
 from __future__ import annotations
 
@@ -17,9 +19,12 @@ from .reader import BagError, read_info, reindex
 
 
 def _stamp(ns: int) -> str:
-    sec = ns / 1e9
-    return time.strftime("%b %d %Y %H:%M:%S", time.localtime(sec)) + \
-        f".{ns % 10**9:09d} ({ns // 10**9}.{ns % 10**9:09d})"
+    raw = f"{ns // 10**9}.{ns % 10**9:09d}"
+    try:
+        day = time.strftime("%b %d %Y %H:%M:%S", time.localtime(ns / 1e9))
+    except (OverflowError, OSError, ValueError):  # a time no calendar holds: show it raw
+        return f"(out of range) ({raw})"
+    return f"{day}.{ns % 10**9:09d} ({raw})"
 
 
 def _size(n: int) -> str:
@@ -55,9 +60,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m gait_trainer.bag",
                                 description="Inspect and repair rosbag2 (MCAP) bags.")
     sub = p.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("info", help="print what ros2 bag info prints").add_argument("bag")
+    sub.add_parser("info", help="print what ros2 bag info prints").add_argument(
+        "bag", help="a bag directory or one .mcap file")
     sub.add_parser("reindex", help="rebuild metadata.yaml and incomplete MCAP summaries"
-                   ).add_argument("bag")
+                   ).add_argument("bag", help="a bag directory")
     ns = p.parse_args(argv)
     if not Path(ns.bag).exists():
         p.error(f"bag {ns.bag} does not exist (a bag directory or one of its .mcap files)")

@@ -288,7 +288,7 @@ class BagWriter:
 
 
 def metadata_yaml(topics: list[Any], files: list[Any], custom_data: dict[str, str] | None = None,
-                  wrapped: bool = True) -> str:
+                  wrapped: bool = True, distro: str = "jazzy") -> str:
     """rosbag2's ``metadata.yaml`` (version 9) for the given topics and files; ``wrapped=False``
     gives the bare mapping that the MCAP ``rosbag2`` metadata record holds."""
     starts = [f.start for f in files if f.start is not None]
@@ -316,7 +316,7 @@ def metadata_yaml(topics: list[Any], files: list[Any], custom_data: dict[str, st
                    "duration": {"nanoseconds": int((f.end or 0) - (f.start or 0))},
                    "message_count": int(f.count)} for f in files],
         "custom_data": dict(custom_data or {}),
-        "ros_distro": "jazzy",
+        "ros_distro": distro,
     }
     return yaml.safe_dump({"rosbag2_bagfile_information": info} if wrapped else info,
                           sort_keys=False)
