@@ -1,32 +1,10 @@
 """The simulator side of the lock-step protocol, without ROS: feed it messages, it says what to send.
 
-Per episode: the trainer's command resets the plant and the server sends ``state`` for step 0; each
-live leg answers with its action for (episode, step); when every live leg has answered, the plant
-steps, the server sends ``reward`` for that step and ``state`` for the next (carrying the outcome),
-and after the last step ``state`` marked final and ``fitness``.
-
-Policies (documented in the README):
-
-* an action for another episode or step than the one awaited is stale and dropped; a second action
-  from a leg for the same step is a duplicate and dropped (the first one counts); both are
-  counted;
-* a well-formed action stamped with another run's token is dropped and counted as ``other_run``;
-  so is one from another sender than the leg's owner (``foreign_sender``): the owner is the
-  sender of the first action accepted from that leg in this run, so a second publisher on a leg's
-  topic is never applied (each such sender is reported once, as a ``foreign_sender`` event);
-* malformed input raises :class:`~climber_msgs_py.codec.CodecError` naming the problem, and
-  changes nothing: a run configuration with a value the trainer's own flags would refuse
-  (:class:`SimRun`), an episode command with a disabled mask of the wrong length or a population
-  or length out of range (:func:`check_episode`), an action from a leg that does not exist, of
-  the wrong length or with values outside 0..8;
-* a live leg that has not answered ``leg_timeout`` seconds after the state was sent is lost
-  (``startup_timeout`` for a leg not heard from yet in this run): it is treated as disabled from
-  then on (held up, its neighbours hear nothing), an event says so, and the step goes ahead with
-  the others; the state words mark it ``LOST``, and a leg that sees this answers anyway;
-* a lost leg that is heard from again (a late answer, or a restarted leg process answering a state
-  that marks it lost) rejoins at the start of the next episode, with the sender first heard from it
-  while lost as its owner (a restarted process draws a new one); an event says so. A Q-learning run
-  is one episode, so there a lost leg stays lost.
+Per episode the trainer's command resets the plant and the server sends ``state`` for step 0;
+when every live leg has answered with its action, the plant steps and the server sends
+``reward`` and the next ``state``, and after the last step ``fitness``. What is dropped, counted,
+rejected or lost, and when a lost leg rejoins, is stated once in docs/contract.md ("Policies" and
+"The lock-step protocol, step by step").
 """
 from __future__ import annotations
 

@@ -1,27 +1,10 @@
 """One leg's side of the lock-step protocol, without ROS: feed it messages, it says what to send.
 
-For step ``t`` of episode ``e`` the leg needs the state ``(e, t)``; with ``message="action"`` and
-``t > 0`` also the actions ``(e, t - 1)`` of its live neighbours (its message list); in GA mode, its
-rule sets for episode ``e``. In Q-learning its reward for step ``t - 1`` follows from the outcome
-bits the state carries (:func:`climber_sim.rewards.leg_rewards`, the same function the simulator
-publishes ``reward`` with), so a leg needs no extra message per step. It acts on
-the newest complete step only: anything older is stale and dropped, so nothing from a stale step
-is ever applied. A leg that the state marks disabled stays silent, unless the state also marks it
-lost: then it answers with an empty action (all 0), so the simulator knows it is back.
-
-Malformed input raises :class:`~climber_msgs_py.codec.CodecError` and changes nothing: a run
-configuration with a value the trainer's flags would refuse (checked whole before anything is
-replaced), a state of the wrong shape or with ``final`` not 0/1, rule sets of the wrong length or
-not 0/1, an action from a leg that does not exist or with values outside 0..8, and anything
-whose robot count differs from the one the episode already has (from its rule sets or its first
-state; one robot in Q-learning). A second state, rule set or action for what is already held is a
-duplicate: dropped and counted, the first one counts.
-
-A well-formed state or action stamped with another run's token is dropped once the run is known
-(counted as ``other_run``; held ones of another run are dropped when it becomes known). Each
-neighbour's actions are taken from one sender: the first heard from it in this run, and again the
-first after a state that marks the neighbour lost (a restarted leg process has a new sender);
-actions from any other sender on its topic are dropped (``foreign_sender``).
+For step ``t`` of episode ``e`` the leg needs the state ``(e, t)``, its neighbours' actions when
+its message list carries them, and in GA mode its rule sets for ``e``; in Q-learning its reward
+follows from the outcome bits of the state. What it drops, counts or rejects, and how it answers
+a state that marks it lost, is stated once in docs/contract.md ("Policies" and "The lock-step
+protocol, step by step").
 """
 from __future__ import annotations
 
