@@ -93,10 +93,12 @@ def test_colcon_builds_the_workspace(tmp_path):
 
 
 def test_readme_documents_every_topic_of_the_contract():
+    """The README links the contract page, and its topic table has a row for every topic."""
     from climber_msgs_py.topics import catalogue
-    readme = (ROOT / "README.md").read_text()
+    assert "(docs/contract.md)" in (ROOT / "README.md").read_text(), "README lacks docs/contract.md"
+    page = (ROOT / "docs" / "contract.md").read_text()
     for t in catalogue(8):
         name = t.name
         for i in range(8):
             name = name.replace(f"leg_{i}/", "leg_<i>/")
-        assert f"| `{name}` | `{t.type}`" in readme, f"README lacks topic {name} ({t.type})"
+        assert f"| `{name}` | `{t.type}`" in page, f"docs/contract.md lacks topic {name} ({t.type})"
