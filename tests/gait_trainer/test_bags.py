@@ -49,6 +49,7 @@ def recorded(tmp_path_factory):
     return tmp
 
 
+@pytest.mark.graph
 def test_independent_readers_decode_every_message_to_equal_values(recorded):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -75,6 +76,7 @@ def test_independent_readers_decode_every_message_to_equal_values(recorded):
         assert n == len(ours)
 
 
+@pytest.mark.graph
 def test_schema_text_and_metadata_follow_rosbag2(recorded):
     from mcap.reader import make_reader
     path = recorded / "ga"
@@ -119,6 +121,7 @@ def test_schema_text_and_metadata_follow_rosbag2(recorded):
     assert doc["ros_distro"] == "jazzy"
 
 
+@pytest.mark.graph
 def test_bag_info_prints_what_ros2_bag_info_prints(recorded):
     r = run_cli("gait_trainer.bag", "info", recorded / "ga")
     assert r.returncode == 0, r.stderr
@@ -129,6 +132,7 @@ def test_bag_info_prints_what_ros2_bag_info_prints(recorded):
     assert "Serialization Format: cdr" in r.stdout
 
 
+@pytest.mark.graph
 def test_evaluate_reproduces_the_recorded_run(recorded, tmp_path):
     for bag in ("ga", "q"):
         r = run_cli("gait_trainer.replay", recorded / bag, "--evaluate")
@@ -154,6 +158,7 @@ def test_evaluate_reproduces_the_recorded_run(recorded, tmp_path):
     assert r.returncode == 1 and "forward_moves: recorded 17" in r.stderr, r.stderr
 
 
+@pytest.mark.graph
 def test_one_mcap_file_of_a_bag_is_a_bag_for_info_and_replay(recorded):
     """``ros2 bag info`` takes a single file; so do ``bag info`` and ``replay`` (the same
     topics and counts as the directory, and the recorded run still reproduces)."""
@@ -187,21 +192,32 @@ def replay_to_probe(bag, topic_spec, *replay_args):
     return [json.loads(line) for line in out.splitlines() if line.strip()]
 
 
-def test_bag_written_by_rosbags_is_read_by_our_info_and_replay(tmp_path):
+def rosbags_bag(path):
+    """Twenty ``std_msgs/String`` messages on ``/chatter``, written by ``rosbags``."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
     String = store.types["std_msgs/msg/String"]
-    path = tmp_path / "theirs"
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conn = w.add_connection("/chatter", String.__msgtype__, typestore=store)
         t0 = time.time_ns()
         for i in range(20):
             w.write(conn, t0 + i * 20_000_000, store.serialize_cdr(String(data=f"m{i}"),
                                                                      String.__msgtype__))
-    r = run_cli("gait_trainer.bag", "info", path)
-    assert r.returncode == 0, r.stderr
-    assert "Messages:          20" in r.stdout and "/chatter" in r.stdout
+    return path
+
+
+def test_bag_written_by_rosbags_is_read_by_our_info(tmp_path):
+    path = rosbags_bag(tmp_path / "theirs")
+    for target in (path, next(path.glob("*.mcap"))):
+        r = run_cli("gait_trainer.bag", "info", target)
+        assert r.returncode == 0, r.stderr
+        assert "Messages:          20" in r.stdout and "/chatter" in r.stdout
+
+
+@pytest.mark.graph
+def test_bag_written_by_rosbags_is_played_by_our_replay(tmp_path):
+    path = rosbags_bag(tmp_path / "theirs")
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import String as RclString
     got = [deserialize_message(bytes.fromhex(g["data"]), RclString).data
@@ -209,6 +225,7 @@ def test_bag_written_by_rosbags_is_read_by_our_info_and_replay(tmp_path):
     assert got == [f"m{i}" for i in range(20)]
 
 
+@pytest.mark.graph
 def test_replay_at_double_rate_keeps_order_content_and_timing(recorded):
     from gait_trainer.bags.reader import iter_messages, read_info
     info = read_info(recorded / "q")
@@ -237,8 +254,10 @@ def _digest(path):
 
 
 @pytest.mark.parametrize("kind", ["empty", "garbage", "truncated", "file"])
-def test_bad_bags_give_a_clear_error_and_are_not_modified(recorded, tmp_path, kind):
-    """``file``: one truncated .mcap file given on its own (a complete one is a bag, below)."""
+def test_bad_bags_give_a_clear_error_and_are_not_modified(tmp_path, kind):
+    """``file``: one truncated .mcap file given on its own (a complete one is a bag, above)."""
+    recorded = tmp_path / "rec"
+    small_bag(recorded / "ga", messages=400, chunk_size=4096)
     bag = tmp_path / "bad"
     bag.mkdir()
     src = (recorded / "ga" / "ga_0.mcap").read_bytes()
@@ -262,6 +281,7 @@ def test_bad_bags_give_a_clear_error_and_are_not_modified(recorded, tmp_path, ki
     assert (bag / "bad_0.mcap").read_bytes() == content
 
 
+@pytest.mark.graph
 def test_sigkilled_recorder_leaves_a_bag_that_reindex_recovers(tmp_path):
     with ros_domain() as dom:
         env = ros_env(dom)
@@ -304,6 +324,7 @@ def test_sigkilled_recorder_leaves_a_bag_that_reindex_recovers(tmp_path):
     assert killed_at - last < 6e9
 
 
+@pytest.mark.graph
 def test_sigterm_closes_the_bag_properly(tmp_path):
     with ros_domain() as dom:
         env = ros_env(dom)
@@ -368,16 +389,16 @@ def one_line_error(r, code, *words):
         assert w in lines[0], (w, lines[0])
 
 
-def small_bag(path, close=True, **kw):
-    """A five-message bag written without a graph; ``close=False`` leaves it as a killed
-    recorder does (chunks flushed, no summary, no metadata.yaml)."""
+def small_bag(path, close=True, messages=5, **kw):
+    """A bag of ``messages`` messages written without a graph; ``close=False`` leaves it as a
+    killed recorder does (chunks flushed, no summary, no metadata.yaml)."""
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
     from climber_msgs_py.qos import SENSOR
     from gait_trainer.bags.writer import qos_yaml
     w = BagWriter(path, **kw)
     w.add_topic("/t", "std_msgs/msg/String", qos_yaml(SENSOR))
-    for i in range(5):
+    for i in range(messages):
         w.write("/t", serialize_message(String(data=f"m{i}")), 1_000 + i)
     if close:
         w.close()
