@@ -1,6 +1,7 @@
 """The ``climber_sim`` node: the lock-step server around the model (or a hardware bridge).
 
-``python -m climber_sim.sim_node --ros-args -p legs:=4`` (parameters: see :class:`SimNodeConfig`).
+``python -m climber_sim.sim_node --ros-args -p legs:=4`` (parameters: see
+:class:`climber_sim.options.SimNodeConfig`).
 """
 from __future__ import annotations
 
@@ -9,25 +10,18 @@ import inspect
 import json
 import sys
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ConfigError, ExecutorOption, option
+from climber_msgs_py.config import ConfigError
 from climber_msgs_py.ros_params import declare
 
 from . import viz
-from .options import LegCount, LegTimeouts, PlantOptions
+from .options import SimNodeConfig
 from .lockstep import LockstepServer, Out, SimRun, check_episode, parse_run
 from .plant import ModelPlant
-
-
-@dataclass
-class SimNodeConfig(LegTimeouts, PlantOptions, ExecutorOption, LegCount):
-    viz_rate: float = option(10.0, "Hz of joint_states, range and markers of robot 0 (0 = off)",
-                             low=0.0, high=1000.0)
 
 
 def load_driver(spec: str) -> type:
@@ -48,7 +42,7 @@ def load_driver(spec: str) -> type:
 
 class SimNode(runtime.ContractNode):
     def __init__(self) -> None:
-        super().__init__("climber_sim")
+        super().__init__(topics.SIM_NODE)
         self.cfg = declare(self, SimNodeConfig)
         #: the hardware driver's fault that stopped the run (the node then exits 1)
         self.fault: str | None = None
@@ -143,12 +137,13 @@ class SimNode(runtime.ContractNode):
         where = {"episode": s.ep.episode, "step": s.ep.t} \
             if s is not None and s.ep is not None else {}
         self.get_logger().error(f"robot fault while {what}: {message}; the run stops")
-        self.pub_events.publish(codec.encode_json({"source": "driver", "event": "driver_fault",
-                                                   "message": message, "while": what,
-                                                   "run": self.run_id, **where}))
+        # the status first: the event ends the trainer's run, which then closes its bag
         values = {"run": self.run_id, "fault": message, "while": what, **where}
         self.pub_diag.publish(runtime.diagnostic_array(self, DiagnosticStatus.ERROR,
                                                        f"robot fault: {message}", values))
+        self.pub_events.publish(codec.encode_json({"source": "driver", "event": "driver_fault",
+                                                   "message": message, "while": what,
+                                                   "run": self.run_id, **where}))
         from rclpy.duration import Duration
         for pub in (self.pub_events, self.pub_diag):
             pub.wait_for_all_acked(Duration(seconds=2.0))

@@ -1,7 +1,7 @@
 """The ``gait_trainer`` node: runs a GA or Q-learning run through the ROS graph, and records it.
 
 ``python -m gait_trainer.graph.trainer_node --ros-args -p algo:=ga -p legs:=4 ...``: every field of
-:class:`~gait_trainer.config.TrainConfig` and :class:`TrainerNodeConfig` is a parameter. The GA is
+:class:`~gait_trainer.config.TrainConfig` and :class:`~gait_trainer.config.TrainerNodeConfig` is a parameter. The GA is
 the same :class:`~gait_trainer.ga_run.GARun` as in process, with an evaluator that sends each leg its
 rule sets, starts an episode on the simulator and waits for the fitness; so a run with the same seed
 gives exactly the same statistics and best controller as ``gait_trainer.experiment``.
@@ -18,21 +18,20 @@ import json
 import sys
 import time
 import uuid
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from rclpy.executors import ExternalShutdownException
 
-from climber_msgs_py import codec, layouts, qos, runtime, topics
-from climber_msgs_py.config import ConfigError, ExecutorOption, check_output_file, option
+from climber_msgs_py import codec, layouts, params_file, qos, runtime, topics
+from climber_msgs_py.config import ConfigError, check_output_file, to_dict
 from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
 
 from .. import leg_fault
-from ..config import CheckpointConfig, EvalBatch, RecordConfig, TrainConfig
+from ..config import OUTPUTS, TrainConfig, TrainerNodeConfig
 from ..episode import EpisodeResult
 from ..ga_run import GARun, resumed_config
 from ..q_run import QTrace
@@ -42,21 +41,9 @@ from .shards import Chunk, Evaluation, LegHealth
 
 
 
-@dataclass
-class TrainerNodeConfig(EvalBatch, ExecutorOption, CheckpointConfig, RecordConfig):
-    json: str = option("", "write the JSON summary here ('' = none)")
-    ready_timeout: float = option(60.0, "seconds to wait for the simulator and every leg to "
-                                  "appear", low=0.1, high=3600.0)
-    sim_timeout: float = option(40.0, "seconds without any progress from the simulator before "
-                                "the run is abandoned", low=0.1, high=3600.0)
-    shards: int = option(1, "GA: simulator + leg groups to split each generation among, under "
-                         "<namespace>/shard_0 .. (1 = the unsharded graph in <namespace>)",
-                         low=1, high=64)
-
-
 class TrainerNode(runtime.ContractNode):
     def __init__(self) -> None:
-        super().__init__("gait_trainer")
+        super().__init__(topics.TRAINER_NODE)
         self.cfg = declare(self, TrainConfig)
         self.node_cfg = declare(self, TrainerNodeConfig)
         self.resumed: dict[str, Any] | None = None
@@ -145,6 +132,10 @@ class TrainerNode(runtime.ContractNode):
             raise ConfigError("bag", f"cannot create bag {self.bag_path}: {exc.strerror}",
                               parameter=True) from None
         meta = {"config": json.dumps(dataclasses.asdict(self.cfg), sort_keys=True),
+                # the run as a parameter file: `python -m gait_trainer.bag config BAG` prints it
+                "params": params_file.dump({self.get_fully_qualified_name(): {
+                    k: v for k, v in {**to_dict(self.cfg), **to_dict(self.node_cfg)}.items()
+                    if k not in OUTPUTS}}),
                 "seed": str(self.cfg.seed), "algo": self.cfg.algo,
                 "versions": json.dumps(_versions(), sort_keys=True)}
         if self.resumed is not None:
@@ -214,8 +205,17 @@ class TrainerNode(runtime.ContractNode):
         except codec.CodecError as exc:
             self.reject(topics.in_shard(topics.leg_configured(leg), shard, self.shards), exc)
 
+    def check_fault(self) -> None:
+        """Give up when a shard's robot stopped on a fault (its simulator is leaving)."""
+        for k, box in enumerate(self.inboxes):
+            if box.fault is not None:
+                where = f" of shard {k}" if self.shards > 1 else ""
+                raise NodeFailure(f"the robot{where} stopped: {box.fault}")
+
     def check_legs(self, run_disabled: np.ndarray | None = None) -> None:
-        """Give up when a shard has no leg left (the policy in :class:`LegHealth`)."""
+        """Give up when a shard's robot stopped on a fault, or has no leg left (the policy in
+        :class:`LegHealth`)."""
+        self.check_fault()
         dead = self.health.dead_shards(run_disabled)
         if dead:
             where = ", ".join(
@@ -231,10 +231,15 @@ class TrainerNode(runtime.ContractNode):
                    for key in vars(self.inbox.counters)}, **self.rejection_values()}
 
     def on_diagnostics(self) -> None:
+        """The training's status; ERROR naming the fault once a robot stopped on one (so the
+        bag holds it even if the simulator's own best-effort status was not recorded)."""
         from diagnostic_msgs.msg import DiagnosticStatus
-        level = DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK
-        self.pub_diag.publish(runtime.diagnostic_array(self, level, "training",
-                                                       self.diagnostic_values()))
+        fault = next((box.fault for box in self.inboxes if box.fault is not None), None)
+        level = DiagnosticStatus.ERROR if fault else (
+            DiagnosticStatus.WARN if self.rejected else DiagnosticStatus.OK)
+        self.pub_diag.publish(runtime.diagnostic_array(
+            self, level, f"robot fault: {fault}" if fault else "training",
+            self.diagnostic_values()))
 
     # --- the run
     def spin_until(self, done: Any, what: str, timeout: float | None = None) -> None:
@@ -273,6 +278,7 @@ class TrainerNode(runtime.ContractNode):
                                 if self.recorder.publisher_count(sh(t)) < 1]
             if not missing:
                 return
+            self.check_fault()
             if time.monotonic() > deadline:
                 raise NodeFailure(f"not on the graph after {self.node_cfg.ready_timeout:.0f}s: "
                                   f"{', '.join(missing)}")
@@ -407,6 +413,8 @@ class TrainerNode(runtime.ContractNode):
         try:
             body, _planted = self.run_ga() if not cfg.online else self.run_q()
         except NodeFailure:
+            if self.context.ok():
+                self.on_diagnostics()  # the final status, with the fault if there was one
             if self.recorder is not None and self.context.ok():
                 # the event that ended the run reached the inbox in a spin that may have left
                 # the recorder's copy of it untaken, and the graph may have been quiet for
