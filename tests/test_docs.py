@@ -1,7 +1,7 @@
 """The docs cannot rot: every command README.md and docs/ show must run as shown.
 
 A command is a line of a fenced code block (or an inline code span) that starts with ``./dev ``,
-``python -m `` or ``./dev python -m ``; a trailing ``\\`` joins the next line. Each is checked
+``python -m ``, ``./dev python -m `` or ``ros2 run `` (one of the project's nodes); a trailing ``\\`` joins the next line. Each is checked
 without running the job it starts:
 
 * ``python -m MODULE [SUB] ARGS``: ``python -m MODULE [SUB] --help`` exits 0, and every ``--flag``
@@ -35,7 +35,11 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 #: module docstrings that point at the docs instead of repeating them
 DOCSTRINGS = [ROOT / "src/climber_sim/climber_sim/lockstep.py",
               ROOT / "src/leg_agent/leg_agent/agent.py"]
-PREFIXES = ("./dev ", "python -m ")
+PREFIXES = ("./dev ", "python -m ", "ros2 run ")
+#: ``ros2 run PACKAGE EXECUTABLE``: the module behind each node's console script
+ROS2_RUN = {("climber_sim", "sim_node"): "climber_sim.sim_node",
+            ("leg_agent", "leg_node"): "leg_agent.leg_node",
+            ("gait_trainer", "trainer_node"): "gait_trainer.graph.trainer_node"}
 #: modules whose first argument picks a sub-parser
 SUBCOMMANDS = {"gait_trainer.bag": {"info", "reindex"}}
 #: ROS nodes: the option groups whose fields are the node's parameters
@@ -99,6 +103,11 @@ def _classify(where: str, text: str) -> Command | None:
         tokens = shlex.split(text, comments=True)
     except ValueError as exc:
         pytest.fail(f"{where}: cannot split {text!r}: {exc}")
+    tokens = [t for t in tokens if t != "..."]  # "and so on" in prose
+    if tokens[:2] == ["ros2", "run"]:
+        exe = tuple(tokens[2:4])
+        assert exe in ROS2_RUN, f"{where}: no node {' '.join(exe)}: {text}"
+        tokens = ["python", "-m", ROS2_RUN[exe], *tokens[4:]]
     if tokens[:1] == ["./dev"]:
         verb, rest = (tokens[1], tokens[2:]) if len(tokens) > 1 else ("", [])
         if verb == "train":
