@@ -57,6 +57,7 @@ CONSOLE_SCRIPTS = [("climber_sim", "sim_node"), ("leg_agent", "leg_node"),
 
 @pytest.mark.skipif(shutil.which("colcon") is None and not
                     (ROOT / ".venv" / "bin" / "colcon").exists(), reason="colcon not installed")
+@pytest.mark.slow
 def test_colcon_builds_the_workspace(tmp_path):
     colcon = shutil.which("colcon") or str(ROOT / ".venv" / "bin" / "colcon")
     r = subprocess.run([colcon, "--log-base", str(tmp_path / "log"), "build", "--base-paths",

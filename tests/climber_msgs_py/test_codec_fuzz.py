@@ -12,6 +12,8 @@ from hypothesis.extra import numpy as hnp
 from climber_msgs_py import codec, layouts
 from climber_msgs_py.codec import CodecError
 
+pytestmark = pytest.mark.slow
+
 FUZZ = settings(max_examples=150, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 LAYOUTS = {lay.name: lay for lay in layouts.ALL}

@@ -50,6 +50,7 @@ def test_the_inbox_profile_matches_the_contract_and_is_deep():
         assert box.depth >= qos.INBOX_DEPTH >= 100
 
 
+@pytest.mark.slow
 def test_a_burst_cannot_push_the_real_message_out(ros_node):
     node, ctx = ros_node
     shallow = received_after_burst(node, ctx, qos.LATCHED, "shallow")

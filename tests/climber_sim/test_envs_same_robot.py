@@ -21,6 +21,8 @@ from leg_agent.qlearning import QLearner
 from leg_agent.robot_view import robot_view_bits
 from leg_agent.observation import obs_bits
 
+pytestmark = pytest.mark.slow
+
 RUNS = {
     "paper-4legs-seals-lost-leg": dict(PAPER, legs=4, seed=3, steps=3000, seal_failure=0.1,
                                        disable_leg=2, at=1700),

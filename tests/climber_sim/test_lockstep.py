@@ -90,6 +90,7 @@ def test_ga_generations_match_in_process():
         assert_same_generations(ref, graph, cfg.generations)
 
 
+@pytest.mark.slow
 def test_q_run_matches_in_process():
     rng = random.Random(1)
     for legs, message, extra in [(4, "action", {}), (6, "state", {}),

@@ -50,6 +50,7 @@ def same(a, b):
         np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.slow
 def test_the_bridge_over_modbus_equals_the_model_under_the_same_seal_draws(rig_map):
     p = SimParams(4, seal_failure=0.3)
     rig, drv = start(rig_map, RigConfig(travel_s=0.01, vacuum_s=0.01, seal_failure=0.3, seed=5))

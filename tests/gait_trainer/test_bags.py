@@ -16,6 +16,8 @@ from gait_trainer.bags.writer import SEPARATOR, BagWriter, msg_text, type_hash
 from helpers import ROOT, Proc, read_bag, ros_domain, ros_env, run_cli
 
 
+pytestmark = pytest.mark.slow
+
 def plain(msg):
     """A rclpy or rosbags message as nested plain Python values, for comparison."""
     if hasattr(msg, "get_fields_and_field_types"):

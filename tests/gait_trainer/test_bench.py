@@ -18,6 +18,8 @@ from leg_agent.classifier import encode_rules
 
 #: legs in phase with L1 in a gait that the paper's stability rule accepts (the rest are in
 #: anti-phase): diagonal pairs for 4 legs, tripods for 6, two tripods' union for 8
+pytestmark = pytest.mark.slow
+
 PHASE_A = {4: {0, 3}, 6: {0, 3, 4}, 8: {0, 3, 5, 6}}
 LEAD = encode_rules([("#00#", 4), ("#11#", 8), ("", 0)])
 #: the anti-phase legs start when their lateral neighbour has just lifted and swung forward:

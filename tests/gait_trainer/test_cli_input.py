@@ -13,6 +13,8 @@ import pytest
 from helpers import read_bag, ros_domain, run_cli
 
 # every node here stops at its parameters, before it could talk to anyone
+pytestmark = pytest.mark.slow
+
 QUIET = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "OFF", "PYTHONUNBUFFERED": "1"}
 
 

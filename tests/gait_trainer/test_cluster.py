@@ -23,6 +23,8 @@ from gait_trainer.studies.runner import TOPIC_PREFIX, parse_cluster
 
 
 #: a short GA whose seeds do not walk, so each runs all its generations (about 1 s here)
+pytestmark = pytest.mark.slow
+
 GA = ["--generations", "150", "--quiet", "--seeds", "2-3"]
 #: the walking Q configuration of test_q_learning, short runs (4 legs seed 1 walks and freezes)
 Q = ["--legs-list", "4", "6", "--seeds", "1-2", "--steps", "700", "--q-view", "robot",

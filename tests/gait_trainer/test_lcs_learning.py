@@ -1,6 +1,7 @@
 """Regression guard for the online classifier systems (fixed seed, small budget; the study is in
 docs/results/lcs.md)."""
 import json
+import pytest
 
 from helpers import run_cli
 from gait_trainer.config import TrainConfig
@@ -8,6 +9,8 @@ from climber_sim.criteria import ONLINE_WALK
 from gait_trainer.inprocess import run_online
 from gait_trainer.lcs_run import LCSRun
 
+
+pytestmark = pytest.mark.slow
 
 def test_lcs_walks_on_four_legs_within_a_small_budget():
     # dev seed 5 walks at step 4422 with the defaults (docs/results/lcs.md); budget 6000

@@ -1,5 +1,6 @@
 """Regression guards for the learning results (small budgets, fixed seeds; not the full study)."""
 import argparse
+import pytest
 
 import numpy as np
 
@@ -8,6 +9,8 @@ from gait_trainer.summary import replay_best
 from gait_trainer.ga import express, pointer_bits
 from gait_trainer.ga_run import GARun
 
+
+pytestmark = pytest.mark.slow
 
 def run_to_end(cfg):
     run = GARun(cfg)

@@ -14,6 +14,8 @@ from climber_msgs_py import params_file
 from gait_trainer.config import PAPER, TrainConfig, preset
 from helpers import ROOT, Proc, read_bag, ros_domain, ros_env, run_cli
 
+pytestmark = pytest.mark.slow
+
 TRAINER = "/climber/gait_trainer"
 
 

@@ -12,6 +12,8 @@ from gait_trainer.studies.q_study import study_run
 
 #: the walking configuration of the results (flags: --q-view robot --q-update distributed
 #: --exploration shared --epsilon 0.2 --alpha 1 --freeze true)
+pytestmark = pytest.mark.slow
+
 WALKING = dict(algo="q", q_view="robot", q_update="distributed", exploration="shared",
                epsilon=0.2, alpha=1.0, freeze=True)
 

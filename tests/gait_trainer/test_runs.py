@@ -11,6 +11,8 @@ from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from leg_agent.classifier import encode_rules
 
+pytestmark = pytest.mark.slow
+
 SMALL = dict(population=60, generations=6)
 
 

@@ -12,6 +12,8 @@ from gait_trainer.summary import replay_best
 from gait_trainer.ga_run import GARun, pick_fault
 
 
+pytestmark = pytest.mark.slow
+
 def run_to_end(cfg):
     run = GARun(cfg)
     while not run.done():
