@@ -132,13 +132,32 @@ def test_a_bags_configuration_reproduces_the_run_through_the_graph(tmp_path, arg
                     "history" if "history" in s else "curve_per_100"]
             summaries.append({key: s[key] for key in keys})
     assert summaries[0] == summaries[1]
-    from mcap.reader import make_reader
-    with open(next((tmp_path / "bag0").glob("*.mcap")), "rb") as fh:
-        meta = {m.name: m.metadata for m in make_reader(fh).iter_metadata()}
+    # the bag's own configuration (`bag config`) runs the same run again, too
+    r = run_cli("gait_trainer.bag", "config", tmp_path / "bag0")
+    assert r.returncode == 0, r.stderr
+    from_bag = tmp_path / "from_bag.yaml"
+    from_bag.write_text(r.stdout)
     import yaml
-    in_bag = yaml.safe_load(meta["climber_run"]["params"])[TRAINER]["ros__parameters"]
+    in_bag = yaml.safe_load(r.stdout)[TRAINER]["ros__parameters"]
     file = yaml.safe_load(saved.read_text())[TRAINER]["ros__parameters"]
     assert {k: v for k, v in in_bag.items() if k in file} == file
+    with ros_domain() as dom:
+        r = run_cli("gait_trainer.launch", "--params-file", from_bag, "--domain-id", dom,
+                    "--bag", tmp_path / "bag2", "--json", tmp_path / "s2.json", cwd=tmp_path,
+                    timeout=240)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads((tmp_path / "s2.json").read_text())
+    assert {key: s[key] for key in summaries[0]} == summaries[0]
+
+
+def test_bag_config_of_a_bag_without_one_is_one_line(tmp_path):
+    from gait_trainer.bags.writer import BagWriter
+    w = BagWriter(tmp_path / "b")
+    w.add_metadata("other", {"a": "1"})
+    w.close()
+    r = run_cli("gait_trainer.bag", "config", tmp_path / "b")
+    assert r.returncode == 1 and r.stderr.strip().count("\n") == 0, r.stderr
+    assert "carries no run configuration" in r.stderr
 
 
 def test_the_presets_are_the_paper_and_the_walking_defaults():

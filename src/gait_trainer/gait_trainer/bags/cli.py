@@ -13,9 +13,9 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
-from .reader import BagError, read_info, reindex
+from .reader import BagError, read_info, read_mcap_metadata, reindex
 
 
 def _stamp(ns: int) -> str:
@@ -56,25 +56,45 @@ def format_info(path: str) -> str:
     return "\n".join(lines)
 
 
+def run_config(path: str) -> str:
+    """The run configuration a bag carries, as a ROS 2 parameter file (``--params-file``)."""
+    meta, _ = read_mcap_metadata(read_info(path))
+    params = meta.get("climber_run", {}).get("params")
+    if not params:
+        raise BagError(f"{path} carries no run configuration (not recorded by a climber trainer "
+                       "that saves one)")
+    return params
+
+
+def _reindexed(path: str) -> str:
+    res = reindex(path)
+    return (f"reindexed {path}: {res['messages']} messages in {len(res['files'])} file(s)"
+            + (f"; repaired {', '.join(res['repaired'])} (originals kept as *.orig)"
+               if res["repaired"] else ""))
+
+
+#: verb: (what it prints, its help, what the bag may be)
+VERBS: dict[str, tuple[Callable[[str], str], str, str]] = {
+    "info": (format_info, "print what ros2 bag info prints", "a bag directory or one .mcap file"),
+    "reindex": (_reindexed, "rebuild metadata.yaml and incomplete MCAP summaries",
+                "a bag directory"),
+    "config": (lambda path: run_config(path).rstrip("\n"), "print the run's configuration as a "
+               "ROS 2 parameter file (run it again with --params-file)",
+               "a bag directory or one .mcap file"),
+}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m gait_trainer.bag",
                                 description="Inspect and repair rosbag2 (MCAP) bags.")
     sub = p.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("info", help="print what ros2 bag info prints").add_argument(
-        "bag", help="a bag directory or one .mcap file")
-    sub.add_parser("reindex", help="rebuild metadata.yaml and incomplete MCAP summaries"
-                   ).add_argument("bag", help="a bag directory")
+    for verb, (_, text, what) in VERBS.items():
+        sub.add_parser(verb, help=text).add_argument("bag", help=what)
     ns = p.parse_args(argv)
     if not Path(ns.bag).exists():
         p.error(f"bag {ns.bag} does not exist (a bag directory or one of its .mcap files)")
     try:
-        if ns.cmd == "info":
-            print(format_info(ns.bag))
-        else:
-            res = reindex(ns.bag)
-            print(f"reindexed {ns.bag}: {res['messages']} messages in {len(res['files'])} "
-                  f"file(s)" + (f"; repaired {', '.join(res['repaired'])} (originals kept as "
-                                f"*.orig)" if res["repaired"] else ""))
+        print(VERBS[ns.cmd][0](ns.bag))
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
