@@ -30,6 +30,8 @@ from pathlib import Path
 
 import pytest
 
+from gait_trainer.bags.cli import VERBS as BAG_VERBS
+
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +45,7 @@ ROS2_RUN = {("climber_sim", "sim_node"): "climber_sim.sim_node",
             ("leg_agent", "leg_node"): "leg_agent.leg_node",
             ("gait_trainer", "trainer_node"): "gait_trainer.graph.trainer_node"}
 #: modules whose first argument picks a sub-parser
-SUBCOMMANDS = {"gait_trainer.bag": {"info", "reindex"}}
+SUBCOMMANDS = {"gait_trainer.bag": set(BAG_VERBS)}  # the CLI's own table of verbs
 #: ROS nodes: the option groups whose fields are the node's parameters
 NODES = {"climber_sim.sim_node": ["climber_sim.sim_node:SimNodeConfig"],
          "leg_agent.leg_node": ["leg_agent.leg_node:LegNodeConfig"],
