@@ -255,3 +255,16 @@ def assert_q_run_matches(summary, bag, ns, ref):
         msg = bag[f"{ns}/leg_{i}/qtable"][-1]
         table = np.array(msg.data[msg.layout.data_offset:], dtype=np.float32).reshape(-1, 9)
         np.testing.assert_array_equal(table, learner.table[0].astype(np.float32))
+
+
+def assert_ga_run_matches(summary, bag_path, ref, robots):
+    """A GA run through the graph (its summary and bag) equals the in-process run ``ref`` whose
+    generations evaluated ``robots`` (see in_process_ga_robots): the history, the best robot,
+    and every generation's fitness as the bag recorded it."""
+    import numpy as np
+    assert summary["history"] == ref.history
+    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
+    got = generation_fitness(bag_path)
+    assert sorted(got) == sorted(robots)
+    for g in robots:
+        np.testing.assert_array_equal(got[g], robots[g])

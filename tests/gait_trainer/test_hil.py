@@ -7,14 +7,13 @@ import dataclasses
 import json
 import socket
 
-import numpy as np
 import pytest
 
 from climber_sim.register_map import shipped_map
 from climber_sim.rig import write_rig_map
 from gait_trainer.config import PAPER, TrainConfig
 from gait_trainer.q_run import QRun
-from helpers import (Proc, assert_q_run_matches, generation_fitness, in_process_ga_robots,
+from helpers import (Proc, assert_ga_run_matches, assert_q_run_matches, in_process_ga_robots,
                      read_bag, ros_domain, ros_env)
 
 pytest.importorskip("pymodbus")
@@ -87,12 +86,7 @@ def test_a_ga_run_against_the_rig_equals_the_in_process_run(tmp_path, rig_map):
     assert codes == {"sim": 0, "leg0": 0, "leg1": 0, "leg2": 0, "leg3": 0, "rig": 0}
     summary = json.loads((tmp_path / "s.json").read_text())
     ref, robots = in_process_ga_robots(cfg)
-    assert summary["history"] == ref.history
-    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
-    got = generation_fitness(tmp_path / "bag")
-    assert sorted(got) == sorted(robots)
-    for g in robots:
-        np.testing.assert_array_equal(got[g], robots[g])
+    assert_ga_run_matches(summary, tmp_path / "bag", ref, robots)
     # the guard: without the seal draws this run has another history
     assert in_process_ga_robots(dataclasses.replace(cfg, seal_failure=0.0))[0].history \
         != ref.history

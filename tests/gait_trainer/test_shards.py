@@ -13,8 +13,8 @@ from gait_trainer.ga_run import GARun
 from gait_trainer.graph.plan import select_parts
 from gait_trainer.graph.shards import LegHealth, plan, robot_order
 from climber_sim import seeding
-from helpers import (Proc, generation_fitness, in_process_ga_robots, read_bag, ros_domain, ros_env,
-                     run_cli, start_sim_and_legs)
+from helpers import (Proc, assert_ga_run_matches, in_process_ga_robots,
+                     read_bag, ros_domain, ros_env, run_cli, start_sim_and_legs)
 
 #: a configuration whose vacuum-seal draws change the run's history when a shard gets the wrong
 #: robot indices (checked below), so equality really tests the split: the paper's settings, under
@@ -127,12 +127,7 @@ def test_two_shards_equal_the_in_process_run_bit_for_bit(tmp_path):
     ref, robots = in_process_ga_robots(cfg)
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["shards"] == 2
-    assert summary["history"] == ref.history
-    assert summary["best_fitness_per_leg"] == ref.best["fitness_per_leg"]
-    got = generation_fitness(tmp_path / "bag")
-    assert sorted(got) == sorted(robots)
-    for g in robots:
-        np.testing.assert_array_equal(got[g], robots[g])
+    assert_ga_run_matches(summary, tmp_path / "bag", ref, robots)
     bag = read_bag(tmp_path / "bag")
     for k in range(2):   # both shards' topics are recorded; each ran two episodes a generation
         ns = f"/climber/shard_{k}"
