@@ -86,8 +86,13 @@ def read(path: str | Path) -> list[tuple[str, dict[str, Any]]]:
 
 def node_parameters(path: str | Path, node: str) -> dict[str, Any]:
     """The parameters the file gives the node with fully qualified name ``node``."""
+    return for_node(read(path), node)
+
+
+def for_node(sections: Iterable[tuple[str, dict[str, Any]]], node: str) -> dict[str, Any]:
+    """What ``sections`` (of :func:`read`) give node ``node``, later sections winning."""
     out: dict[str, Any] = {}
-    for name, params in read(path):
+    for name, params in sections:
         if _pattern(name).match(node):
             out.update(params)
     return out

@@ -144,9 +144,9 @@ def file_layer(path: str | None, node: str, *classes: type) -> dict[str, Any]:
         return {}
     try:
         sections = params_file.read(path)
-        given = params_file.node_parameters(path, node)
     except params_file.ParamsFileError as exc:
         raise ConfigError("params_file", str(exc)) from None
+    given = params_file.for_node(sections, node)
     known = node_parameter_names()
     for name, params in sections:
         for key in params:

@@ -13,8 +13,8 @@ class LCSRun(OnlineRun):
     algo = "lcs"
 
     def done(self) -> bool:
-        if self.cfg.lcs_stop and ONLINE_WALK.walking(self.trace.moved[:self.t]) \
-                and self.t >= ONLINE_WALK.window:
+        if self.cfg.lcs_stop and self.t >= ONLINE_WALK.window \
+                and ONLINE_WALK.walking(self.trace.moved[:self.t]):
             return True
         return super().done()
 
