@@ -183,21 +183,19 @@ def in_process_ga_robots(cfg):
 
 def read_contract(path, suffixes=None):
     """{topic: [(header, array)]} of a bag's contract messages (the ``*MultiArray`` layouts, by
-    topic suffix: state, action, genomes, ...), decoded with the project's codec."""
+    layout name, ``suffixes``: state, leg_state, message, action, genomes, ...), decoded with the
+    project's codec."""
     from rclpy.serialization import deserialize_message
 
-    from climber_msgs_py import codec, layouts
+    from climber_msgs_py import codec, layouts, topics
     from gait_trainer.bags import reader as bagread
-    by = {"state": layouts.STATE, "episode": layouts.EPISODE, "fitness": layouts.FITNESS,
-          "reward": layouts.REWARD, "action": layouts.ACTION, "genomes": layouts.GENOMES,
-          "ga_stats": layouts.GA_STATS, "qtable": layouts.QTABLE}
     out = {}
     for m in bagread.iter_messages(bagread.read_info(path)):
-        key = m.topic.rsplit("/", 1)[-1]
-        if key not in by or (suffixes is not None and key not in suffixes):
+        key = topics.layout_name(m.topic)
+        if key not in layouts.BY_NAME or (suffixes is not None and key not in suffixes):
             continue
         msg = deserialize_message(m.data, codec.msg_class(m.type))
-        out.setdefault(m.topic, []).append(codec.decode(by[key], msg))
+        out.setdefault(m.topic, []).append(codec.decode(layouts.BY_NAME[key], msg))
     return out
 
 

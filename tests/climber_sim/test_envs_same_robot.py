@@ -160,7 +160,7 @@ def write_bag(path, run: RecordedQRun) -> None:
         if t < len(run.actions):
             for i in range(legs):
                 msg = codec.encode(layouts.ACTION, dict(episode=0, step=t, leg=i, run=0,
-                                                        sender=1),
+                                                        sender=1, waiting=0),
                                    run.actions[t][i:i + 1].astype(np.uint8))
                 writer.write(f"/climber/{topics.leg_action(i)}", serialize_message(msg), clock)
                 clock += 1
@@ -175,7 +175,7 @@ def read_bag(path, legs: int) -> tuple[np.ndarray, np.ndarray]:
     from gait_trainer.bags.reader import iter_messages, read_info
     states, actions = {}, {}
     for m in iter_messages(read_info(path)):
-        if m.topic.endswith("/state"):
+        if m.topic.endswith("/state") and not re.search(r"/leg_\d+/state$", m.topic):
             head, w = codec.decode(layouts.STATE, deserialize_message(
                 m.data, codec.msg_class(layouts.STATE.msg_type)))
             states[head["step"]] = w[0]

@@ -17,7 +17,7 @@ from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from leg_agent.agent import LegAgent
-from support.lockstep import Clock, assert_same_generations
+from support.lockstep import Clock, assert_same_generations, leg_answers, route
 
 
 
@@ -29,25 +29,14 @@ def deliver(server, agents, outs, rng, drop_leg=None):
         i = rng.randrange(len(queue))
         who, item = queue.pop(i)
         if who == "server":
-            if item.kind == "state":
-                for a in agents:
-                    queue += [("leg", r) for r in a.on_state(item.header["episode"],
-                                                             item.header["step"],
-                                                             item.header["final"], item.data)]
-            elif item.kind == "reward":
+            queue += [("leg", r) for r in leg_answers(item, agents)]
+            if item.kind == "reward":
                 rewards.append(item)
             elif item.kind == "fitness":
                 fitness = item
-        else:
-            kind, head, data = item
-            if kind != "action" or head["leg"] == drop_leg:
-                continue
-            queue += [("server", o) for o in server.on_action(
-                head["episode"], head["step"], head["leg"], data, head["sender"], head["run"])]
-            for a in agents:
-                queue += [("leg", r) for r in a.on_action(head["episode"], head["step"],
-                                                          head["leg"], data, head["sender"],
-                                                          head["run"])]
+        elif item[1].get("leg") != drop_leg:
+            dest, outs = route(item, server, agents)
+            queue += [(dest, o) for o in outs]
     return fitness
 
 
@@ -212,8 +201,63 @@ def test_messages_before_the_run_configuration_are_kept():
     outs = server.start_episode(1, 0, 3, 20, np.zeros(4, bool))
     leg = LegAgent(0, 4)
     assert leg.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8)) == []
-    assert leg.on_state(1, 0, 0, outs[0].data) == []
+    mine = next(o for o in outs if o.kind == "leg_state" and o.header["leg"] == 0)
+    assert leg.on_state(1, 0, 0, mine.data) == []
     leg.configure(dataclasses.asdict(cfg))
     acted = leg.try_act()
-    assert [a[0] for a in acted] == ["action"]
-    assert acted[0][1] == {"episode": 1, "step": 0, "leg": 0, "run": 0, "sender": leg.sender}
+    assert [a[0] for a in acted] == ["message", "action"]
+    assert acted[1][1] == {"episode": 1, "step": 0, "leg": 0, "run": 0, "sender": leg.sender,
+                           "waiting": 0}
+
+
+def test_a_silent_leg_is_lost_not_the_neighbours_that_wait_for_its_messages():
+    """From step 1 on leg 2 posts nothing: legs 0 and 3 (which listen to it) wait, and say so.
+    At the deadline the simulator loses leg 2 alone, sends legs 0 and 3 their state again with
+    leg 2 marked lost, and the episode goes on to its end."""
+    cfg = TrainConfig(legs=4, seed=1, population=5, generations=1)
+    server, agents = make(cfg)
+    for a in agents:
+        a.set_genomes(1, np.zeros((5, default_genome_bits()), np.uint8))
+    queue = list(server.start_episode(1, 0, 5, 20, np.zeros(4, bool)))
+    fitness, lost = None, []
+    while fitness is None:
+        while queue:
+            o = queue.pop(0)
+            fitness = o if o.kind == "fitness" else fitness
+            legs = leg_answers(o, agents)
+            while legs:
+                item = legs.pop(0)
+                if item[1]["leg"] == 2 and item[1]["step"] >= 1:
+                    continue  # silent from step 1 on
+                dest, more = route(item, server, agents)
+                (queue if dest == "server" else legs).extend(more)
+        if fitness is None:  # stalled: the waiting legs tell, the deadline passes
+            assert server.ep.t == 1 and {a.leg for a in agents if a.waiting()[1]} == {0, 3}
+            for a in agents[:2] + agents[3:]:
+                queue += [o for item in a.notice() for o in route(item, server, agents)[1]]
+            server.clock.now += 5.0
+            queue += server.poll()
+            lost += [o.data for o in queue if o.kind == "event"]
+    assert server.dead.tolist() == [False, False, True, False]
+    assert server.counters.legs_lost == 1 and server.counters.steps == 20
+    assert lost == [{"event": "leg_lost", "leg": 2, "episode": 1, "step": 1, "timeout_s": 5.0,
+                     "waited_for_by": [0, 3]}]
+
+
+def test_a_leg_hears_its_own_column_and_no_other_legs_state():
+    cfg = TrainConfig(legs=6, seed=4, population=7, generations=1, seal_failure=0.2)
+    server, agents = make(cfg)
+    rng = np.random.default_rng(4)
+    outs = server.start_episode(1, 0, 7, 20, np.zeros(6, bool))
+    for t in range(20):
+        robot = next(o for o in outs if o.kind == "state")
+        mine = [o for o in outs if o.kind == "leg_state"]
+        assert [o.header["leg"] for o in mine] == list(range(6))
+        for o in mine:
+            assert o.data.shape == (7,) and set(o.header) == {"episode", "step", "final",
+                                                              "lost", "leg"}
+            np.testing.assert_array_equal(o.data, robot.data[:, o.header["leg"]])
+        outs = []
+        for leg in range(6):
+            outs += server.on_action(1, t, leg, rng.integers(0, 9, 7))
+    assert server.ep is None

@@ -10,7 +10,7 @@ import random
 
 import numpy as np
 
-from climber_msgs_py.layouts import DISABLED, LOST, run_token
+from climber_msgs_py.layouts import DISABLED, LOST, legs_mask, run_token
 from climber_sim.lockstep import LockstepServer
 from climber_sim.plant import ModelPlant
 from gait_trainer.config import TrainConfig
@@ -18,7 +18,7 @@ from gait_trainer.episode import EpisodeResult
 from gait_trainer.ga_run import GARun
 from helpers import default_genome_bits
 from leg_agent.agent import LegAgent
-from support.lockstep import Clock
+from support.lockstep import Clock, leg_answers, route
 
 BITS = default_genome_bits()  # one leg's rule sets, default observation
 
@@ -41,32 +41,28 @@ def states_of(outs):
 
 
 def answer(server, agents, outs, skip=()):
-    """Let every agent answer the states in ``outs`` (except the legs in ``skip``, or the actions
-    for which ``skip(header)`` is true), feeding the actions to the server and the other agents
-    in order; return everything the server sent."""
-    drop = skip if callable(skip) else (lambda head: head["leg"] in skip)
+    """Let every agent answer the states in ``outs`` (except the legs in ``skip``, or the
+    messages and actions for which ``skip(kind, header)`` is true), feeding the actions to the
+    server and the posted messages to the other agents in order; return everything the server
+    sent."""
+    drop = skip if callable(skip) else (lambda kind, head: head["leg"] in skip)
     sent, queue = [], list(outs)
     while queue:
         o = queue.pop(0)
         sent.append(o)
-        if o.kind != "state":
-            continue
-        acts = []
-        for a in agents:
-            acts += [r for r in a.on_state(o.header["episode"], o.header["step"],
-                                           o.header["final"], o.data) if r[0] == "action"]
-        while acts:
-            _, head, data = acts.pop(0)
-            if drop(head):
+        legs = leg_answers(o, agents)
+        while legs:
+            item = legs.pop(0)
+            if drop(item[0], item[1]):
                 continue
-            for a in agents:
-                if a.leg != head["leg"]:
-                    acts += [r for r in a.on_action(head["episode"], head["step"], head["leg"],
-                                                    data, head["sender"], head["run"])
-                             if r[0] == "action"]
-            queue += server.on_action(head["episode"], head["step"], head["leg"], data,
-                                      head["sender"], head["run"])
+            dest, more = route(item, server, agents)
+            (queue if dest == "server" else legs).extend(more)
     return sent
+
+
+def own(state, leg):
+    """Leg ``leg``'s part of a robot state: its column and the mask of the legs marked lost."""
+    return state.data[:, leg], legs_mask(np.flatnonzero(state.data[0] & LOST))
 
 
 def genomes(agents, episode, population, rng):
@@ -81,8 +77,8 @@ def test_a_leg_silent_for_one_step_is_lost_its_late_answer_is_dropped_and_it_rej
     genomes(agents, 1, 5, rng)
     held = []
 
-    def late(head):  # leg 2's answer to step 1 is held back
-        if head["leg"] == 2 and head["step"] == 1:
+    def late(kind, head):  # leg 2's answer to step 1 is held back (its message went out)
+        if kind == "action" and head["leg"] == 2 and head["step"] == 1:
             held.append(head)
             return True
         return False
@@ -134,20 +130,21 @@ def test_every_state_after_the_loss_marks_the_leg_lost_and_the_lost_leg_answers_
     leg = LegAgent(1, 4, sender=77)
     leg.configure({**dataclasses.asdict(cfg), "run_id": "abc"})
     mid = st[lost_at]
-    out = leg.on_state(mid.header["episode"], mid.header["step"], mid.header["final"], mid.data,
-                       run_token("abc"))
+    out = leg.on_state(mid.header["episode"], mid.header["step"], mid.header["final"],
+                       *own(mid, 1)[:1], run_token("abc"), own(mid, 1)[1])
     assert [(k, h) for k, h, _ in out] == [("action", {
         "episode": 1, "step": mid.header["step"], "leg": 1, "run": run_token("abc"),
-        "sender": 77})]
+        "sender": 77, "waiting": 0})]
     assert not out[0][2].any() and leg.counters.present == 1 and leg.counters.acted == 0
-    # ... but not a final one, and a leg that is only disabled (by the trainer) stays silent
+    # ... but not a final one; a leg that is only disabled (by the trainer) does not act, and
+    # posts that it is disabled, so its listeners read it as silent
     fin = st[-1]
     assert fin.header["final"] == 1
-    assert leg.on_state(1, fin.header["step"], 1, fin.data, run_token("abc")) == []
+    assert leg.on_state(1, fin.header["step"], 1, *own(fin, 1)[:1], run_token("abc")) == []
     quiet = LegAgent(1, 4)
     quiet.configure(dataclasses.asdict(cfg))
-    w = mid.data & ~LOST
-    assert quiet.on_state(1, 5, 0, w) == []
+    out = quiet.on_state(1, 5, 0, mid.data[:, 1] & ~LOST)
+    assert [k for k, _, _ in out] == ["message"] and np.all(out[0][2] & 0x80)
 
 
 def test_a_restarted_leg_rejoins_with_its_new_sender_and_the_old_one_is_foreign():
@@ -170,7 +167,7 @@ def test_a_restarted_leg_rejoins_with_its_new_sender_and_the_old_one_is_foreign(
     assert server.owner[3] == 99
     answer(server, agents, outs)
     assert server.ep is None and not server.dead.any()
-    # the neighbours took leg 3's actions from the new process, after dropping nothing of it
+    # the neighbours took leg 3's messages from the new process, after dropping nothing of it
     for a in agents[:3]:
         if 3 in a.slots:
             assert a.owner[3] == 99
@@ -243,7 +240,7 @@ def test_a_second_publisher_and_another_run_are_never_applied():
     assert c.duplicate == 1 and server.ep.actions[:, 2].tolist() == [5, 5, 5]
 
 
-def test_a_neighbour_takes_actions_from_one_sender_one_step_one_run():
+def test_a_neighbour_takes_messages_from_one_sender_one_step_one_run():
     cfg = TrainConfig(legs=4, seed=1, population=2, generations=1)
     run = {**dataclasses.asdict(cfg), "run_id": "r1"}
     tok = run_token("r1")
@@ -251,19 +248,21 @@ def test_a_neighbour_takes_actions_from_one_sender_one_step_one_run():
     leg = LegAgent(0, 4, sender=1)
     leg.configure(run)
     leg.set_genomes(1, np.zeros((2, BITS), np.uint8))
-    k = [int(x) for x in leg.slots if x >= 0][0]
+    k = leg.listens[0]
     st0 = states_of(server.start_episode(1, 0, 2, 20, np.zeros(4, bool)))[0]
-    assert leg.on_state(1, 0, 0, st0.data, tok)[0][0] == "action"
-    assert leg.on_action(1, 0, k, np.full(2, 4), 70, tok) == []          # k's first: bound
-    assert leg.on_action(1, 0, k, np.full(2, 8), 71, tok) == []          # another sender
-    assert leg.on_action(1, 0, k, np.full(2, 8), 70, run_token("x")) == []  # another run
-    assert leg.on_action(1, 0, k, np.full(2, 8), 70, tok) == []          # duplicate
-    assert leg.actions[(1, 0)][k][0].tolist() == [4, 4]
+    assert [r[0] for r in leg.on_state(1, 0, 0, *own(st0, 0)[:1], tok)] == ["message", "action"]
+    m = np.full(2, 0x14, np.uint8)
+    assert leg.on_message(1, 1, k, m, 70, tok) == []                    # k's first: bound
+    assert leg.on_message(1, 1, k, m + 1, 71, tok) == []                # another sender
+    assert leg.on_message(1, 1, k, m + 1, 70, run_token("x")) == []     # another run
+    assert leg.on_message(1, 1, k, m + 1, 70, tok) == []                # duplicate
+    assert leg.on_message(1, 0, k, m + 1, 70, tok) == []                # a step acted in
+    assert leg.messages[(1, 1)][k][0].tolist() == [0x14, 0x14]
     c = leg.counters
-    assert (c.foreign_sender, c.other_run, c.duplicate) == (1, 1, 1)
-    assert leg.on_state(1, 1, 0, st0.data, run_token("x")) == [] and c.other_run == 2
+    assert (c.foreign_sender, c.other_run, c.duplicate, c.stale) == (1, 1, 1, 1)
+    assert leg.on_state(1, 1, 0, *own(st0, 0)[:1], run_token("x")) == [] and c.other_run == 2
     # a state that marks k lost frees k's topic for a restarted process
-    leg.on_state(1, 1, 0, st0.data | np.where(np.arange(4) == k, LOST | DISABLED, 0), tok)
+    leg.on_state(1, 1, 0, *own(st0, 0)[:1], tok, legs_mask([k]))
     assert k not in leg.owner
 
 
@@ -273,12 +272,13 @@ def test_messages_of_another_run_heard_before_the_configuration_are_dropped_with
     st0 = states_of(server.start_episode(1, 0, 2, 20, np.zeros(4, bool)))[0]
     leg = LegAgent(0, 4)
     leg.set_genomes(1, np.zeros((2, BITS), np.uint8))
-    leg.on_state(3, 4, 0, st0.data, run_token("old"))
-    leg.on_state(1, 0, 0, st0.data, run_token("new"))
+    leg.on_state(3, 4, 0, st0.data[:, 0], run_token("old"))
+    leg.on_state(1, 0, 0, st0.data[:, 0], run_token("new"))
     leg.configure({**dataclasses.asdict(cfg), "run_id": "new"})
     acted = leg.try_act()
-    assert [h for _, h, _ in acted] == [{"episode": 1, "step": 0, "leg": 0,
-                                         "run": run_token("new"), "sender": leg.sender}]
+    assert [h for k, h, _ in acted if k == "action"] == [{
+        "episode": 1, "step": 0, "leg": 0, "run": run_token("new"), "sender": leg.sender,
+        "waiting": 0}]
 
 
 def adversary(rng, nrng):
@@ -302,36 +302,29 @@ def adversary(rng, nrng):
 
 
 def deliver_with(server, agents, outs, rng, extra):
+    """Deliver in random order; after each leg's real action or message, ``extra`` more of the
+    same kind (another sender, a replay, old steps) go into the queue."""
     queue = [("server", o) for o in outs]
     fitness = None
+
+    def push(answers):
+        for r in answers:
+            queue.append(("leg", r))
+            if r[0] in ("action", "message"):
+                for pos, h, d in extra(r[1], r[2], len(queue)):
+                    queue.insert(min(pos, len(queue)), ("fake", (r[0], h, d)))
     while queue:
         who, item = queue.pop(rng.randrange(len(queue)))
         if who == "server":
-            if item.kind == "state":
-                for a in agents:
-                    for r in a.on_state(item.header["episode"], item.header["step"],
-                                        item.header["final"], item.data):
-                        queue.append(("leg", r))
-                        if r[0] == "action":
-                            for pos, h, d in extra(r[1], r[2], len(queue)):
-                                queue.insert(min(pos, len(queue)), ("fake", ("action", h, d)))
-            elif item.kind == "fitness":
+            push(leg_answers(item, agents))
+            if item.kind == "fitness":
                 fitness = item
+            continue
+        dest, more = route(item, server, agents)
+        if dest == "server":
+            queue += [("server", o) for o in more]
         else:
-            kind, head, data = item
-            if kind != "action":
-                continue
-            queue += [("server", o) for o in server.on_action(
-                head["episode"], head["step"], head["leg"], data, head["sender"], head["run"])]
-            for a in agents:
-                if a.leg == head["leg"]:
-                    continue
-                for r in a.on_action(head["episode"], head["step"], head["leg"], data,
-                                     head["sender"], head["run"]):
-                    queue.append(("leg", r))
-                    if r[0] == "action":
-                        for pos, h, d in extra(r[1], r[2], len(queue)):
-                            queue.insert(min(pos, len(queue)), ("fake", ("action", h, d)))
+            push(more)
     return fitness
 
 

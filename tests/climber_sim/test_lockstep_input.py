@@ -17,7 +17,7 @@ from gait_trainer.episode import EpisodeResult
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from leg_agent.agent import LegAgent, LegRun
-from support.lockstep import Clock, assert_same_generations
+from support.lockstep import Clock, assert_same_generations, leg_answers, route
 from helpers import default_genome_bits
 
 RUN = dataclasses.asdict(TrainConfig(legs=4, seed=1, population=3, generations=1))
@@ -107,7 +107,8 @@ def test_a_bad_run_configuration_leaves_the_current_run_in_place():
     with pytest.raises(CodecError):
         leg.configure({**RUN, "run_id": "b", "algo": "q", "alpha": float("inf")})
     assert leg.run.run_id == "a" and leg.algo == "ga" and 1 in leg.genomes
-    assert [kind for kind, *_ in leg.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))] == ["action"]
+    assert [kind for kind, *_ in leg.on_state(1, 0, 0, np.full(3, 4, np.int32))] == [
+        "message", "action"]
 
 
 @pytest.mark.parametrize("population, steps, mask, text", [
@@ -123,7 +124,7 @@ def test_a_bad_episode_command_is_refused_and_changes_nothing(population, steps,
         s.start_episode(1, 0, population, steps, mask)
     assert text in str(err.value)
     assert s.ep is None and s.last_episode == -1 and s.counters.episodes == 0
-    assert s.start_episode(1, 0, 3, 20, np.zeros(4))[-1].kind == "state"  # still episode 1
+    assert "state" in [o.kind for o in s.start_episode(1, 0, 3, 20, np.zeros(4))]  # episode 1
 
 
 def configured_leg(leg=1, run=RUN):
@@ -135,26 +136,45 @@ def configured_leg(leg=1, run=RUN):
 def test_a_leg_refuses_states_that_do_not_fit_and_keeps_the_first_of_duplicates():
     a = configured_leg()
     a.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8))
-    for words, final, kind, text in [
-            (np.zeros((3, 6), np.int32), 0, codec.LENGTH, "shape (3, 6), expected (robots, 4)"),
-            (np.zeros(4, np.int32), 0, codec.LENGTH, "shape (4,)"),
-            (np.zeros((5, 4), np.int32), 0, codec.LENGTH, "5 robots, episode 1 has 3"),
-            (np.zeros((0, 4), np.int32), 0, codec.LENGTH, "0 robots"),
-            (np.zeros((3, 4), np.int32), 2, codec.OUT_OF_RANGE, "final must be 0 or 1")]:
+    for words, final, lost, kind, text in [
+            (np.zeros((3, 4), np.int32), 0, 0, codec.LENGTH, "shape (3, 4), expected (robots,)"),
+            (np.zeros(5, np.int32), 0, 0, codec.LENGTH, "5 robots, episode 1 has 3"),
+            (np.zeros(0, np.int32), 0, 0, codec.LENGTH, "0 robots"),
+            (np.zeros(3, np.int32), 2, 0, codec.OUT_OF_RANGE, "final must be 0 or 1"),
+            (np.zeros(3, np.int32), 0, 1 << 4, codec.LEG_INDEX, "lost mask 16")]:
         with pytest.raises(CodecError) as err:
-            a.on_state(1, 0, final, words)
+            a.on_state(1, 0, final, words, None, lost)
         assert err.value.kind == kind and text in str(err.value), str(err.value)
     assert a.states == {}
-    # step 0 needs no message list: the leg acts; a second state for it is stale now
-    assert [k for k, *_ in a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))] == ["action"]
+    # step 0 needs no message list: the leg posts and acts; a second state for it is stale now
+    assert [k for k, *_ in a.on_state(1, 0, 0, np.full(3, 4, np.int32))] == ["message", "action"]
     assert a.last == (1, 0) and a.counters.acted == 1
-    assert a.on_state(1, 0, 0, np.zeros((3, 4), np.int32)) == [] and a.counters.stale == 1
+    assert a.on_state(1, 0, 0, np.zeros(3, np.int32)) == [] and a.counters.stale == 1
+
+
+def test_a_state_held_comes_again_only_with_more_legs_lost():
+    a = configured_leg(leg=1)  # R1: listens to L1 (0) and R2 (3)
+    a.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8))
+    a.on_state(1, 0, 0, np.full(3, 4, np.int32))
+    assert [k for k, *_ in a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, 1 << 2)] == [
+        "message"]                                               # waits for legs 0 and 3
+    assert a.waiting() == ((1, 1, 4), [0, 3])
+    assert a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, 1 << 2) == []   # duplicate
+    assert a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, 1 << 3) == []   # not a superset
+    assert a.counters.duplicate == 2
+    assert a.on_message(1, 1, 0, np.zeros(3)) == []
+    notice = a.notice()
+    assert [(k, h["waiting"]) for k, h, _ in notice] == [("action", 1 << 3)]
+    # the simulator lost leg 3 in this step: the state again, leg 3 marked; the leg acts
+    assert [k for k, *_ in a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, 0b1100)] == [
+        "action"]
+    assert a.waiting() == ((), []) and a.counters.waiting == 1
 
 
 def test_a_leg_refuses_rule_sets_that_do_not_fit():
     a = configured_leg()
     bits = default_genome_bits()
-    a.on_state(2, 0, 0, np.full((3, 4), 4, np.int32))  # episode 2 has 3 robots
+    a.on_state(2, 0, 0, np.full(3, 4, np.int32))  # episode 2 has 3 robots
     for g, kind, text in [(np.zeros((3, bits - 1), np.uint8), codec.LENGTH, f"{bits} bits"),
                           (np.zeros(bits, np.uint8), codec.LENGTH, f"{bits} bits"),
                           (np.full((3, bits), 2, np.uint8), codec.OUT_OF_RANGE, "0 or 1"),
@@ -169,45 +189,46 @@ def test_a_leg_refuses_rule_sets_that_do_not_fit():
     assert a.genomes[2] is not None and not a.genomes[2].any()
 
 
-def test_a_leg_refuses_neighbour_actions_that_do_not_fit():
-    a = configured_leg(leg=1)  # R1: neighbours L1 (0) and R2 (3)
+def test_a_leg_refuses_neighbour_messages_that_do_not_fit():
+    a = configured_leg(leg=1)  # R1: listens to L1 (0) and R2 (3)
     bits = default_genome_bits()
     a.set_genomes(1, np.zeros((3, bits), np.uint8))
-    a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))
-    for leg, acts, kind in [(9, np.zeros(3), codec.LEG_INDEX), (-1, np.zeros(3), codec.LEG_INDEX),
-                            (0, np.zeros(2), codec.LENGTH), (0, np.zeros((3, 1)), codec.LENGTH),
-                            (0, np.full(3, 9), codec.OUT_OF_RANGE)]:
+    a.on_state(1, 0, 0, np.full(3, 4, np.int32))
+    for leg, posted, kind in [(9, np.zeros(3), codec.LEG_INDEX),
+                              (-1, np.zeros(3), codec.LEG_INDEX),
+                              (0, np.zeros(2), codec.LENGTH), (0, np.zeros((3, 1)), codec.LENGTH),
+                              (0, np.full(3, 256), codec.OUT_OF_RANGE)]:
         with pytest.raises(CodecError) as err:
-            a.on_action(1, 0, leg, acts)
+            a.on_message(1, 1, leg, posted)
         assert err.value.kind == kind
-    assert a.actions.get((1, 0), {}) == {}
-    assert a.on_action(1, 0, 2, np.zeros(3)) == []  # a leg not on its list: not needed
-    assert a.on_action(1, 0, 0, np.zeros(3)) == []
-    assert a.on_action(1, 0, 0, np.ones(3)) == [] and a.counters.duplicate == 1
-    a.on_action(1, 0, 3, np.zeros(3))
-    a.on_state(1, 1, 0, np.full((3, 4), 4, np.int32))
-    assert not a.actions[(1, 0)][0][0].any()  # the first action from leg 0 was used
+    assert a.messages.get((1, 1), {}) == {}
+    assert a.on_message(1, 1, 2, np.zeros(3)) == []  # a leg it does not listen to: not needed
+    assert a.on_message(1, 1, 0, np.zeros(3)) == []
+    assert a.on_message(1, 1, 0, np.ones(3)) == [] and a.counters.duplicate == 1
+    a.on_message(1, 1, 3, np.zeros(3))
+    assert [k for k, *_ in a.on_state(1, 1, 0, np.full(3, 4, np.int32))] == ["message", "action"]
+    assert not a.messages[(1, 1)][0][0].any()  # the first message from leg 0 was used
 
 
-def test_an_action_held_before_the_robot_count_was_known_is_checked_when_used():
-    a = configured_leg(leg=1, run={**RUN, "message": "action"})  # legs wait for actions
-    assert a.on_action(1, 0, 0, np.zeros(5)) == []  # nothing says yet how many robots
-    a.on_action(1, 0, 3, np.zeros(3))
+def test_a_message_held_before_the_robot_count_was_known_is_checked_when_used():
+    a = configured_leg(leg=1)
+    assert a.on_message(1, 1, 0, np.zeros(5)) == []  # nothing says yet how many robots
+    a.on_message(1, 1, 3, np.zeros(3))
     a.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8))
-    a.on_state(1, 0, 0, np.full((3, 4), 4, np.int32))
-    assert a.on_state(1, 1, 0, np.full((3, 4), 4, np.int32)) == []  # leg 0's action is bad
-    assert [(t, e.kind) for t, e in a.late_rejects] == [("leg_0/action", codec.LENGTH)]
-    assert [k for k, *_ in a.on_action(1, 0, 0, np.zeros(3))] == ["action"]
+    a.on_state(1, 0, 0, np.full(3, 4, np.int32))
+    assert [k for k, *_ in a.on_state(1, 1, 0, np.full(3, 4, np.int32))] == ["message"]
+    assert [(t, e.kind) for t, e in a.late_rejects] == [("leg_0/message", codec.LENGTH)]
+    assert [k for k, *_ in a.on_message(1, 1, 0, np.zeros(3))] == ["action"]
 
 
 def test_a_q_leg_refuses_more_than_one_robot():
     a = configured_leg(run={**RUN, "algo": "q"})
     with pytest.raises(CodecError, match="Q-learning runs one"):
-        a.on_state(1, 0, 0, np.zeros((3, 4), np.int32))
+        a.on_state(1, 0, 0, np.zeros(3, np.int32))
     b = LegAgent(0, 4)  # the same state held before the configuration said "q"
-    b.on_state(1, 0, 0, np.zeros((3, 4), np.int32))
+    b.on_state(1, 0, 0, np.zeros(3, np.int32))
     b.configure({**RUN, "algo": "q"})
-    assert b.try_act() == [] and b.late_rejects[0][0] == "state"
+    assert b.try_act() == [] and b.late_rejects[0][0] == "leg_0/state"
 
 
 # --- a whole run with junk between the real messages
@@ -216,16 +237,41 @@ def test_a_q_leg_refuses_more_than_one_robot():
 def junk_for(kind, head, data, legs, rng):
     """A few malformed variants of a real message (the way a broken publisher might send it)."""
     p = data.shape[0]
-    if kind == "state":
-        e, t = head["episode"], head["step"]
-        return [("state", (e, t, 0, np.zeros((p, legs + 1), np.int32))),
-                ("state", (e, t, 2, data)),
-                ("state", (e, t + 1, 0, np.zeros((p + 1, legs), np.int32)))]
-    e, t, leg = head["episode"], head["step"], head["leg"]
-    return [("action", (e, t, leg, np.zeros(p + 1, np.uint8))),
-            ("action", (e, t, leg, np.full(p, 9))),
-            ("action", (e, t, legs + rng.randrange(3), data)),
-            ("action", (e, t, leg, data[:, None]))]
+    e, t = head["episode"], head["step"]
+    if kind == "leg_state":
+        return [("leg_state", (e, t, 0, np.zeros((p, legs), np.int32))),
+                ("leg_state", (e, t, 2, data)),
+                ("leg_state", (e, t, 0, data, None, 1 << legs)),
+                ("leg_state", (e, t + 1, 0, np.zeros(p + 1, np.int32)))]
+    leg, me = head["leg"], head["sender"]  # from the real sender: not refused for that
+    if kind == "message":
+        return [("message", (e, t, leg, np.zeros(p + 1, np.uint8), me)),
+                ("message", (e, t, leg, np.full(p, 256), me)),
+                ("message", (e, t, legs + rng.randrange(3), data, me)),
+                ("message", (e, t, leg, data[:, None], me))]
+    return [("action", (e, t, leg, np.zeros(p + 1, np.uint8), me)),
+            ("action", (e, t, leg, np.full(p, 9), me)),
+            ("action", (e, t, legs + rng.randrange(3), data, me)),
+            ("action", (e, t, leg, data[:, None], me)),
+            ("action", (e, t, leg, data, me, None, 1 << legs))]
+
+
+def feed_junk(kind, args, srv, agents, stats):
+    """Hand a junk message to whoever would hear it: refused, or dropped as stale or not
+    needed, never acted on."""
+    if kind == "leg_state":
+        calls = [a.on_state for a in agents]
+    elif kind == "message":
+        calls = [a.on_message for a in agents]
+    else:
+        calls = [srv.on_action]
+    for call in calls:
+        try:
+            out = call(*args)
+        except CodecError:
+            stats["rejected"] += 1
+        else:
+            assert out == [], f"junk acted on: {kind} {args[:3]}"
 
 
 def deliver_with_junk(srv, agents, outs, rng, stats):
@@ -234,35 +280,21 @@ def deliver_with_junk(srv, agents, outs, rng, stats):
     while queue:
         who, item = queue.pop(rng.randrange(len(queue)))
         if who == "junk":
-            kind, args = item
-            targets = agents + ([srv] if kind == "action" else [])
-            for t in targets:  # refused, or dropped as stale / not needed: never acted on
-                try:
-                    out = (t.on_state if kind == "state" else t.on_action)(*args)
-                except CodecError:
-                    stats["rejected"] += 1
-                else:
-                    assert out == [], f"junk acted on: {kind} {args[:3]}"
-            continue
-        if who == "server":
-            if item.kind == "state":
-                h = item.header
-                queue += [("junk", j) for j in junk_for("state", h, item.data, srv.legs, rng)]
-                for a in agents:
-                    queue += [("leg", r) for r in a.on_state(h["episode"], h["step"], h["final"],
-                                                             item.data)]
-                    queue += [("server", item)] if rng.random() < 0.05 else []  # re-delivery
-            elif item.kind == "fitness":
+            feed_junk(*item, srv, agents, stats)
+        elif who == "server":
+            if item.kind == "leg_state":
+                queue += [("junk", j) for j in junk_for("leg_state", item.header, item.data,
+                                                         srv.legs, rng)]
+                queue += [("server", item)] if rng.random() < 0.05 else []  # re-delivery
+            queue += [("leg", r) for r in leg_answers(item, agents)]
+            if item.kind == "fitness":
                 fitness = item
         else:
             kind, head, data = item
-            if kind != "action":
-                continue
-            queue += [("junk", j) for j in junk_for("action", head, data, srv.legs, rng)]
-            args = (head["episode"], head["step"], head["leg"], data)
-            queue += [("server", o) for o in srv.on_action(*args)]
-            for a in agents:
-                queue += [("leg", r) for r in a.on_action(*args)]
+            if kind in ("action", "message"):
+                queue += [("junk", j) for j in junk_for(kind, head, data, srv.legs, rng)]
+            dest, more = route(item, srv, agents)
+            queue += [(dest or "server", o) for o in more]
     return fitness
 
 

@@ -130,23 +130,24 @@ def leg_proc(name, leg, env, tmp_path, legs=4):
 
 def replay_leg(leg, run, contract, episode, ns="/f"):
     """What leg ``leg``'s controller answers in ``episode``, given the bag's genomes for that
-    episode, its states and its neighbours' recorded actions (an offline LegAgent)."""
+    episode, its own states and the recorded messages of the legs it listens to (an offline
+    LegAgent)."""
     from leg_agent.agent import LegAgent
     agent = LegAgent(leg, run["legs"])
     agent.configure(run)
     ((head, genomes),) = [(h, g) for h, g in contract[f"{ns}/leg_{leg}/genomes"]
                           if h["episode"] == episode]
     agent.set_genomes(episode, genomes)
-    for k in agent.slots:
-        if k >= 0:
-            for h, a in contract[f"{ns}/leg_{k}/action"]:
-                if h["episode"] == episode:
-                    agent.on_action(h["episode"], h["step"], k, a, h["sender"], h["run"])
+    for k in agent.listens:
+        for h, b in contract[f"{ns}/leg_{k}/message"]:
+            if h["episode"] == episode:
+                agent.on_message(h["episode"], h["step"], k, b, h["sender"], h["run"])
     out = {}
-    for h, w in contract[f"{ns}/state"]:
+    for h, w in contract[f"{ns}/leg_{leg}/state"]:
         if h["episode"] == episode:
-            for kind, ah, a in agent.on_state(h["episode"], h["step"], h["final"], w, h["run"]):
-                if kind == "action":
+            for kind, ah, a in agent.on_state(h["episode"], h["step"], h["final"], w, h["run"],
+                                              h["lost"]):
+                if kind == "action" and not ah["waiting"]:
                     out[ah["step"]] = a
     return out
 
@@ -207,7 +208,8 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
     assert sorted(lost) == sorted(back) == [1, 2], events
     assert all(back[k] > lost[k] for k in (1, 2))
     run = json.loads(bag["/f/run_config"][-1].data)
-    contract = read_contract(tmp_path / "bag", {"state", "action", "genomes"})
+    contract = read_contract(tmp_path / "bag", {"state", "leg_state", "message", "action",
+                                                "genomes"})
     states = contract["/f/state"]
     last_done = max(h["episode"] for h, _ in states if h["final"])
     for k in (1, 2):
@@ -231,12 +233,13 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
 
 
 def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):
-    """A probe publishes on leg 2's action topic during a run (from episode 2 on): actions for the
-    current step from another sender, of another run and naming another leg, exact copies of the
-    leg's own actions and old steps of its sender with other values. The run still equals the
-    in-process one; the simulator counts each kind and reports the second sender once. Leg 3
-    is stopped for a moment three times, so that copies also arrive while a step is open. The
-    paper's message list (``--message action``), so that leg 2's neighbours listen to it too."""
+    """A probe publishes on leg 2's action and message topics during a run (from episode 2 on):
+    actions and messages for the current step from another sender, of another run and naming
+    another leg, exact copies of the leg's own and old steps of its sender with other values. The
+    run still equals the in-process one; the simulator and leg 2's listeners count each kind, and
+    the simulator reports the second sender once. Leg 3 is stopped for a moment three times, so
+    that copies also arrive while a step is open. The paper's message list (``--message
+    action``), so that the listeners read the action part of leg 2's messages."""
     from pathlib import Path
     # 50 generations: about 8 s of run, so that the probe (which may match the graph seconds
     # after the run starts) is copying with time left for the three stops of leg 3
@@ -290,7 +293,7 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     assert int(counts["foreign_sender"]) > 0 and int(counts["other_run"]) > 0
     assert int(counts["duplicate"]) > 0 and int(counts["stale"]) > 0
     assert int(counts["rejected"]) > 0 and int(counts["legs_lost"]) == 0
-    # the neighbours of leg 2 dropped the second sender's actions too
+    # the legs that listen to leg 2 dropped the second sender's messages
     legs = [s for m in bag["/diagnostics"] for s in m.status if s.name in ("/p/leg_0", "/p/leg_3")]
     assert any(int({kv.key: kv.value for kv in s.values}["foreign_sender"]) > 0 for s in legs)
 

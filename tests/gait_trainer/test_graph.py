@@ -44,11 +44,27 @@ def test_ga_through_the_graph_equals_in_process(tmp_path, legs):
     assert len(bag[f"{ns}/reward"]) == 3 * 20
     for i in range(legs):
         assert len(bag[f"{ns}/leg_{i}/action"]) == 3 * 20
+        assert len(bag[f"{ns}/leg_{i}/message"]) == 3 * 20  # steps 0..19: none when final
+    assert_legs_hear_only_their_own_state(tmp_path / "bag", ns, legs)
     stats = bag[f"{ns}/ga_stats"]
     assert len(stats) == 3
     got = np.array(stats[-1].data[2:], dtype=float).reshape(legs, 3)  # header: generation, nevals
     np.testing.assert_allclose(got[:, 2], ref.history[-1]["fitness"]["max"], rtol=1e-6)
     assert summary["bag"].endswith("bag")
+
+
+def assert_legs_hear_only_their_own_state(path, ns, legs):
+    """Every message the simulator sent leg i is leg i's column of the robot's state of that
+    step, and nothing more (its header: the step and the legs lost)."""
+    from helpers import read_contract
+    contract = read_contract(path, {"state", "leg_state"})
+    robot = {(h["episode"], h["step"]): w for h, w in contract[f"{ns}/state"]}
+    for i in range(legs):
+        mine = contract[f"{ns}/leg_{i}/state"]
+        assert len(mine) == len(robot)
+        for h, w in mine:
+            assert set(h) == {"episode", "step", "final", "run", "lost"} and h["lost"] == 0
+            np.testing.assert_array_equal(w, robot[(h["episode"], h["step"])][:, i])
 
 
 #: the walking options (docs/results/qlearn.md): robot view, distributed Q, shared exploration
@@ -249,28 +265,29 @@ def test_lcs_through_the_graph_equals_in_process(tmp_path):
 
 
 @pytest.mark.parametrize("legs", [4, 6])
-def test_legs_listen_to_neighbour_actions_only_when_their_message_list_holds_them(tmp_path, legs):
-    """With ``message: state`` (the default) a leg's message list comes from the state topic, so
-    only the simulator subscribes to a leg's actions; with the paper's ``message: action`` every
-    leg that has it in a slot subscribes too, and a later state run drops them again."""
+def test_legs_listen_to_their_neighbours_messages_and_only_the_simulator_to_actions(tmp_path,
+                                                                                  legs):
+    """Whatever the message list reads, a leg's messages are heard by the legs that have it in
+    a slot (every other leg, for a Q run that views the whole robot) and its actions by the
+    simulator alone; a later run changes the listeners to fit."""
     from pathlib import Path
     from climber_sim.geometry import neighbours
     listeners = [int((neighbours(legs) == i).sum()) for i in range(legs)]
     assert min(listeners) >= 1
     probe_py = Path(__file__).resolve().parents[1] / "support" / "config_probe.py"
+    want = [{"run": run, "actions": [1] * legs,            # the simulator alone
+             "messages": [legs - 1] * legs if run == "robot" else listeners}
+            for run in ("state", "action", "robot", "state")]
+    (tmp_path / "want.json").write_text(json.dumps(want))
     with ros_domain() as dom:
         env = ros_env(dom)
         sim, nodes = start_sim_and_legs(env, tmp_path, "/m", 5.0, legs=legs)
-        probe = Proc("probe", [probe_py, "/m", legs, "state", "action", "state"], env, tmp_path)
-        code = probe.p.wait(120)
+        probe = Proc("probe", [probe_py, "/m", legs, tmp_path / "want.json"], env, tmp_path)
+        code = probe.p.wait(300)
         out = probe.output()
         codes = [p.stop() for p in [probe, sim, *nodes]]
     assert code == 0, out
-    rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
-    assert [r["message"] for r in rows] == ["state", "action", "state"], out
-    assert rows[0]["subscribers"] == [1] * legs, out          # the simulator alone
-    assert rows[1]["subscribers"] == [1 + k for k in listeners], out
-    assert rows[2]["subscribers"] == [1] * legs, out
+    assert [json.loads(line) for line in out.splitlines() if line.startswith("{")] == want, out
     assert codes[1:] == [0] * (legs + 1)
 
 

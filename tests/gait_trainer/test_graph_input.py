@@ -16,16 +16,16 @@ pytestmark = pytest.mark.graph
 LEGS, REPEAT = 4, 3
 
 
-def subscribed(legs, algo, message):
-    """Node name -> the topics it subscribes to (a leg hears its neighbours' actions only for a
-    message list of actions)."""
+def subscribed(legs, algo):
+    """Node name -> the topics it subscribes to (a leg: its own state and the messages of its
+    neighbours, whatever its message list reads from them)."""
     out = {"climber_sim": ["run_config", "episode"] + [f"leg_{k}/action" for k in range(legs)],
            "gait_trainer": ["fitness", "events"]}
     if algo == "q":
         out["gait_trainer"] += ["state"] + [f"leg_{k}/qtable" for k in range(legs)]
     for j in range(legs):
-        out[f"leg_{j}"] = ["run_config", f"leg_{j}/genomes", "state"] + [
-            f"leg_{k}/action" for k in neighbours(legs)[j] if k != NO_LEG and message == "action"]
+        out[f"leg_{j}"] = ["run_config", f"leg_{j}/genomes", f"leg_{j}/state"] + [
+            f"leg_{k}/message" for k in neighbours(legs)[j] if k != NO_LEG]
     return out
 
 
@@ -87,7 +87,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
     sent = {(t, k): n for t, k, n in report["sent"]}
     diags = next(x["diagnostics"] for x in lines if "diagnostics" in x)
     assert sent and all(n == REPEAT or n == 2 * REPEAT for n in sent.values())
-    for name, node_topics in subscribed(LEGS, algo, message).items():
+    for name, node_topics in subscribed(LEGS, algo).items():
         proc = {p.name: p for p in [sim, *legs, trainer]}[name]
         log = proc.output()
         if name == "gait_trainer":

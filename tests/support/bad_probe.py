@@ -1,6 +1,6 @@
 """A misbehaving publisher for the graph test: ``python bad_probe.py LEGS ALGO REPEAT TIMEOUT
 MESSAGE --ros-args -r __ns:=/ns`` (MESSAGE: the run's message list, ``action`` or ``state``; the
-legs subscribe to their neighbours' actions only for ``action``).
+legs hear their own state and their neighbours' messages whichever it is).
 
 Once the run is under way (it has heard a ``state``) and every subscriber of each topic is
 matched, it publishes ``REPEAT`` copies of each malformed message below on every topic the
@@ -94,14 +94,34 @@ def catalogue(legs, algo="ga"):
     ]
     acts = np.zeros(3, np.uint8)
     for k in range(legs):
-        head = {"episode": 1, "step": 0, "leg": k, "run": 0, "sender": 1}
+        head = {"episode": 1, "step": 0, "leg": k, "run": 0, "sender": 1, "waiting": 0}
         out += [
             (topics.leg_action(k), LEG_INDEX, codec.encode(layouts.ACTION,
                                                            {**head, "leg": (k + 1) % legs},
                                                            acts)),
+            (topics.leg_action(k), LEG_INDEX, codec.encode(layouts.ACTION,
+                                                           {**head, "waiting": 1 << k}, acts)),
             (topics.leg_action(k), OUT_OF_RANGE, edited(layouts.ACTION, head, acts,
                                                         body=acts + 9)),
             (topics.leg_action(k), LAYOUT, edited(layouts.ACTION, head, acts, offset=0)),
+        ]
+        w = np.full(3, 4, np.int32)
+        lh = {"episode": 1, "step": 0, "final": 0, "run": 0, "lost": 0}
+        posted = np.zeros(3, np.uint8)
+        mh = {"episode": 1, "step": 0, "leg": k, "run": 0, "sender": 1}
+        out += [
+            (topics.leg_state(k), LAYOUT, edited(layouts.LEG_STATE, lh, w, labels=["leg"])),
+            (topics.leg_state(k), OUT_OF_RANGE, edited(layouts.LEG_STATE, lh, w, body=w + 4096)),
+            (topics.leg_state(k), OUT_OF_RANGE, codec.encode(layouts.LEG_STATE,
+                                                             {**lh, "final": 2}, w)),
+            (topics.leg_state(k), LEG_INDEX, codec.encode(layouts.LEG_STATE,
+                                                          {**lh, "lost": 1 << legs}, w)),
+            (topics.leg_message(k), LEG_INDEX, codec.encode(layouts.MESSAGE,
+                                                            {**mh, "leg": (k + 1) % legs},
+                                                            posted)),
+            (topics.leg_message(k), LAYOUT, edited(layouts.MESSAGE, mh, posted, offset=0)),
+            (topics.leg_message(k), LAYOUT, edited(layouts.MESSAGE, mh, posted,
+                                                   labels=["leg"])),
         ]
         g = np.zeros((3, bits), np.uint8)
         gh = {"episode": 1, "generation": 0, "leg": k}
@@ -160,7 +180,7 @@ QOS = {topics.RUN_CONFIG: qos.LATCHED, topics.EPISODE: qos.LATCHED}
 
 def main() -> None:
     legs, algo = int(sys.argv[1]), sys.argv[2]
-    repeat, timeout, message = int(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
+    repeat, timeout = int(sys.argv[3]), float(sys.argv[4])  # argv[5]: the run's message list
     rclpy.init(args=sys.argv)
     node = Node("bad_probe")
     plan = catalogue(legs, algo)
@@ -178,10 +198,11 @@ def main() -> None:
     # who must hear each topic: the simulator, every leg, the trainer (and its recorder)
     nb = neighbours(legs)
     need = {topics.RUN_CONFIG: 1 + legs, topics.EPISODE: 1,
-            topics.STATE: legs + (algo == "q"), topics.FITNESS: 1, topics.EVENTS: 1}
+            topics.STATE: int(algo == "q"), topics.FITNESS: 1, topics.EVENTS: 1}
     for k in range(legs):
-        need[topics.leg_action(k)] = 1 + int(sum((nb[j] == k).any() for j in range(legs))) * (
-            message == "action")
+        need[topics.leg_action(k)] = 1
+        need[topics.leg_state(k)] = 1
+        need[topics.leg_message(k)] = int(sum((nb[j] == k).any() for j in range(legs)))
         need[topics.leg_genomes(k)] = 1
         if algo == "q":
             need[topics.leg_qtable(k)] = 1

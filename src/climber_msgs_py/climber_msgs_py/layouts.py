@@ -53,14 +53,28 @@ F32, F64 = "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray"
 #: a new subscriber's late-joining copies of an old run's messages are never taken for the new one.
 EPISODE = Layout("episode", I32, ("episode", "generation", "population", "steps", "first",
                                   "run"), ("leg",), np.int32, 0, 1)
-#: simulator -> legs: the state at a step, with the outcome of the step before (words below)
+#: simulator -> trainer, recorder: the robot's state at a step, with the outcome of the step
+#: before (words below), every leg's column
 STATE = Layout("state", I32, ("episode", "step", "final", "run"), ("robot", "leg"), np.int32, 0,
                STATE_WORD_MAX)
-#: leg -> simulator, neighbours: one action (0..8) per robot. ``sender`` identifies the publishing
-#: process (a random non-zero number it draws at start): the simulator and the neighbours take a
-#: leg's actions from one sender only, so a second publisher on the topic is never applied.
-ACTION = Layout("action", U8, ("episode", "step", "leg", "run", "sender"), ("robot",), np.uint8,
-                0, 8)
+#: simulator -> leg i: what leg i's own sensors and the distance sensor read at a step: its column
+#: of the state words, nothing of any other leg. ``lost`` is the simulator's verdict, not a leg's
+#: state: bit k set when it has stopped waiting for leg k (a lost leg cannot say so itself)
+LEG_STATE = Layout("leg_state", I32, ("episode", "step", "final", "run", "lost"), ("robot",),
+                   np.int32, 0, STATE_WORD_MAX)
+#: leg -> simulator: one action (0..8) per robot. ``sender`` identifies the publishing process (a
+#: random non-zero number it draws at start): the simulator and the neighbours take a leg's
+#: messages from one sender only, so a second publisher on its topics is never applied.
+#: ``waiting`` is 0 in an action; a leg that has waited long for some neighbours' messages sends
+#: a notice instead (data all 0) with bit k set for each leg k it still waits for, so that the
+#: simulator loses the silent neighbour, not the leg that waits for it
+ACTION = Layout("action", U8, ("episode", "step", "leg", "run", "sender", "waiting"), ("robot",),
+                np.uint8, 0, 8)
+#: leg -> the legs that listen to it: what it posts on their message lists at a step, one byte per
+#: robot (bits 0-3 the message of its action in the step before, bits 4-7 the message of its
+#: state now; see leg_agent.observation)
+MESSAGE = Layout("message", U8, ("episode", "step", "leg", "run", "sender"), ("robot",),
+                 np.uint8)
 #: simulator -> legs: per robot and leg reward of a step (double, so learners match exactly)
 REWARD = Layout("reward", F64, ("episode", "step", "run"), ("robot", "leg"), np.float64)
 #: simulator -> trainer: per robot, N leg fitness columns then the forward-move count
@@ -82,7 +96,19 @@ def run_token(run_id: str | None) -> int:
     return 0 if not run_id else zlib.crc32(run_id.encode()) & 0xFFFFFF
 
 
-ALL = (EPISODE, STATE, ACTION, REWARD, FITNESS, GENOMES, GA_STATS, QTABLE)
+def legs_mask(legs: "np.ndarray | list[int]") -> int:
+    """The header bitmask of a set of legs (``lost``, ``waiting``): bit k for leg k."""
+    return sum(1 << int(k) for k in set(np.asarray(legs, dtype=np.int64).ravel().tolist()))
+
+
+def mask_legs(mask: int) -> list[int]:
+    """The legs of a header bitmask, in index order."""
+    return [k for k in range(mask.bit_length()) if mask >> k & 1]
+
+
+ALL = (EPISODE, STATE, LEG_STATE, ACTION, MESSAGE, REWARD, FITNESS, GENOMES, GA_STATS, QTABLE)
+#: every layout by its name (see :func:`climber_msgs_py.topics.layout_name`)
+BY_NAME = {lay.name: lay for lay in ALL}
 
 # --- state words: one int32 per robot and leg
 LIFT, SWING, CONTACT, DISABLED = 1 << 0, 1 << 1, 1 << 2, 1 << 3

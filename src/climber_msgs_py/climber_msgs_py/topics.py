@@ -14,7 +14,8 @@ from dataclasses import dataclass
 RUN_CONFIG = "run_config"
 #: latched episode command: trainer -> simulator
 EPISODE = "episode"
-#: lock-step robot state (with the outcome of the previous step): simulator -> legs, trainer
+#: lock-step robot state (with the outcome of the previous step), every leg: simulator ->
+#: trainer, recorder (each leg hears only its own, on :func:`leg_state`)
 STATE = "state"
 #: per-leg rewards of a step: simulator -> recorder, tools
 REWARD = "reward"
@@ -54,8 +55,20 @@ def leg_node(leg: int) -> str:
 
 
 def leg_action(leg: int) -> str:
-    """Leg ``leg``'s action for a step: leg -> simulator, its neighbours."""
+    """Leg ``leg``'s action for a step (or its notice that it waits for neighbours): leg ->
+    simulator."""
     return f"leg_{leg}/action"
+
+
+def leg_state(leg: int) -> str:
+    """What leg ``leg``'s own sensors and the distance sensor read at a step: simulator -> leg."""
+    return f"leg_{leg}/state"
+
+
+def leg_message(leg: int) -> str:
+    """What leg ``leg`` posts on its listeners' message lists at a step (its last action and its
+    state): leg -> the legs that listen to it."""
+    return f"leg_{leg}/message"
 
 
 def leg_genomes(leg: int) -> str:
@@ -76,6 +89,16 @@ def leg_configured(leg: int) -> str:
 def leg_qtable(leg: int) -> str:
     """Leg ``leg``'s Q-table (latched, published at the end of a Q run): leg -> trainer."""
     return f"leg_{leg}/qtable"
+
+
+def layout_name(topic: str) -> str:
+    """The name of a contract topic's layout (:data:`climber_msgs_py.layouts.BY_NAME`) however
+    the topic is namespaced: ``/climber/leg_2/state`` gives ``leg_state``,
+    ``/climber/shard_1/state`` gives ``state``, ``/x/leg_0/action`` gives ``action``."""
+    parts = topic.rstrip("/").split("/")
+    if parts[-1] == "state" and len(parts) >= 2 and parts[-2].startswith("leg_"):
+        return "leg_state"
+    return parts[-1]
 
 
 def shard_namespace(shard: int) -> str:
@@ -119,7 +142,8 @@ def catalogue(legs: int, shards: int = 1) -> list[TopicInfo]:
     out = [
         TopicInfo(RUN_CONFIG, "std_msgs/msg/String", "latched", "trainer", "simulator, legs"),
         TopicInfo(EPISODE, "std_msgs/msg/Int32MultiArray", "latched", "trainer", "simulator"),
-        TopicInfo(STATE, "std_msgs/msg/Int32MultiArray", "lockstep", "simulator", "legs, trainer"),
+        TopicInfo(STATE, "std_msgs/msg/Int32MultiArray", "lockstep", "simulator",
+                  "trainer, recorder"),
         TopicInfo(REWARD, "std_msgs/msg/Float64MultiArray", "lockstep", "simulator",
                   "recorder, tools (legs derive theirs from the state's outcome bits)"),
         TopicInfo(FITNESS, "std_msgs/msg/Float32MultiArray", "lockstep", "simulator", "trainer"),
@@ -133,8 +157,12 @@ def catalogue(legs: int, shards: int = 1) -> list[TopicInfo]:
     ]
     for i in range(legs):
         out += [
+            TopicInfo(leg_state(i), "std_msgs/msg/Int32MultiArray", "lockstep", "simulator",
+                      f"leg {i}"),
+            TopicInfo(leg_message(i), "std_msgs/msg/UInt8MultiArray", "lockstep", f"leg {i}",
+                      "the legs that listen to it"),
             TopicInfo(leg_action(i), "std_msgs/msg/UInt8MultiArray", "lockstep", f"leg {i}",
-                      "simulator, neighbour legs"),
+                      "simulator"),
             TopicInfo(leg_genomes(i), "std_msgs/msg/UInt8MultiArray", "latched", "trainer",
                       f"leg {i}"),
             TopicInfo(leg_qtable(i), "std_msgs/msg/Float32MultiArray", "latched", f"leg {i}",

@@ -1,8 +1,11 @@
 """The simulator side of the lock-step protocol, without ROS: feed it messages, it says what to send.
 
-Per episode the trainer's command resets the plant and the server sends ``state`` for step 0;
+Per episode the trainer's command resets the plant and the server sends ``state`` for step 0
+(the robot's, for the trainer and the record, and each leg its own column on ``leg_i/state``);
 when every live leg has answered with its action, the plant steps and the server sends
-``reward`` and the next ``state``, and after the last step ``fitness``. What is dropped, counted,
+``reward`` and the next states, and after the last step ``fitness``. A leg that waits for a
+silent neighbour says so; when the deadline comes the silent one is lost, not the one waiting,
+and the waiting legs get their state again with the new loss marked, so the step goes on. What is dropped, counted,
 rejected or lost, and when a lost leg rejoins, is stated once in docs/contract.md ("Policies" and
 "The lock-step protocol, step by step").
 """
@@ -13,9 +16,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from climber_msgs_py.codec import CONTENT, LENGTH, OUT_OF_RANGE, CodecError, check_actions
+from climber_msgs_py.codec import (CONTENT, LEG_INDEX, LENGTH, OUT_OF_RANGE, CodecError,
+                                   check_actions)
 from climber_msgs_py.config import ConfigError, from_mapping, option
-from climber_msgs_py.layouts import pack_state_words, run_token
+from climber_msgs_py.layouts import legs_mask, pack_state_words, run_token
 
 from .model import RobotState, StepOutcome
 from .options import ModelOptions, RewardOptions, RunOptions
@@ -97,11 +101,15 @@ class _Episode:
     state: RobotState
     t: int = 0
     received: np.ndarray = field(default=None)  # (N,) bool
+    #: (N,) int: per live leg, the mask of the legs it said it waits for in this step (0: none)
+    waiting: np.ndarray = field(default=None)
     actions: np.ndarray = field(default=None)   # (P, N)
     sent_at: float = 0.0
     counter: StrokeCounter | None = None
     fitness: np.ndarray | None = None
     forward: np.ndarray | None = None
+    #: the outcome of the step before the current one (None at step 0)
+    outcome: StepOutcome | None = None
 
 
 def state_words(state: RobotState, out: StepOutcome | None,
@@ -172,7 +180,7 @@ class LockstepServer:
         state = self.plant.reset(population, mask, generation, first)
         self.last_episode = episode
         ep = _Episode(episode, generation, population, steps, state,
-                      received=np.zeros(self.legs, bool),
+                      received=np.zeros(self.legs, bool), waiting=np.zeros(self.legs, np.int64),
                       actions=np.zeros((population, self.legs), np.int64),
                       sent_at=self.clock(),
                       counter=StrokeCounter(self.spec.stroke_credit, (population, self.legs)),
@@ -181,19 +189,31 @@ class LockstepServer:
         self.ep = ep
         self.counters.episodes += 1
         self.latest = state
-        out.append(Out("state", {"episode": episode, "step": 0, "final": 0},
-                       state_words(state, None, self.dead)))
-        return out
+        return out + self._states(state_words(state, None, self.dead), 0)
+
+    def _states(self, words: np.ndarray, final: int, legs: np.ndarray | None = None) -> list[Out]:
+        """The robot's state of the current step, then each leg's own column (only those of
+        ``legs`` and no robot state when given: a state sent again after a loss)."""
+        ep = self.ep
+        head = {"episode": ep.episode, "step": ep.t, "final": final}
+        mine = {**head, "lost": legs_mask(np.flatnonzero(self.dead))}
+        out = [] if legs is not None else [Out("state", head, words)]
+        return out + [Out("leg_state", {**mine, "leg": int(i)}, words[:, i])
+                      for i in (range(self.legs) if legs is None else legs)]
 
     def _live(self) -> np.ndarray:
         return ~self.ep.state.disabled[0] & ~self.dead
 
     def on_action(self, episode: int, step: int, leg: int, actions: np.ndarray,
-                  sender: int = 0, run: int | None = None) -> list[Out]:
+                  sender: int = 0, run: int | None = None, waiting: int = 0) -> list[Out]:
         """An action from ``sender`` (see :data:`~climber_msgs_py.layouts.ACTION`), stamped with
-        the token of ``run`` (None: not stamped, taken as this run's)."""
+        the token of ``run`` (None: not stamped, taken as this run's); with ``waiting`` set, the
+        leg's notice that it still waits for those legs' messages."""
         ep = self.ep
         a = check_actions(leg, self.legs, actions)
+        if not 0 <= waiting < 1 << self.legs or waiting >> leg & 1:
+            raise CodecError(f"action: waiting mask {waiting} names a leg that does not exist "
+                             f"or the sender itself", LEG_INDEX)
         if run is not None and run != self.token:
             self.counters.other_run += 1
             return []
@@ -223,6 +243,9 @@ class LockstepServer:
             return out
         if self.owner[leg] == 0:
             self.owner[leg] = sender
+        if waiting:
+            ep.waiting[leg] = waiting
+            return out
         ep.actions[:, leg] = a
         ep.received[leg] = True
         self.heard[leg] = True
@@ -242,17 +265,26 @@ class LockstepServer:
         missing = self._live() & ~ep.received & (waited >= limit)
         if not missing.any():
             return []
+        said = ep.waiting > 0
+        if (missing & ~said).any():  # the silent ones, not those waiting for them
+            missing &= ~said
         out = []
         for leg in np.flatnonzero(missing):
             self.dead[leg] = True
             self.counters.legs_lost += 1
+            waited = [int(j) for j in np.flatnonzero(ep.waiting >> leg & 1)]
             out.append(Out("event", {}, {"event": "leg_lost", "leg": int(leg),
                                          "episode": ep.episode, "step": ep.t,
-                                         "timeout_s": float(limit[leg])}))
+                                         "timeout_s": float(limit[leg]),
+                                         "waited_for_by": waited}))
         ep.state = self.plant.disable(ep.state, missing)
         if np.all(ep.received | ~self._live()):
             return out + self._step()
-        return out
+        # the legs still to answer hear of the loss in this step, with a new deadline
+        ep.sent_at = self.clock()
+        ep.waiting[:] = 0
+        again = np.flatnonzero(self._live() & ~ep.received)
+        return out + self._states(state_words(ep.state, ep.outcome, self.dead), 0, again)
 
     def _step(self) -> list[Out]:
         ep = self.ep
@@ -271,15 +303,15 @@ class LockstepServer:
             out.append(Out("event", {}, {"event": "leg_disabled", "leg": int(np.flatnonzero(sched)[0]),
                                          "episode": ep.episode, "step": ep.t}))
         final = ep.t >= ep.steps
-        self.latest = ep.state
-        out.append(Out("state", {"episode": ep.episode, "step": ep.t, "final": int(final)},
-                       state_words(ep.state, res, self.dead)))
+        self.latest, ep.outcome = ep.state, res
+        out += self._states(state_words(ep.state, res, self.dead), int(final))
         if final:
             fit = np.concatenate([ep.fitness, ep.forward[:, None]], axis=1).astype(np.float32)
             out.append(Out("fitness", {"episode": ep.episode, "generation": ep.generation}, fit))
             self.ep = None
         else:
             ep.received[:] = False
+            ep.waiting[:] = 0
             ep.actions[:] = 0
             ep.sent_at = self.clock()
         return out

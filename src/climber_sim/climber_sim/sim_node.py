@@ -53,6 +53,9 @@ class SimNode(runtime.ContractNode):
         n = self.cfg.legs
         self.pub_state = self.create_publisher(codec.msg_class(layouts.STATE.msg_type),
                                                topics.STATE, qos.LOCKSTEP)
+        self.pub_leg_state = [self.create_publisher(codec.msg_class(layouts.LEG_STATE.msg_type),
+                                                    topics.leg_state(i), qos.LOCKSTEP)
+                              for i in range(n)]
         self.pub_reward = self.create_publisher(codec.msg_class(layouts.REWARD.msg_type),
                                                 topics.REWARD, qos.LOCKSTEP)
         self.pub_fitness = self.create_publisher(codec.msg_class(layouts.FITNESS.msg_type),
@@ -209,7 +212,8 @@ class SimNode(runtime.ContractNode):
             if self.server is None:
                 return
             outs = self.guarded("stepping the robot", self.server.on_action, head["episode"],
-                                head["step"], leg, actions, head["sender"], head["run"])
+                                head["step"], leg, actions, head["sender"], head["run"],
+                                head["waiting"])
         except codec.CodecError as exc:
             self.reject(topic, exc)
             return
@@ -222,7 +226,10 @@ class SimNode(runtime.ContractNode):
     def send(self, outs: list[Out]) -> None:
         for o in outs:
             head = {**o.header, "run": layouts.run_token(self.run_id)}
-            if o.kind == "state":
+            if o.kind == "leg_state":
+                self.pub_leg_state[o.header["leg"]].publish(
+                    codec.encode(layouts.LEG_STATE, head, o.data))
+            elif o.kind == "state":
                 self.pub_state.publish(codec.encode(layouts.STATE, head, o.data))
             elif o.kind == "reward":
                 self.pub_reward.publish(codec.encode(layouts.REWARD, head, o.data))

@@ -1,19 +1,18 @@
 """The ``leg_agent`` node: one leg's controller on the graph.
 
-``python -m leg_agent.leg_node --ros-args -p leg:=0 -p legs:=4``. It hears its state (with the
-outcome of the last step, hence its reward) from the simulator and its neighbours' actions (its
-message list); it gets its rule sets from the trainer; it publishes its action for every step, and
-its Q-table at the end of a Q-learning run.
+``python -m leg_agent.leg_node --ros-args -p leg:=0 -p legs:=4``. It hears its own state (its own
+sensors, the movement flag and the outcome of the last step, hence its reward) from the simulator
+on ``leg_i/state``, and what the legs it listens to posted on their ``leg_k/message``; it gets its
+rule sets from the trainer. Each step it posts its own message (its last action and its state
+now) on ``leg_i/message``, then its action on ``leg_i/action``; at the end of a Q-learning run,
+its Q-table. Nothing it knows of another leg comes from anywhere but that leg's own topic.
 
 A leg takes rule sets (subscribes to ``leg_i/genomes``, which is what the trainer waits for) only
-once it hears every neighbour it listens to, or after ``neighbour_wait`` s: on one host the legs
-find each other at once, across hosts discovery takes longer, and a leg that misses its
-neighbours' first actions would otherwise stall and be taken for lost.
-
-A leg keeps its neighbour subscriptions only for a run whose message list carries actions
-(``message: action``); with ``message: state`` (the default) its message list comes from the state
-topic and it drops them, which halves the deliveries of a lock-step. Its actions still go out on
-``leg_i/action`` for the simulator, the recorder and any leg that listens.
+once it hears every leg it listens to, or after ``neighbour_wait`` s: on one host the legs find
+each other at once, across hosts discovery takes longer, and a leg that misses its neighbours'
+first messages would otherwise stall and be taken for lost. A leg that has waited
+``notice_after`` s for some legs' messages of a step tells the simulator which, so that the
+silent leg is lost and the step goes on without it.
 """
 from __future__ import annotations
 
@@ -38,6 +37,8 @@ class LegNode(runtime.ContractNode):
         self.agent = LegAgent(leg, n)
         self.pub_action = self.create_publisher(codec.msg_class(layouts.ACTION.msg_type),
                                                 topics.leg_action(leg), qos.LOCKSTEP)
+        self.pub_message = self.create_publisher(codec.msg_class(layouts.MESSAGE.msg_type),
+                                                 topics.leg_message(leg), qos.LOCKSTEP)
         self.pub_qtable = self.create_publisher(codec.msg_class(layouts.QTABLE.msg_type),
                                                 topics.leg_qtable(leg), qos.LATCHED)
         self.pub_configured = self.create_publisher(codec.msg_class("std_msgs/msg/String"),
@@ -47,14 +48,17 @@ class LegNode(runtime.ContractNode):
         S = codec.msg_class
         self.create_subscription(S("std_msgs/msg/String"), topics.RUN_CONFIG, self.on_run_config,
                                  qos.inbox(qos.LATCHED))
-        self.create_subscription(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
-                                 qos.inbox(qos.LOCKSTEP))
+        self.create_subscription(S(layouts.LEG_STATE.msg_type), topics.leg_state(leg),
+                                 self.on_state, qos.inbox(qos.LOCKSTEP))
         self.neighbour_subs: dict[int, Any] = {}
-        self.listen_to_neighbours(True)  # discovery starts now; a run may not need them
+        self.listen()  # discovery starts now, on the message list's legs
         #: a run configuration not yet announced on ``configured`` (waiting for its neighbours)
         self.unannounced: tuple[str, float] | None = None
+        #: what this leg waits for (see LegAgent.waiting), since when, and whether it said so
+        self.wait: tuple[tuple[int, ...], float, bool] = ((), 0.0, False)
         self.create_timer(1.0, self.on_diagnostics)
         self.create_timer(0.05, self.announce)
+        self.create_timer(0.05, self.on_wait_check)
         self.genomes_sub = None
         self.started = time.monotonic()
         self.ready_timer = self.create_timer(0.05, self.on_ready_check)
@@ -80,29 +84,36 @@ class LegNode(runtime.ContractNode):
                                f"{[int(k) for k in self.agent.slots if k != NO_LEG]}")
 
     def unheard_neighbours(self) -> list[int]:
-        """The neighbours this leg listens to whose action publisher it has not matched yet."""
+        """The legs this leg listens to whose message publisher it has not matched yet."""
         return [k for k, sub in self.neighbour_subs.items() if sub.get_publisher_count() < 1]
 
-    def listen_to_neighbours(self, on: bool) -> None:
-        """Subscribe to the neighbours' action topics (``on``) or drop those subscriptions.
+    def listen(self) -> None:
+        """Subscribe to the message topics of the legs the agent listens to, and only those: its
+        slots' legs, or every other leg for a view of the whole robot. New subscriptions still
+        have to be matched (see ``announce``)."""
+        want = set(self.agent.listens)
+        for k in set(self.neighbour_subs) - want:
+            self.destroy_subscription(self.neighbour_subs.pop(k))
+        S = codec.msg_class(layouts.MESSAGE.msg_type)
+        for k in sorted(want - set(self.neighbour_subs)):
+            self.neighbour_subs[k] = self.create_subscription(
+                S, topics.leg_message(k), lambda msg, k=k: self.on_neighbour(msg, k),
+                qos.inbox(qos.LOCKSTEP))
 
-        A leg reads its neighbours' actions only when its message list carries actions
-        (``message: action``, the paper's); with ``message: state`` it reads them from the state
-        topic, and each subscription left would cost a delivery per neighbour and step for
-        nothing. New subscriptions still have to be matched (see ``announce``)."""
-        if not on:
-            for sub in self.neighbour_subs.values():
-                self.destroy_subscription(sub)
-            self.neighbour_subs.clear()
+    def on_wait_check(self) -> None:
+        """Tell the simulator which legs this one waits for, once it has waited
+        ``notice_after`` s for them in a step (again if the step comes again)."""
+        tag, legs = self.agent.waiting()
+        since, said = (self.wait[1], self.wait[2]) if tag == self.wait[0] else (time.monotonic(),
+                                                                              False)
+        self.wait = (tag, since, said)
+        if not legs or said or time.monotonic() - since < self.cfg.notice_after:
             return
-        if self.neighbour_subs:
-            return
-        S = codec.msg_class(layouts.ACTION.msg_type)
-        self.neighbour_subs = {
-            k: self.create_subscription(S, topics.leg_action(k),
-                                        lambda msg, k=k: self.on_neighbour(msg, k),
-                                        qos.inbox(qos.LOCKSTEP))
-            for k in sorted(set(self.agent.slots.tolist()) - {NO_LEG})}
+        self.get_logger().warning(f"waiting {time.monotonic() - since:.1f}s for the messages of "
+                                  f"legs {legs} at episode {tag[0]} step {tag[1]}; told the "
+                                  f"simulator")
+        self.wait = (tag, since, True)
+        self.send(self.agent.notice())
 
     def announce(self) -> None:
         """Say on ``configured`` that this leg has the run, once every neighbour it listens to
@@ -122,7 +133,9 @@ class LegNode(runtime.ContractNode):
 
     def send(self, outs: list[tuple]) -> None:
         for kind, head, data in outs:
-            if kind == "action":
+            if kind == "message":
+                self.pub_message.publish(codec.encode(layouts.MESSAGE, head, data))
+            elif kind == "action":
                 self.pub_action.publish(codec.encode(layouts.ACTION, head, data))
             elif kind == "qtable":
                 self.pub_qtable.publish(codec.encode(layouts.QTABLE, head, data))
@@ -148,7 +161,7 @@ class LegNode(runtime.ContractNode):
                 return []  # the same run again
             self.get_logger().info(f"run {self.agent.run.run_id}: {self.agent.algo}, "
                                    f"message list of {self.agent.message}s")
-            self.listen_to_neighbours(self.agent.message == "action")
+            self.listen()
             self.unannounced = (self.agent.run.run_id, time.monotonic())
             self.announce()
             return self.agent.try_act()
@@ -165,20 +178,20 @@ class LegNode(runtime.ContractNode):
 
     def on_state(self, msg: Any) -> None:
         def work() -> list[tuple]:
-            head, words = codec.decode(layouts.STATE, msg)
+            head, words = codec.decode(layouts.LEG_STATE, msg)
             return self.agent.on_state(head["episode"], head["step"], head["final"], words,
-                                       head["run"])
-        self.receive(topics.STATE, work)
+                                       head["run"], head["lost"])
+        self.receive(topics.leg_state(self.cfg.leg), work)
 
     def on_neighbour(self, msg: Any, k: int) -> None:
         def work() -> list[tuple]:
-            head, actions = codec.decode(layouts.ACTION, msg)
+            head, posted = codec.decode(layouts.MESSAGE, msg)
             if head["leg"] != k:
-                raise codec.CodecError(f"action: the header says leg {head['leg']} on the "
+                raise codec.CodecError(f"message: the header says leg {head['leg']} on the "
                                        f"topic of leg {k}", codec.LEG_INDEX)
-            return self.agent.on_action(head["episode"], head["step"], k, actions,
-                                        head["sender"], head["run"])
-        self.receive(topics.leg_action(k), work)
+            return self.agent.on_message(head["episode"], head["step"], k, posted,
+                                         head["sender"], head["run"])
+        self.receive(topics.leg_message(k), work)
 
     def on_diagnostics(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus

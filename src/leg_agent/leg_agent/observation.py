@@ -82,6 +82,32 @@ def state_message(lift: np.ndarray, swing: np.ndarray, contact: np.ndarray,
     return word
 
 
+#: a posted byte (``leg_i/message``): the action message in bits 0-3, the state message in 4-7
+STATE_SHIFT = 4
+_DISABLED = np.uint8(1 << 3)  # the state message's disabled bit
+
+
+def posted_byte(action_msg: np.ndarray, state_msg: np.ndarray) -> np.ndarray:
+    """(P,) bytes a leg posts at a step: the message of its action in the step before (0 when it
+    did not act) and the message of its state now."""
+    return (np.asarray(action_msg, np.uint8) | np.asarray(state_msg, np.uint8) << STATE_SHIFT)
+
+
+def heard(posted: np.ndarray, kind: str) -> np.ndarray:
+    """(P,) 4-bit messages a listener reads into its slot from a posted byte: the ``kind`` part,
+    and 0 from a poster that is disabled (silent)."""
+    b = np.asarray(posted, np.uint8)
+    state = b >> STATE_SHIFT
+    part = b & np.uint8(0xF) if kind == "action" else state
+    return np.where(state & _DISABLED, np.uint8(0), part)
+
+
+def heard_pistons(posted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(P,) foot up and swing front of the poster, from the state part of its posted bytes."""
+    state = np.asarray(posted, np.uint8) >> STATE_SHIFT
+    return (state & 1) > 0, (state & 2) > 0
+
+
 @functools.lru_cache(maxsize=None)
 def _slot_index(n_legs: int) -> np.ndarray:
     """(N, 3) columns of a message array with a zero column appended at N, for each leg's

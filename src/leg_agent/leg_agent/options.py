@@ -20,8 +20,9 @@ from .team_explore import EXPLORE_WHEN, TEAM_MOVES, TEAM_SPLITS
 
 @dataclass
 class LegOptions:
-    message: str = option("state", "what a leg posts on its neighbours' message list",
-                          choices=MESSAGE_KINDS)
+    message: str = option("state", "what a leg's rules read of what its neighbours post: what "
+                          "they did in the step before (action, the paper's) or what they are "
+                          "now (state)", choices=MESSAGE_KINDS)
     observe: str = option("compact", "what a leg's rules see: the full 16-bit word, or a compact "
                           "9-bit one (moved, own up/front, each neighbour's first two message "
                           "bits)", choices=OBSERVATIONS)
@@ -124,9 +125,13 @@ class LegNodeConfig(ExecutorOption, LegCount):
     """A leg node's parameters."""
 
     leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)
-    neighbour_wait: float = option(15.0, "seconds to wait for every neighbour's action "
-                                   "publisher before taking rule sets anyway", low=0.0,
+    neighbour_wait: float = option(15.0, "seconds to wait for the message publisher of every "
+                                   "leg listened to before taking rule sets anyway", low=0.0,
                                    high=3600.0)
+    notice_after: float = option(0.5, "seconds a leg waits for the messages of a step before it "
+                                 "tells the simulator which legs it waits for (so that the "
+                                 "silent leg is lost, not this one); keep it below the "
+                                 "simulator's leg_timeout", low=0.0, high=3600.0)
 
     def check(self) -> None:
         if self.leg >= self.legs:

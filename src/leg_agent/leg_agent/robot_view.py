@@ -5,8 +5,8 @@ mutually connected"). With ``q_view="local"`` (the default) a Q-learner sees the
 classifier system (``--observe``: its detector and its neighbours' message slots). With
 ``q_view="robot"`` it sees the detector's moved flag and own up/front bits, then the up and front
 bits of every other leg in index order, 3 + 2 (N - 1) bits: 9, 13 and 17 bits for 4, 6 and 8 legs.
-A leg node reads all of this from the simulator's ``state`` topic, which carries every leg's
-state word, so nothing new goes over the graph. The robot's state (with every foot sealed when
+A leg node listens for it to every other leg's ``leg_k/message`` (the state each leg posts of
+itself): the legs are then mutually connected, each hearing every other, as the paper says. The robot's state (with every foot sealed when
 down) is then Markov for each leg, which is what distributed Q-learning's guarantee needs.
 """
 from __future__ import annotations

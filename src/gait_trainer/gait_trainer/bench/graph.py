@@ -176,17 +176,16 @@ def read_control(bag: str | Path) -> Control:
     """(source time ns, header) of every lock-step and trainer message, by topic suffix."""
     from rclpy.serialization import deserialize_message
 
-    from climber_msgs_py import codec, layouts
+    from climber_msgs_py import codec, layouts, topics
 
     from ..bags import reader as bagread
-    wanted = {"state": layouts.STATE, "episode": layouts.EPISODE, "fitness": layouts.FITNESS,
-              "ga_stats": layouts.GA_STATS, "action": layouts.ACTION}
+    wanted = ("state", "episode", "fitness", "ga_stats", "action")
     out: Control = {}
     for m in bagread.iter_messages(bagread.read_info(bag)):
-        key = m.topic.rsplit("/", 1)[-1]
-        layout = wanted.get(key)
-        if layout is None:
+        key = topics.layout_name(m.topic)
+        if key not in wanted:
             continue
+        layout = layouts.BY_NAME[key]
         head, _ = codec.decode(layout, deserialize_message(m.data, codec.msg_class(m.type)))
         out.setdefault(key, []).append((m.publish_time, head))
     return out

@@ -274,7 +274,8 @@ class TrainerNode(runtime.ContractNode):
                 if self.recorder is not None:  # the bag must not miss the first steps
                     missing += [f"recorder match on {sh(t)}" for t in
                                 [topics.STATE, topics.REWARD, topics.FITNESS]
-                                + [topics.leg_action(i) for i in range(n)]
+                                + [f(i) for i in range(n) for f in
+                                   (topics.leg_state, topics.leg_message, topics.leg_action)]
                                 if self.recorder.publisher_count(sh(t)) < 1]
             if not missing:
                 return
@@ -398,6 +399,9 @@ class TrainerNode(runtime.ContractNode):
             name = self.resolve_topic_name
             self.bag_expect = {name(topics.STATE): cfg.steps + 1,
                                name(topics.REWARD): cfg.steps,
+                               **{name(topics.leg_state(i)): cfg.steps + 1
+                                  for i in range(cfg.legs)},
+                               **{name(topics.leg_message(i)): cfg.steps for i in live},
                                **{name(topics.leg_action(i)): cfg.steps for i in live}}
         return summarize_online(self.trace, self.inbox.events, time.perf_counter() - t0)
 
