@@ -1,8 +1,8 @@
 """How every climber node process starts and stops (Jazzy style).
 
-``run(make_node, args)`` initialises rclpy, builds the node, runs it, and always destroys the node
-and shuts rclpy down. Exit codes: 0 after a clean finish or SIGINT/SIGTERM, 1 on an error, 2 on bad
-parameters (the message names the parameter and its allowed range).
+``run(make_node, args)`` initialises rclpy, builds the node and runs it, then leaves the process
+in the order of :func:`leave`. Exit codes: 0 after a clean finish or SIGINT/SIGTERM, 1 on an
+error, 2 on bad parameters (the message names the parameter and its allowed range).
 """
 from __future__ import annotations
 
@@ -34,6 +34,17 @@ def make_executor(kind: str = "single") -> Any:
     return SingleThreadedExecutor()
 
 
+def hold_executor(node: Any, kind: str = "single") -> Any:
+    """A new executor of ``kind`` spinning ``node``, kept on the node (``held_executor``) until
+    the process leaves: an EventsExecutor that is garbage-collected runs its ``shutdown()``,
+    which can hang (see :func:`leave`), so none may be dropped before then."""
+    ex = make_executor(kind)
+    ex.add_node(node)
+    node.held_executor = ex
+    node.held_executor_kind = kind
+    return ex
+
+
 def spin(ex: Any, context: Any = None) -> None:
     """Spin ``ex`` until SIGINT or the context shuts down, one wake-up at a time: a SIGINT is a
     stop request (see ``_Sigint``), and the EventsExecutor of the Jazzy wheels never runs a
@@ -45,11 +56,12 @@ def spin(ex: Any, context: Any = None) -> None:
 
 
 def exit_process(code: int) -> None:
-    """Leave the process with ``code`` once a node has been shut down cleanly.
+    """Leave the process with ``code`` once :func:`run` has returned it.
 
-    Skips the interpreter's teardown of the rclpy/Fast DDS extension objects, which was seen to
-    crash (SIGSEGV) after a peer process had been SIGKILLed; everything that matters (bag
-    closed, node destroyed, rclpy shut down) is done before this is called.
+    Skips the interpreter's teardown of the rclpy/Fast DDS extension objects (garbage
+    collection of the executor and node, in no chosen order), which was seen to crash (SIGSEGV)
+    after a peer process had been SIGKILLed; what matters (the node's own state closed, the
+    middleware left as :func:`leave` says) is done before this is called.
     """
     sys.stdout.flush()
     sys.stderr.flush()
@@ -110,9 +122,7 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         if callable(runner):
             runner()
         else:
-            ex = make_executor(executor)
-            ex.add_node(node)
-            spin(ex)
+            spin(hold_executor(node, executor))
         code = int(getattr(node, "exit_code", EXIT_OK))
     except (ConfigError, params_file.ParamsFileError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
@@ -131,15 +141,51 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
             raise
         code = EXIT_OK  # an rcl call that failed because a signal shut the context down
     finally:
-        if node is not None:
-            closer = getattr(node, "close", None)
-            if callable(closer):
-                closer()  # the node's own state (the bag) first, with no time limit
-        _arm_shutdown_watchdog(code)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        leave(node, code)
     return code
+
+
+def leave(node: Any, code: int) -> None:
+    """Stop the node the one way that cannot race with the middleware's threads.
+
+    Called once the node has left its spin loop (it takes no more work):
+
+    1. ``node.close()``: the node's own state (the bag) is closed and flushed, with no time limit;
+    2. the shutdown watchdogs are armed (:func:`_arm_shutdown_watchdog`);
+    3. with the EventsExecutor holding the node, nothing native is destroyed: the process leaves
+       next (:func:`exit_process`, ``os._exit``). That executor registers a callback with the
+       middleware for every subscription, timer and QoS event it holds (rclpy
+       ``events_executor.cpp``: ``HandleAddedSubscription``, ``HandleAddedWaitable``) and keeps
+       each entity "in use" while it does, so ``destroy_node`` defers those entities (and the
+       node, hence the DDS participant) and frees the rest while Fast DDS threads can still
+       call in (the SIGSEGV of ros2/rclpy#1644). Clearing the callbacks first
+       (``shutdown()``, ``remove_node`` and a spin, or the executor's garbage collection)
+       calls ``rmw_fastrtps`` ``set_on_new_event_callback``/``set_on_new_message_callback``,
+       which hold the rmw event mutex while calling into the DataWriter/DataReader, while a
+       Fast DDS receive thread holds the reader's mutex and waits for that event mutex: an
+       AB-BA deadlock (ros2/rmw_fastrtps#890), in native code that holds the GIL. Leaving
+       without either takes no lock and frees nothing, so there is nothing to race with;
+    4. otherwise (the single-threaded executor, whose wait sets live on this thread and which
+       registers nothing with the middleware) the node is destroyed and rclpy shut down, which
+       deletes the DDS participant and announces it gone at once.
+
+    What peers see: a destroyed participant is gone from their graph at once; one that leaves
+    without destroying is gone when its lease runs out (Fast DDS default 20 s). No node of the
+    graph waits on that: a simulator loses a leg that stops answering by its ``leg_timeout``,
+    a trainer its simulator by ``sim_timeout`` (docs/reliability.md, "Exits").
+    """
+    if node is not None:
+        closer = getattr(node, "close", None)
+        if callable(closer):
+            closer()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    _arm_shutdown_watchdog(code)
+    if node is not None and getattr(node, "held_executor_kind", "single") == "events":
+        return
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
 
 
 #: seconds the native teardown (node, DDS participant) may take before the process leaves anyway
@@ -160,6 +206,9 @@ def _arm_shutdown_watchdog(code: int) -> None:
     t = threading.Timer(SHUTDOWN_WATCHDOG_S, fire)
     t.daemon = True
     t.start()
+    # a hang in native code that holds the GIL stops the thread above; faulthandler's own
+    # watchdog is a C thread that needs no GIL (it can only leave with exit code 1)
+    faulthandler.dump_traceback_later(SHUTDOWN_WATCHDOG_S + 2.0, exit=True)
 
 
 class ContractNode(Node):
@@ -230,9 +279,8 @@ class ContractNode(Node):
         return out
 
     def run(self) -> None:
-        ex = make_executor(getattr(getattr(self, "cfg", None), "executor", "single"))
-        ex.add_node(self)
-        spin(ex, self.context)
+        spin(hold_executor(self, getattr(getattr(self, "cfg", None), "executor", "single")),
+             self.context)
 
 
 def diagnostic_array(node: Any, level: bytes, message: str, values: dict[str, Any]) -> Any:

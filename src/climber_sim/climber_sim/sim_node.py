@@ -150,8 +150,7 @@ class SimNode(runtime.ContractNode):
 
     def run(self) -> None:
         """Spin until stopped, or until a robot fault: then exit 1 naming it."""
-        ex = runtime.make_executor(self.cfg.executor)
-        ex.add_node(self)
+        ex = runtime.hold_executor(self, self.cfg.executor)
         while self.fault is None and not runtime.stop_requested() and self.context.ok():
             ex.spin_once(timeout_sec=0.5)
         if self.fault is not None:

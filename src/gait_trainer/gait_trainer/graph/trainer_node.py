@@ -70,8 +70,7 @@ class TrainerNode(runtime.ContractNode):
         self.recorder = self._create_recorder() if self.node_cfg.record else None
         # the recorder takes its messages itself (see gait_trainer.bags.recorder): no callback
         # here takes the message info, on which the Jazzy EventsExecutor fails
-        self.executor_ = runtime.make_executor(self.node_cfg.executor)
-        self.executor_.add_node(self)
+        self.executor_ = runtime.hold_executor(self, self.node_cfg.executor)
         #: the simulators' events, in arrival order (tagged with the shard when sharded)
         self.events: list[dict[str, Any]] = []
         self.health = LegHealth(self.shards, self.cfg.legs)
