@@ -15,39 +15,10 @@ def run_cli(module, *args, cwd=None, timeout=300):
 
 
 # --- ROS graph helpers (rostest style: real processes, real DDS, one domain per test)
-import contextlib
-import fcntl
 import signal
 import time
 
-DOMAIN_LOCKS = Path("/tmp/climber-test-domains")
-
-
-@contextlib.contextmanager
-def ros_domain():
-    """A ROS_DOMAIN_ID (10-99) held exclusively by this test, even across parallel workers."""
-    DOMAIN_LOCKS.mkdir(exist_ok=True)
-    start = os.getpid() % 90
-    for k in range(90):
-        dom = 10 + (start + k) % 90
-        fh = open(DOMAIN_LOCKS / f"{dom}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.close()
-            continue
-        try:
-            yield dom
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-            fh.close()
-        return
-    raise RuntimeError("no free ROS domain id")
-
-
-def ros_env(domain: int) -> dict:
-    return {**os.environ, "ROS_DOMAIN_ID": str(domain),
-            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"}
+from gait_trainer.graph.domains import DOMAIN_LOCKS, ros_domain, ros_env  # noqa: F401
 
 
 #: every Proc started and not yet stopped (conftest stops what a failing test left behind)

@@ -18,8 +18,11 @@ from .plan import Command
 
 class Child:
     def __init__(self, name: str, cmd: list[str], env: dict[str, str],
-                 block_sigint: bool = True) -> None:
+                 block_sigint: bool = True, out: Callable[[str], None] | None = None) -> None:
+        """``out`` takes each line of the child's output (default: to stderr, prefixed with
+        the child's name)."""
         self.name = name
+        self.out = out or self._to_stderr
         # a node starts with SIGINT blocked (the mask is inherited through exec), and unblocks
         # it once rclpy is up (climber_msgs_py.runtime): a Ctrl-C that comes while it is still
         # importing waits until it can stop cleanly, instead of a fatal error in site.py.
@@ -36,8 +39,11 @@ class Child:
 
     def _pump(self) -> None:
         for line in self.proc.stdout:
-            sys.stderr.write(f"[{self.name}] {line}")
-            sys.stderr.flush()
+            self.out(line)
+
+    def _to_stderr(self, line: str) -> None:
+        sys.stderr.write(f"[{self.name}] {line}")
+        sys.stderr.flush()
 
     def signal(self, sig: int) -> None:
         if self.proc.poll() is None:
