@@ -35,6 +35,7 @@ import numpy as np
 
 from ..config import TrainConfig
 
+from .churn import SCENARIOS as CHURN_SCENARIOS
 from .inprocess import bench_scaling, bench_throughput, bench_walking
 from .timing import FULL, QUICK, fit_columns, fmt_rate, proc_status
 
@@ -165,6 +166,16 @@ def build_parser() -> argparse.ArgumentParser:
                    "is lost or misapplied and sampling each node's memory (exit 1 if it fails)")
     p.add_argument("--soak-legs", type=int, default=8, metavar="N", choices=(4, 6, 8),
                    help="legs of the soak's robot (default 8)")
+    p.add_argument("--churn", type=int, metavar="EXITS", help="instead of the sections above: "
+                   "start and stop the graph's node processes until EXITS node exits were "
+                   "judged, counting crashes, hangs and wrong exit codes (exit 1 if any)")
+    p.add_argument("--churn-executor", default="events", choices=("events", "single"),
+                   help="executor of the churned nodes (default events)")
+    p.add_argument("--churn-groups", type=int, default=2, metavar="N",
+                   help="graphs churned at once, each on its own ROS domain (default 2)")
+    p.add_argument("--churn-scenarios", default=",".join(CHURN_SCENARIOS), metavar="LIST",
+                   help="comma-separated scenarios to take turns (default: all of "
+                   f"{','.join(CHURN_SCENARIOS)})")
     return p
 
 
@@ -179,6 +190,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--{flag}: directory of {path} does not exist")
     if ns.keep and not Path(ns.keep).resolve().parent.is_dir():
         parser.error(f"--keep: directory of {ns.keep} does not exist")
+    if ns.churn is not None:
+        return churn_main(parser, ns)
     if ns.soak is not None:
         if not 1 <= ns.soak <= 10_000_000:
             parser.error(f"--soak: {ns.soak} is out of range; allowed in [1, 10000000]")
@@ -240,6 +253,27 @@ def soak_main(ns: argparse.Namespace) -> int:
           f"{h['loadavg_end'][0]:.2f} at end")
     print("\n".join(format_soak(rep["soak"])))
     return 0 if rep["soak"]["ok"] else 1
+
+
+def churn_main(parser: argparse.ArgumentParser, ns: argparse.Namespace) -> int:
+    from .churn import churn, format_churn, leave_latency
+    scenarios = tuple(x for x in ns.churn_scenarios.split(",") if x)
+    if not 1 <= ns.churn <= 1_000_000:
+        parser.error(f"--churn: {ns.churn} is out of range; allowed in [1, 1000000]")
+    if not 1 <= ns.churn_groups <= 8:
+        parser.error(f"--churn-groups: {ns.churn_groups} is out of range; allowed in [1, 8]")
+    if not scenarios or any(s not in CHURN_SCENARIOS for s in scenarios):
+        parser.error(f"--churn-scenarios: {ns.churn_scenarios!r}; allowed: a comma-separated "
+                     f"list of {', '.join(CHURN_SCENARIOS)}")
+    rep: dict[str, Any] = {"host": {"cpus": os.cpu_count(), "loadavg_start": list(os.getloadavg()),
+                                    "python": platform.python_version(),
+                                    "platform": platform.platform()}}
+    rep["churn"] = churn(ns.churn, ns.churn_executor, ns.churn_groups, scenarios)
+    rep["churn"]["leave"] = leave_latency(ns.churn_executor)
+    if ns.json:
+        Path(ns.json).write_text(json.dumps(rep, indent=1) + "\n")
+    print("\n".join(format_churn(rep["churn"])))
+    return 0 if rep["churn"]["ok"] else 1
 
 
 if __name__ == "__main__":
