@@ -18,7 +18,10 @@ def run_cli(module, *args, cwd=None, timeout=300):
 import signal
 import time
 
-from gait_trainer.graph.domains import DOMAIN_LOCKS, ros_domain, ros_env  # noqa: F401
+from gait_trainer.graph import domains
+
+#: the machine-wide domain allocator (shared with the churn benchmark)
+DOMAIN_LOCKS, ros_domain, ros_env = domains.DOMAIN_LOCKS, domains.ros_domain, domains.ros_env
 
 
 #: every Proc started and not yet stopped (conftest stops what a failing test left behind)

@@ -37,10 +37,11 @@ HANG_S = 5.0
 START_S, RUN_S = 90.0, 180.0
 CRASH_MARKS = ("Segmentation fault", "Fatal Python error", "core dumped", "Aborted",
                "shutdown still running")
-RUN_ARGS = ["--population", "6", "--generations", "1", "--seed", "3", "--no-record",
-            "--leg-timeout", "1.0"]
-LOST_LEG_ARGS = ["--population", "6", "--generations", "3", "--seed", "3", "--no-record",
-                 "--leg-timeout", "1.0"]
+#: the trainer's run: one generation of a small population (three when a leg is lost mid-run)
+RUN = {"population": 6, "generations": 1, "seed": 3}
+LOST_LEG_RUN = {**RUN, "generations": 3}
+#: a leg that stops answering is lost after this many seconds
+LEG_TIMEOUT_S = 1.0
 
 
 @dataclass
@@ -66,15 +67,14 @@ class Exit:
     tail: str = ""
 
 
-def plan_commands(executor: str, extra: list[str]) -> dict[str, Any]:
-    """{name: Command} of one graph, as ``gait_trainer.launch`` would start it."""
-    from ..graph.plan import Run, plan
-    from ..launch import build_parser, configure, outputs
-    parser = build_parser()
-    ns = parser.parse_args([*extra, "--executor", executor])
-    cfg, lc, rec, ck, parts = configure(parser, ns)
-    rec, json_path = outputs(parser, ns, cfg, rec)
-    return {c.name: c for c in plan(Run(cfg, lc, rec, ck, json_path), parts, {})}
+def plan_commands(executor: str, run: dict[str, Any]) -> dict[str, Any]:
+    """{name: Command} of one unrecorded graph, as ``gait_trainer.launch`` plans it."""
+    from ..config import CheckpointConfig, RecordConfig, TrainConfig
+    from ..graph.plan import LaunchConfig, Run, graph_parts, plan
+    cfg = TrainConfig(**run)
+    lc = LaunchConfig(executor=executor, leg_timeout=LEG_TIMEOUT_S)
+    planned = Run(cfg, lc, RecordConfig(record=False), CheckpointConfig())
+    return {c.name: c for c in plan(planned, graph_parts(cfg.legs, 1), {})}
 
 
 def start(cmd: Any, env: dict[str, str]) -> Node:
@@ -127,8 +127,7 @@ def kill(node: Node) -> None:
 
 def round_of(scenario: str, executor: str, domain: int) -> list[Exit]:
     """One round of ``scenario``: start the graph, end it that way, judge every exit."""
-    extra = LOST_LEG_ARGS if scenario == "lost_leg" else RUN_ARGS
-    cmds = plan_commands(executor, [*extra, "--domain-id", str(domain)])
+    cmds = plan_commands(executor, LOST_LEG_RUN if scenario == "lost_leg" else RUN)
     env = ros_env(domain)
     graph = [start(c, env) for name, c in cmds.items() if name != "trainer"]
     try:
@@ -239,7 +238,7 @@ def leave_latency(executor: str, timeout: float = 60.0) -> dict[str, Any]:
     joins the leg's domain and polls the node names and the leg's action publisher count."""
     import rclpy
     from climber_msgs_py import topics
-    cmds = plan_commands(executor, RUN_ARGS)
+    cmds = plan_commands(executor, RUN)
     leg = cmds["leg_0"]
     with ros_domain() as dom:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
