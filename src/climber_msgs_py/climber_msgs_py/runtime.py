@@ -6,12 +6,13 @@ parameters (the message names the parameter and its allowed range).
 """
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import inspect
 import os
 import signal
 import sys
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -87,6 +88,15 @@ def stop_requested() -> bool:
 def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         executor: str = "single") -> int:
     """Run one node until it finishes (``node.finished``), fails, or the process is signalled."""
+    return run_nodes([make_node], args, args, executor)
+
+
+def run_nodes(makers: Sequence[Callable[[], Any]], args: Sequence[str] | None,
+              init_args: Sequence[str] | None, executor: str = "single") -> int:
+    """Run the nodes ``makers`` build in this process (one, or several composed: see
+    :func:`drive`) until they finish, fail, or the process is signalled. ``args`` is the
+    command line (its ``--params-file`` files are checked first), ``init_args`` what
+    ``rclpy.init`` gets; the exit code is the highest of the nodes'."""
     faulthandler.enable()  # a native crash prints where it happened
     signal.signal(signal.SIGINT, _SIGINT)  # before rclpy.init, whose handler calls this one
     # a launcher starts nodes with SIGINT blocked, so a Ctrl-C during start-up waits for here
@@ -98,30 +108,25 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
     except params_file.ParamsFileError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return EXIT_USAGE
-    rclpy.init(args=args)
-    node = None
+    rclpy.init(args=init_args)
+    nodes: list[Any] = []
     code = EXIT_OK
     try:
         if _SIGINT.requested:  # came while rclpy was starting
             raise ExternalShutdownException()
-        node = make_node()
-        ros_params.check_files(node)
-        runner = getattr(node, "run", None)
-        if callable(runner):
-            runner()
-        else:
-            ex = make_executor(executor)
-            ex.add_node(node)
-            spin(ex)
-        code = int(getattr(node, "exit_code", EXIT_OK))
+        for make_node in makers:
+            nodes.append(make_node())
+            ros_params.check_files(nodes[-1])
+        drive(nodes, executor)
+        code = max(int(getattr(n, "exit_code", EXIT_OK)) for n in nodes)
     except (ConfigError, params_file.ParamsFileError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_USAGE
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_OK
     except NodeFailure as exc:
-        if node is not None:
-            node.get_logger().error(str(exc))
+        if nodes:
+            nodes[-1].get_logger().error(str(exc))
         else:
             print(f"error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_ERROR
@@ -131,15 +136,70 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
             raise
         code = EXIT_OK  # an rcl call that failed because a signal shut the context down
     finally:
-        if node is not None:
-            closer = getattr(node, "close", None)
-            if callable(closer):
-                closer()  # the node's own state (the bag) first, with no time limit
-        _arm_shutdown_watchdog(code)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        _teardown(nodes, code)
     return code
+
+
+def _teardown(nodes: list[Any], code: int) -> None:
+    for node in nodes:
+        closer = getattr(node, "close", None)
+        if callable(closer):
+            closer()  # the node's own state (the bag) first, with no time limit
+    _arm_shutdown_watchdog(code)
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def drive(nodes: list[Any], executor: str = "single") -> None:
+    """Run one node its own way (its ``run()``, or ``executor`` spun), or several in one
+    executor, the way a component container does: a node that already owns an executor (the
+    trainer: its ``run()`` drives the whole run) lends it to the others and runs; else they are
+    spun together until stopped, or until one reports a ``fault`` (then NodeFailure)."""
+    if len(nodes) == 1:
+        runner = getattr(nodes[0], "run", None)
+        if callable(runner):
+            runner()
+            return
+        ex = make_executor(executor)
+        ex.add_node(nodes[0])
+        spin(ex)
+        return
+    owner = next((n for n in nodes if n.executor is not None), None)
+    ex = owner.executor if owner is not None else make_executor(_executor_of(nodes, executor))
+    for node in nodes:
+        ex.add_node(node)
+    if owner is not None:
+        owner.run()
+        return
+    while not stop_requested() and nodes[0].context.ok():
+        ex.spin_once(timeout_sec=0.5)
+        faults = [f for n in nodes if (f := getattr(n, "fault", None))]
+        if faults:
+            raise NodeFailure(f"robot fault: {faults[0]}")
+
+
+def _executor_of(nodes: list[Any], default: str) -> str:
+    """The executor the nodes' ``executor`` parameter names (the first node's), else ``default``."""
+    node = nodes[0]
+    return node.get_parameter("executor").value if node.has_parameter("executor") else default
+
+
+#: keyword arguments for the next ContractNode built (see node_options)
+_NODE_OPTIONS: dict[str, Any] = {}
+
+
+@contextlib.contextmanager
+def node_options(**kwargs: Any) -> Iterator[None]:
+    """Build the ContractNodes inside with these ``rclpy.node.Node`` arguments (e.g.
+    ``cli_args=["--ros-args", "-r", "__node:=leg_0", "-p", "leg:=0"]``): what a component
+    container gives each node it loads, so that several nodes of one process have their own
+    names, namespaces and parameters."""
+    _NODE_OPTIONS.update(kwargs)
+    try:
+        yield
+    finally:
+        _NODE_OPTIONS.clear()
 
 
 #: seconds the native teardown (node, DDS participant) may take before the process leaves anyway
@@ -172,7 +232,7 @@ class ContractNode(Node):
     """
 
     def __init__(self, name: str, **kwargs: Any) -> None:
-        super().__init__(name, **kwargs)
+        super().__init__(name, **{**_NODE_OPTIONS, **kwargs})
         self.rejected: dict[str, int] = {}
         self.rejected_kinds: dict[tuple[str, str], int] = {}
         #: messages taken by any subscription callback (see take_pending)
