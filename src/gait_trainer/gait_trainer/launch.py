@@ -207,6 +207,9 @@ def node_specs_for(given: dict[str, str]) -> list[NodeSpec]:
     argv = [x for name, value in given.items() for x in (f"--{name.replace('_', '-')}", value)]
     ns = parser.parse_args(argv)
     cfg, lc, rec, ck, parts = configure(parser, ns)
+    if lc.compose != "none":  # launch_ros starts one process per Node
+        parser.error(f"--compose: {lc.compose!r} is the launcher's (python -m "
+                     "gait_trainer.launch); the ROS launch file runs one process per node")
     rec, json_path = outputs(parser, ns, cfg, rec) if any(p.role == "trainer" for p in parts) \
         else (rec, None)
     return node_specs(Run(cfg, lc, rec, ck, json_path), parts)

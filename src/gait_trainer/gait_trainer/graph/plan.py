@@ -24,6 +24,7 @@ from climber_msgs_py.ros_params import changed, params_args
 from ..config import CheckpointConfig, EvalBatch, RecordConfig, Shards, TrainConfig
 
 DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+COMPOSE = ("none", "legs", "all")
 
 
 @dataclass
@@ -46,6 +47,10 @@ class LaunchConfig(Shards, EvalBatch, LegTimeouts, PlantOptions, ExecutorOption)
                                    "ADDRESS:PORT of Fast DDS discovery servers (the trainer "
                                    "becomes a super client, to see the whole graph); '' = "
                                    "inherit")
+    compose: str = option("none", "run nodes as separate nodes of one process, sharing one "
+                          "executor (gait_trainer.graph.container): none = one process per "
+                          "node; legs = each shard's legs in one process; all = every node "
+                          "started here in one process", choices=COMPOSE)
     serve_discovery: int = option(-1, "also run Fast DDS discovery server number ID of "
                                   "--discovery-server on this machine (-1 = none)", low=-1,
                                   high=255)
@@ -168,6 +173,8 @@ class NodeSpec:
     namespace: str
     node_name: str
     params: dict[str, Any]
+    #: ``MODULE:CLASS`` of the node, for a component container
+    component: str = ""
 
 
 @dataclass(frozen=True)
@@ -207,12 +214,15 @@ def node_spec(part: Part, run: Run) -> NodeSpec:
     if part.role == "sim":
         return NodeSpec(name, "climber_sim", "sim_node", "climber_sim.sim_node", ns,
                         topics.SIM_NODE, {**common, **changed(group_of(PlantOptions, lc)),
-                                   **changed(group_of(LegTimeouts, lc))})
+                                   **changed(group_of(LegTimeouts, lc))},
+                        "climber_sim.sim_node:SimNode")
     if part.role == "leg":
         return NodeSpec(name, "leg_agent", "leg_node", "leg_agent.leg_node", ns,
-                        topics.leg_node(part.leg), {**common, "leg": part.leg})
+                        topics.leg_node(part.leg), {**common, "leg": part.leg},
+                        "leg_agent.leg_node:LegNode")
     return NodeSpec(name, "gait_trainer", "trainer_node", "gait_trainer.graph.trainer_node",
-                    lc.namespace, topics.TRAINER_NODE, trainer_params(run))
+                    lc.namespace, topics.TRAINER_NODE, trainer_params(run),
+                    "gait_trainer.graph.trainer_node:TrainerNode")
 
 
 def trainer_params(run: Run) -> dict[str, Any]:
@@ -222,19 +232,63 @@ def trainer_params(run: Run) -> dict[str, Any]:
             **({"json": str(run.json_path)} if run.json_path is not None else {})}
 
 
-def command(spec: NodeSpec, env: dict[str, str], params_files: list[str]) -> Command:
-    """The command line of a node: ``python -m MODULE --ros-args`` with its namespace, its name,
-    the parameter files (``--params-file``), then its parameters (which win over the files)."""
-    argv = [sys.executable, "-m", spec.module, "--ros-args", "-r", f"__ns:={spec.namespace}",
-            "-r", f"__node:={spec.node_name}"]
+def ros_args(spec: NodeSpec, params_files: list[str]) -> list[str]:
+    """A node's ROS arguments: its namespace, its name, the parameter files
+    (``--params-file``), then its parameters (which win over the files)."""
+    argv = ["--ros-args", "-r", f"__ns:={spec.namespace}", "-r", f"__node:={spec.node_name}"]
     for path in params_files:
         argv += ["--params-file", path]
-    argv += params_args(spec.params)
+    return argv + params_args(spec.params)
+
+
+def command(specs: list[NodeSpec], env: dict[str, str], params_files: list[str]) -> Command:
+    """The command line of a node, ``python -m MODULE --ros-args ...``, or of several nodes in
+    one component container (:mod:`gait_trainer.graph.container`)."""
+    if len(specs) == 1:
+        argv = [sys.executable, "-m", specs[0].module, *ros_args(specs[0], params_files)]
+    else:
+        argv = [sys.executable, "-m", "gait_trainer.graph.container"]
+        for spec in specs:
+            argv += ["--node", spec.component, *ros_args(spec, params_files)]
     # with a discovery server a client hears only of endpoints it matches; the trainer checks
     # every leg's and simulator's, so it sees everything
-    if spec.package == "gait_trainer" and env.get("ROS_DISCOVERY_SERVER"):
+    if any(s.package == "gait_trainer" for s in specs) and env.get("ROS_DISCOVERY_SERVER"):
         env = {**env, "ROS_SUPER_CLIENT": "TRUE"}
-    return Command(spec.name, argv, env)
+    return Command(process_name(specs), argv, env)
+
+
+def process_name(specs: list[NodeSpec]) -> str:
+    """A node's part name; a container's is ``trainer`` if it holds the trainer (the launcher
+    waits for that process), ``[shard_k/]legs`` for legs only, else ``composed``."""
+    if len(specs) == 1:
+        return specs[0].name
+    if any(s.package == "gait_trainer" for s in specs):
+        return "trainer"
+    shard = {s.name.rpartition("/")[0] for s in specs}
+    if all(s.package == "leg_agent" for s in specs) and len(shard) == 1:
+        return "/".join(filter(None, (shard.pop(), "legs")))
+    return "composed"
+
+
+def processes(specs: list[NodeSpec], compose: str) -> list[list[NodeSpec]]:
+    """The nodes of each process, in start order: one each; each shard's legs together (in
+    the place of its first leg); or all in one."""
+    if compose == "all":
+        return [specs]
+    if compose == "none":
+        return [[s] for s in specs]
+    out: list[list[NodeSpec]] = []
+    legs: dict[str, list[NodeSpec]] = {}
+    for s in specs:
+        if s.package != "leg_agent":
+            out.append([s])
+            continue
+        key = s.name.rpartition("/")[0]
+        if key not in legs:
+            legs[key] = []
+            out.append(legs[key])
+        legs[key].append(s)
+    return out
 
 
 def node_specs(run: Run, parts: list[Part]) -> list[NodeSpec]:
@@ -250,4 +304,5 @@ def plan(run: Run, parts: list[Part], env: dict[str, str],
         argv, extra = discovery_server_command(env["ROS_DISCOVERY_SERVER"],
                                                run.lc.serve_discovery)
         out.append(Command("discovery", argv, {**env, **extra}, ours=False))
-    return out + [command(s, env, list(params_files)) for s in node_specs(run, parts)]
+    return out + [command(group, env, list(params_files))
+                  for group in processes(node_specs(run, parts), run.lc.compose)]
