@@ -92,3 +92,8 @@ def test_a_composed_graph_trains_exactly_as_in_process(tmp_path, compose):
     ref, robots = in_process_ga_robots(cfg)
     assert_ga_run_matches(json.loads((tmp_path / "s.json").read_text()), tmp_path / "bag", ref,
                           robots)
+
+
+def test_container_help_exits_0(capsys):
+    assert container.main(["--help"]) == 0
+    assert "--node MODULE:CLASS" in capsys.readouterr().out

@@ -22,6 +22,10 @@ COMPONENTS = ("climber_sim.sim_node:SimNode", "leg_agent.leg_node:LegNode",
               "gait_trainer.graph.trainer_node:TrainerNode")
 
 
+USAGE = ("usage: python -m gait_trainer.graph.container --node MODULE:CLASS [--ros-args ...] "
+         "[--node ...]")
+
+
 class UsageError(ValueError):
     pass
 
@@ -59,11 +63,13 @@ def maker(component: str, ros_args: list[str]) -> Callable[[], Any]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv in (["-h"], ["--help"]):
+        print(USAGE + "\n\n" + (__doc__ or "").strip())
+        return runtime.EXIT_OK
     try:
         parts = sections(argv)
     except UsageError as exc:
-        print(f"usage: python -m gait_trainer.graph.container --node MODULE:CLASS "
-              f"[--ros-args ...] [--node ...]\nerror: {exc}", file=sys.stderr)
+        print(f"{USAGE}\nerror: {exc}", file=sys.stderr)
         return runtime.EXIT_USAGE
     return runtime.run_nodes([maker(c, a) for c, a in parts], argv, [sys.argv[0]])
 
