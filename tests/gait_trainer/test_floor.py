@@ -1,0 +1,98 @@
+"""The bare rclpy lock-step floor: its topologies as data, its processes, and the ratios."""
+import pytest
+
+from gait_trainer.bench import floor, ratios
+from helpers import ros_domain
+
+
+def test_decentralised_topology_sends_what_the_graph_sends():
+    t = floor.Topology("decentralised", 4, population=10)
+    hub = {w.name: w for w in t.hub_out()}
+    assert set(hub) == {"leg_0/state", "leg_1/state", "leg_2/state", "leg_3/state", "state",
+                        "reward"}
+    assert (hub["leg_2/state"].kind, hub["leg_2/state"].header, hub["leg_2/state"].data) == \
+        ("i32", 5, 10)
+    assert hub["state"].data == hub["reward"].data == 40 and hub["reward"].kind == "f64"
+    assert (t.message(1).header, t.action(1).header, t.action(1).data) == (20, 24, 10)
+    # 4 legs: the lateral partner and the one ahead or behind on the same side
+    assert [t.neighbours(i) for i in range(4)] == [(1, 2), (0, 3), (0, 3), (1, 2)]
+    assert t.trigger(3) == "leg_3/state"
+    assert t.readers("leg_0/state") == 2 and t.readers("reward") == 1
+    assert t.readers("leg_0/message") == 3      # legs 1 and 2, and the recorder
+    assert len(t.wires()) == 6 + 4 + 4
+
+
+def test_eight_legs_hear_two_or_three_neighbours():
+    t = floor.Topology("decentralised", 8)
+    assert sorted({len(t.neighbours(i)) for i in range(8)}) == [2, 3]
+
+
+def test_central_topology_has_no_leg_to_leg_messages():
+    t = floor.Topology("central", 8)
+    assert [w.name for w in t.hub_out()] == ["state", "reward"]
+    assert t.message(0) is None and t.neighbours(0) == () and t.trigger(5) == "state"
+    assert t.readers("state") == 9 and t.action(0).header == 20
+    assert len(t.wires()) == 2 + 8
+
+
+def test_message_steps_round_trip():
+    for kind, header in (("i32", 5), ("u8", 24), ("f64", 3)):
+        msg = floor.make_message(floor.Wire("x", kind, header, 7))
+        floor.set_step(msg, kind, 123456)
+        assert floor.get_step(msg, kind) == 123456
+        assert len(msg.data) == header + 7 and msg.layout.data_offset == header
+
+
+@pytest.mark.parametrize("compose, expected", [
+    ("none", ["recorder", "spoke:0", "spoke:1", "spoke:2", "spoke:3", "hub"]),
+    ("legs", ["recorder", "spokes", "hub"]), ("all", ["hub,spokes,recorder"])])
+def test_processes_match_the_graphs(compose, expected):
+    procs = floor.processes(4, compose)
+    assert procs == expected and procs[-1].startswith("hub")  # the hub's output is read
+    roles = [r for p in procs for r in floor.parse_roles(p, 4)]
+    assert sorted(roles) == sorted([("hub", -1), ("recorder", -1)] + [("spoke", i)
+                                                                      for i in range(4)])
+
+
+@pytest.mark.parametrize("bad", ["spoke:4", "spoke", "hub:1", "leg"])
+def test_bad_roles_are_refused(bad):
+    with pytest.raises(ValueError):
+        floor.parse_roles(bad, 4)
+
+
+def test_ratio_of_a_lockstep_run_to_its_floors():
+    row = {"legs": 4, "executor": "events", "compose": "none",
+           "from_bag": {"steps_per_s": 150.0},
+           "processes": {"launch": {"cpu_ms_per_unit": 1.0}, "sim": {"cpu_ms_per_unit": 2.0},
+                         "trainer": {"cpu_ms_per_unit": 3.0}},
+           "floor": {"central": {"steps_per_s": 600.0, "cpu_ms_per_step": 1.5},
+                     "decentralised": {"error": "no output from the hub"}}}
+    r = ratios.lockstep_ratio(row)
+    assert r["graph_steps_per_s"] == 150.0 and r["graph_cpu_ms_per_step"] == 5.0
+    assert r["central"]["ratio"] == pytest.approx(0.25)
+    assert r["decentralised"]["ratio"] is None
+    text = "\n".join(ratios.format_summary({"target_ratio": 0.6, "topologies":
+                                            ["decentralised", "central"], "lockstep": [r],
+                                            "ga": {}}))
+    assert "central floor 600 (1.5 ms), ratio 0.25" in text and "ratio -" in text
+
+
+def test_fixed_cost_as_a_multiple_of_an_episode_of_floor_steps():
+    fits = {"4": {"wall_relative": {"intercept_s": 0.2}}}
+    out = ratios.scaling_floor(fits, {4: {"steps_per_s": 400.0}, 8: {"steps_per_s": 100.0}})
+    assert list(out) == ["4"]
+    assert out["4"]["floor_episode_s"] == pytest.approx(0.05)  # 20 steps at 400/s
+    assert out["4"]["multiple"] == pytest.approx(4.0)
+    assert "4.0 x 20 bare lock-steps" in ratios.format_scaling_floor(out)[0]
+
+
+@pytest.mark.graph
+@pytest.mark.parametrize("topology, compose", [("decentralised", "none"), ("central", "all")])
+def test_a_floor_runs_and_reports_rate_and_cpu(topology, compose):
+    with ros_domain() as dom:
+        r = floor.run_floor(topology, 4, "events", compose, steps=100, warmup=10,
+                            domain_id=dom, timeout=60)
+    assert "error" not in r, r.get("error")
+    assert r["steps"] == 100 and r["steps_per_s"] > 0 and r["median_ms"] > 0
+    assert r["cpu_ms_per_step"] > 0
+    assert r["processes"] == (6 if compose == "none" else 1)
