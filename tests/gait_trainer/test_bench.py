@@ -151,13 +151,20 @@ def test_quick_bench_reports_every_section(tmp_path):
     g = rep["graph"]
     assert g["ga"]["returncode"] == 0 and g["ga"]["history_matches_in_process"] is True
     assert g["ga"]["from_bag"]["generation"]["n"] >= 1
-    assert {(q["legs"], q["executor"]) for q in g["lockstep"]} == {
-        (legs, ex) for legs in (4, 8) for ex in ("single", "events")}
+    assert {(q["legs"], q["executor"], q["compose"]) for q in g["lockstep"]} == {
+        (legs, ex, "none") for legs in (4, 8) for ex in ("single", "events")} | {
+        (4, "events", "all"), (8, "events", "all")}
     for q in g["lockstep"]:
         assert q["returncode"] == 0 and q["from_bag"]["step"]["n"] == q["steps"]
         names = set(q["processes"])
-        assert {"sim", "trainer"} | {f"leg_{i}" for i in range(q["legs"])} <= names
+        nodes = {"all"} if q["compose"] == "all" else \
+            {"sim", "trainer"} | {f"leg_{i}" for i in range(q["legs"])}
+        assert nodes <= names
         assert all(p["VmHWM_kB"] > 0 for p in q["processes"].values())
+        assert q["floor"]["decentralised"]["steps_per_s"] > 0
+    for r in g["floor"]["lockstep"]:  # every graph rate against the floor beside it
+        assert r["graph_steps_per_s"] > 0 and r["decentralised"]["ratio"] > 0
+    assert g["floor"]["ga"]["ratio"] > 0
     sc = g["scaling"]  # one point in --quick: P=100, 4 legs
     assert [(r["legs"], r["population"]) for r in sc["rows"]] == [(4, 100)]
     assert sc["rows"][0]["returncode"] == 0 and sc["rows"][0]["s_per_generation"] > 0

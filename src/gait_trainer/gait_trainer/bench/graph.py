@@ -29,12 +29,15 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from . import ratios
+from .floor import run_floor
 from .timing import Sizes, Timing, fit_columns, linear_fit, proc_status
 from ..config import TrainConfig
 from ..ga_run import GARun
 from ..q_run import QRun
 
-NODE_MODULES = {"climber_sim.sim_node": "sim", "leg_agent.leg_node": "leg",
+NODE_MODULES = {"gait_trainer.graph.container": "container",
+                "climber_sim.sim_node": "sim", "leg_agent.leg_node": "leg",
                 "gait_trainer.graph.trainer_node": "trainer", "gait_trainer.launch": "launch"}
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 #: (source time ns, header) of the bag's control messages, by topic suffix
@@ -60,7 +63,10 @@ def _node_name(pid: int) -> str | None:
         return None
     for mod, name in NODE_MODULES.items():
         if mod in args:
-            if name == "leg":
+            if name == "container":  # named as the launcher names it
+                name = "legs" if all(a.startswith("leg_agent") for i, a in enumerate(args)
+                                     if i and args[i - 1] == "--node") else "all"
+            elif name == "leg":
                 node = next((a for a in args if a.startswith("__node:=")), "__node:=leg")
                 name = node.split(":=", 1)[1]
             ns = next((a.split(":=", 1)[1] for a in args if a.startswith("__ns:=")), "")
@@ -305,12 +311,33 @@ def workdir_for(keep: str | None, name: str, temp_prefix: str) -> Iterator[Path]
 
 
 def bench_graph(sz: Sizes, domain_id: int, keep: str | None,
-                in_process_walking: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+                in_process_walking: list[dict[str, Any]] | None = None,
+                floor_topology: str = "decentralised") -> dict[str, Any]:
+    """The graph sections; every lock-step run beside the bare floor of ``floor_topology``
+    (``decentralised``, ``central`` or ``both``: see :mod:`.floor`)."""
     with workdir_for(keep, "run", "climber-bench-") as workdir:
-        out = _bench_graph(sz, domain_id, workdir)
+        out = _bench_graph(sz, domain_id, workdir, floor_topology)
         out["scaling"] = bench_graph_scaling(sz, domain_id, workdir)
+        out["scaling"]["floor"] = ratios.scaling_floor(
+            out["scaling"]["fits"], scaling_floors(sz, out["lockstep"], domain_id))
         out["walking"] = bench_graph_walking(sz, domain_id, workdir, in_process_walking or [])
+        out["floor"] = ratios.summary(out, floor_topology)
         return out
+
+
+def scaling_floors(sz: Sizes, lockstep: list[dict[str, Any]],
+                   domain_id: int) -> dict[int, dict[str, Any]]:
+    """The default floor (decentralised, events executor, a process per node) of each leg count
+    of the scaling runs: the lock-step runs' where they have it, else measured now."""
+    out = {}
+    for legs in sz.graph_scaling_legs:
+        have = [q["floor"]["decentralised"] for q in lockstep if q["legs"] == legs
+                and q["executor"] == "events" and q["compose"] == "none"
+                and "decentralised" in q.get("floor", {})]
+        out[legs] = have[0] if have else run_floor("decentralised", legs, "events", "none",
+                                                   steps=sz.floor_steps, warmup=sz.floor_warmup,
+                                                   domain_id=domain_id)
+    return out
 
 
 def bench_graph_scaling(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
@@ -396,7 +423,8 @@ def bench_graph_walking(sz: Sizes, domain_id: int, workdir: Path,
     return out
 
 
-def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
+def _bench_graph(sz: Sizes, domain_id: int, workdir: Path,
+                 floor_topology: str) -> dict[str, Any]:
     p, g = sz.graph_ga_population, sz.graph_ga_generations
     out: dict[str, Any] = {"skipped": False, "workdir": str(workdir),
                            "what": "python -m gait_trainer.launch with a bag (the default job's "
@@ -440,18 +468,22 @@ def _bench_graph(sz: Sizes, domain_id: int, workdir: Path) -> dict[str, Any]:
     out["shards"] = bench_shards(sz, domain_id, workdir, in_proc.history)
     # (b) lock-step rate of one robot (Q-learning: one long episode) and (c) memory
     out["lockstep"] = []
-    runs = [(legs, ex) for legs in sz.graph_q_legs for ex in sz.graph_executors]
+    runs = [(legs, ex, "none") for legs in sz.graph_q_legs for ex in sz.graph_executors] + [
+        (legs, "events", c) for legs in sz.graph_q_legs for c in sz.graph_compose]
     ref: dict[int, float] = {}
-    for legs, ex in runs:
+    for legs, ex, compose in runs:
         steps = sz.graph_q_steps
         if legs not in ref:
             ref[legs] = _time_q(TrainConfig(algo="q", legs=legs, steps=steps))
         ref_s = ref[legs]
-        run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps, "--executor", ex],
-                         workdir, f"q{legs}_{ex}", domain_id, sz.graph_timeout)
+        floor = ratios.floors_beside(sz, floor_topology, legs, ex, compose, domain_id)
+        run = run_launch(["--algo", "q", "--legs", legs, "--steps", steps, "--executor", ex,
+                          "--compose", compose], workdir, f"q{legs}_{ex}_{compose}", domain_id,
+                         sz.graph_timeout)
         msgs = _control_or_none(run)
         window = _window(msgs, "state")
-        row: dict[str, Any] = {"legs": legs, "executor": ex, "steps": steps,
+        row: dict[str, Any] = {"legs": legs, "executor": ex, "compose": compose,
+                               "floor": floor, "steps": steps,
                                "returncode": run["returncode"],
                                "process_wall_s": run["process_wall_s"],
                                "in_process_steps_per_s": steps / ref_s,
@@ -571,13 +603,15 @@ def format_graph(g: dict[str, Any]) -> list[str]:
         st = (q.get("from_bag") or {}).get("step") or {}
         legs_part = (q.get("from_bag") or {}).get("state_to_last_action") or {}
         add(f"  lock-step, 1 robot, {q['legs']} legs, {q.get('executor')} executor, "
-            f"{q['steps']} steps: "
+            f"compose {q.get('compose', 'none')}, {q['steps']} steps: "
             f"{q['steps_per_s']:.0f} steps/s through the graph "
             f"({q['in_process_steps_per_s']:.0f} in process); step latency median "
             f"{st.get('median_ms', float('nan')):.1f} ms, p99 {st.get('p99_ms', float('nan')):.1f}"
             f" ms (legs' part median {legs_part.get('median_ms', float('nan')):.1f} ms)")
         add("    processes (peak RSS MiB / CPU per step): " + _procs_line(q["processes"]))
+    lines += ratios.format_summary(g.get("floor") or {})
     lines += format_graph_scaling(g.get("scaling") or {})
+    lines += ratios.format_scaling_floor((g.get("scaling") or {}).get("floor") or {})
     lines += format_graph_walking(g.get("walking") or {})
     return lines
 

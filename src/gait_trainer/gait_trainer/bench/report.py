@@ -11,8 +11,10 @@ Sections (each a key of the JSON report):
 * ``walking``: the default GA (:class:`TrainConfig` defaults) on a few seeds until the best robot
   of a generation makes 18 or more forward moves of 20, or the generation budget ends;
 * ``graph``: the same work through the ROS 2 graph (:mod:`gait_trainer.bench.graph`): time per
-  generation against in process, lock-step steps/s and step latency for one robot, each node
-  process's memory and CPU time. ``--no-graph`` skips it.
+  generation against in process, lock-step steps/s and step latency for one robot (also with
+  ``launch --compose``), each node process's memory and CPU time, and every lock-step rate as a
+  ratio to the bare rclpy floor (:mod:`gait_trainer.bench.floor`, ``--floor-topology``) run
+  just before it. ``--no-graph`` skips it.
 
 Timings are wall-clock and CPU time of this process (``time.process_time``); on a shared machine
 the CPU time is the steadier of the two, so ratios are given for both. The load average at the
@@ -156,6 +158,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PATH", help="write PATH.png and PATH.svg")
     p.add_argument("--no-graph", action="store_true", help="skip the sections that start the "
                    "ROS 2 graph")
+    p.add_argument("--floor-topology", choices=("decentralised", "central", "both"),
+                   default="decentralised", help="topology of the bare rclpy lock-step floor "
+                   "run beside each graph lock-step run (decentralised: per-leg states and "
+                   "leg-to-leg messages; central: one state, legs answer the simulator only; "
+                   "both: each)")
     p.add_argument("--domain-id", type=int, default=-1, metavar="ID",
                    help="ROS_DOMAIN_ID of the graph runs (-1 = inherit; 0..232)")
     p.add_argument("--keep", metavar="DIR", help="keep the graph runs' bags, summaries and logs "
@@ -210,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         from .graph import bench_graph
         section("graph", lambda: bench_graph(sz, ns.domain_id, ns.keep,
-                                             rep["walking"]["runs"]))
+                                             rep["walking"]["runs"], ns.floor_topology))
     rep["host"]["loadavg_end"] = list(os.getloadavg())
     rep["total_s"] = time.perf_counter() - t0
     if ns.json:

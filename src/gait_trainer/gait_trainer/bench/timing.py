@@ -32,6 +32,11 @@ class Sizes:
     graph_q_steps: int = 1000
     #: rclpy executors of the lock-step runs, measured side by side (the launcher's default last)
     graph_executors: tuple[str, ...] = ("single", "events")
+    #: composed lock-step runs (``launch --compose``, events executor) beside the floor's
+    graph_compose: tuple[str, ...] = ("legs", "all")
+    #: timed steps of each bare rclpy floor run (and the untimed ones before them)
+    floor_steps: int = 2000
+    floor_warmup: int = 200
     graph_timeout: float = 600.0
     #: sharded runs (``--shards K``) of the graph GA run; none in --quick (tests/test_shards
     #: covers their correctness, and K=4 starts 21 processes)
@@ -52,7 +57,8 @@ QUICK = Sizes(throughput_population=300, throughput_reps=2, scaling_populations=
               graph_q_steps=100, graph_timeout=120.0, graph_shards=(),
               graph_walking_seeds=(5,),  # seed 5 walks after 69 generations
               graph_scaling_populations=(100,), graph_scaling_legs=(4,),
-              graph_scaling_generations=2)
+              graph_scaling_generations=2, graph_compose=("all",), floor_steps=200,
+              floor_warmup=50)
 
 
 # --- measuring
