@@ -347,8 +347,8 @@ def processes(legs: int, compose: str) -> list[str]:
 
 
 def _cpu_s(pid: int) -> float:
-    from .graph import _stat
-    st = _stat(pid)
+    from .timing import proc_stat
+    st = proc_stat(pid)
     return st[1] if st is not None else float("nan")
 
 

@@ -31,7 +31,8 @@ import numpy as np
 
 from . import ratios
 from .floor import run_floor
-from .timing import Sizes, Timing, fit_columns, linear_fit, proc_status
+from .timing import (Sizes, Timing, fit_columns, linear_fit, proc_stat as _stat,
+                     proc_status)
 from ..config import TrainConfig
 from ..ga_run import GARun
 from ..q_run import QRun
@@ -39,22 +40,11 @@ from ..q_run import QRun
 NODE_MODULES = {"gait_trainer.graph.container": "container",
                 "climber_sim.sim_node": "sim", "leg_agent.leg_node": "leg",
                 "gait_trainer.graph.trainer_node": "trainer", "gait_trainer.launch": "launch"}
-CLK_TCK = os.sysconf("SC_CLK_TCK")
 #: (source time ns, header) of the bag's control messages, by topic suffix
 Control = dict[str, list[tuple[int, dict[str, int]]]]
 
 
 # --- processes
-def _stat(pid: int) -> tuple[int, float] | None:
-    """(parent pid, CPU seconds user + system) of a process, or None if it is gone."""
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            rest = fh.read().rsplit(")", 1)[1].split()
-    except (FileNotFoundError, ProcessLookupError, IndexError, PermissionError):
-        return None
-    return int(rest[1]), (int(rest[11]) + int(rest[12])) / CLK_TCK
-
-
 def _node_name(pid: int) -> str | None:
     try:
         with open(f"/proc/{pid}/cmdline", "rb") as fh:

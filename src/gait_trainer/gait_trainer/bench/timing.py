@@ -1,6 +1,7 @@
 """Timing, memory and fit helpers shared by the benchmark sections, and their sizes."""
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from dataclasses import dataclass, field
@@ -12,6 +13,7 @@ from ..config import TrainConfig
 
 
 BASELINE_RATIO_TARGET = 50.0
+CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
 @dataclass
@@ -74,6 +76,16 @@ def proc_status(pid: int | str = "self") -> dict[str, int]:
     except (FileNotFoundError, ProcessLookupError, PermissionError):
         pass
     return out
+
+
+def proc_stat(pid: int) -> tuple[int, float] | None:
+    """(parent pid, CPU seconds user + system) of a process, or None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            rest = fh.read().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError, IndexError, PermissionError):
+        return None
+    return int(rest[1]), (int(rest[11]) + int(rest[12])) / CLK_TCK
 
 
 @dataclass
