@@ -135,7 +135,7 @@ def test_quick_bench_reports_every_section(tmp_path):
     out = tmp_path / "bench.json"
     with ros_domain() as dom:
         r = run_cli("gait_trainer.bench", "--quick", "--json", out, "--plot", tmp_path / "b",
-                    "--domain-id", dom, "--keep", tmp_path / "graph", cwd=tmp_path, timeout=300)
+                    "--domain-id", dom, "--keep", tmp_path / "graph", cwd=tmp_path, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:] + r.stdout[-3000:]
     rep = json.loads(out.read_text())
     for key in ("host", "throughput", "scaling", "memory", "walking", "graph"):

@@ -23,7 +23,7 @@ def floors_beside(sz: Sizes, choice: str, legs: int, executor: str, compose: str
                   domain_id: int) -> dict[str, dict[str, Any]]:
     """The floor of each chosen topology for one graph run's legs, executor and composition."""
     return {t: run_floor(t, legs, executor, compose, steps=sz.floor_steps, warmup=sz.floor_warmup,
-                         domain_id=domain_id, timeout=sz.graph_timeout / 4)
+                         domain_id=domain_id, timeout=sz.graph_timeout)
             for t in topologies(choice)}
 
 
