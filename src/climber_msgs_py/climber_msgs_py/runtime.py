@@ -6,12 +6,13 @@ error, 2 on bad parameters (the message names the parameter and its allowed rang
 """
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import inspect
 import os
 import signal
 import sys
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -99,6 +100,15 @@ def stop_requested() -> bool:
 def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
         executor: str = "single") -> int:
     """Run one node until it finishes (``node.finished``), fails, or the process is signalled."""
+    return run_nodes([make_node], args, args, executor)
+
+
+def run_nodes(makers: Sequence[Callable[[], Any]], args: Sequence[str] | None,
+              init_args: Sequence[str] | None, executor: str = "single") -> int:
+    """Run the nodes ``makers`` build in this process (one, or several composed: see
+    :func:`drive`) until they finish, fail, or the process is signalled. ``args`` is the
+    command line (its ``--params-file`` files are checked first), ``init_args`` what
+    ``rclpy.init`` gets; the exit code is the highest of the nodes'."""
     faulthandler.enable()  # a native crash prints where it happened
     signal.signal(signal.SIGINT, _SIGINT)  # before rclpy.init, whose handler calls this one
     # a launcher starts nodes with SIGINT blocked, so a Ctrl-C during start-up waits for here
@@ -110,28 +120,25 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
     except params_file.ParamsFileError as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         return EXIT_USAGE
-    rclpy.init(args=args)
-    node = None
+    rclpy.init(args=init_args)
+    nodes: list[Any] = []
     code = EXIT_OK
     try:
         if _SIGINT.requested:  # came while rclpy was starting
             raise ExternalShutdownException()
-        node = make_node()
-        ros_params.check_files(node)
-        runner = getattr(node, "run", None)
-        if callable(runner):
-            runner()
-        else:
-            spin(hold_executor(node, executor))
-        code = int(getattr(node, "exit_code", EXIT_OK))
+        for make_node in makers:
+            nodes.append(make_node())
+            ros_params.check_files(nodes[-1])
+        drive(nodes, executor)
+        code = max(int(getattr(n, "exit_code", EXIT_OK)) for n in nodes)
     except (ConfigError, params_file.ParamsFileError) as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_USAGE
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_OK
     except NodeFailure as exc:
-        if node is not None:
-            node.get_logger().error(str(exc))
+        if nodes:
+            nodes[-1].get_logger().error(str(exc))
         else:
             print(f"error: {exc}", file=sys.stderr, flush=True)
         code = EXIT_ERROR
@@ -141,12 +148,12 @@ def run(make_node: Callable[[], Any], args: Sequence[str] | None = None,
             raise
         code = EXIT_OK  # an rcl call that failed because a signal shut the context down
     finally:
-        leave(node, code)
+        leave(nodes, code)
     return code
 
 
-def leave(node: Any, code: int) -> None:
-    """Stop the node the one way that cannot race with the middleware's threads.
+def leave(nodes: list[Any], code: int) -> None:
+    """Stop the nodes of this process the one way that cannot race with the middleware's threads.
 
     Called once the node has left its spin loop (it takes no more work):
 
@@ -174,18 +181,73 @@ def leave(node: Any, code: int) -> None:
     graph waits on that: a simulator loses a leg that stops answering by its ``leg_timeout``,
     a trainer its simulator by ``sim_timeout`` (docs/reliability.md, "Exits").
     """
-    if node is not None:
+    for node in nodes:
         closer = getattr(node, "close", None)
         if callable(closer):
             closer()
     sys.stdout.flush()
     sys.stderr.flush()
     _arm_shutdown_watchdog(code)
-    if node is not None and getattr(node, "held_executor_kind", "single") == "events":
+    if any(getattr(n, "held_executor_kind", "single") == "events" for n in nodes):
         return
-    if node is not None:
+    for node in nodes:
         node.destroy_node()
     rclpy.try_shutdown()
+
+
+def drive(nodes: list[Any], executor: str = "single") -> None:
+    """Run one node its own way (its ``run()``, or ``executor`` spun), or several in one
+    executor, the way a component container does: a node that already owns an executor (the
+    trainer: its ``run()`` drives the whole run) lends it to the others and runs; else they are
+    spun together until stopped, or until one reports a ``fault`` (then NodeFailure)."""
+    if len(nodes) == 1:
+        runner = getattr(nodes[0], "run", None)
+        if callable(runner):
+            runner()
+            return
+        spin(hold_executor(nodes[0], executor))
+        return
+    owner = next((n for n in nodes if n.executor is not None), None)
+    if owner is not None:
+        ex, kind = owner.executor, getattr(owner, "held_executor_kind", executor)
+    else:
+        kind = _executor_of(nodes, executor)
+        ex = hold_executor(nodes[0], kind)
+    for node in nodes:  # each held like the first, so leave() treats them all alike
+        if node.executor is None:
+            ex.add_node(node)
+        node.held_executor, node.held_executor_kind = ex, kind
+    if owner is not None:
+        owner.run()
+        return
+    while not stop_requested() and nodes[0].context.ok():
+        ex.spin_once(timeout_sec=0.5)
+        faults = [f for n in nodes if (f := getattr(n, "fault", None))]
+        if faults:
+            raise NodeFailure(f"robot fault: {faults[0]}")
+
+
+def _executor_of(nodes: list[Any], default: str) -> str:
+    """The executor the nodes' ``executor`` parameter names (the first node's), else ``default``."""
+    node = nodes[0]
+    return node.get_parameter("executor").value if node.has_parameter("executor") else default
+
+
+#: keyword arguments for the next ContractNode built (see node_options)
+_NODE_OPTIONS: dict[str, Any] = {}
+
+
+@contextlib.contextmanager
+def node_options(**kwargs: Any) -> Iterator[None]:
+    """Build the ContractNodes inside with these ``rclpy.node.Node`` arguments (e.g.
+    ``cli_args=["--ros-args", "-r", "__node:=leg_0", "-p", "leg:=0"]``): what a component
+    container gives each node it loads, so that several nodes of one process have their own
+    names, namespaces and parameters."""
+    _NODE_OPTIONS.update(kwargs)
+    try:
+        yield
+    finally:
+        _NODE_OPTIONS.clear()
 
 
 #: seconds the native teardown (node, DDS participant) may take before the process leaves anyway
@@ -221,7 +283,7 @@ class ContractNode(Node):
     """
 
     def __init__(self, name: str, **kwargs: Any) -> None:
-        super().__init__(name, **kwargs)
+        super().__init__(name, **{**_NODE_OPTIONS, **kwargs})
         self.rejected: dict[str, int] = {}
         self.rejected_kinds: dict[tuple[str, str], int] = {}
         #: messages taken by any subscription callback (see take_pending)

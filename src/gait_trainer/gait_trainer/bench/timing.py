@@ -1,6 +1,7 @@
 """Timing, memory and fit helpers shared by the benchmark sections, and their sizes."""
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from dataclasses import dataclass, field
@@ -12,6 +13,7 @@ from ..config import TrainConfig
 
 
 BASELINE_RATIO_TARGET = 50.0
+CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
 @dataclass
@@ -32,6 +34,11 @@ class Sizes:
     graph_q_steps: int = 1000
     #: rclpy executors of the lock-step runs, measured side by side (the launcher's default last)
     graph_executors: tuple[str, ...] = ("single", "events")
+    #: composed lock-step runs (``launch --compose``, events executor) beside the floor's
+    graph_compose: tuple[str, ...] = ("legs", "all")
+    #: timed steps of each bare rclpy floor run (and the untimed ones before them)
+    floor_steps: int = 2000
+    floor_warmup: int = 200
     graph_timeout: float = 600.0
     #: sharded runs (``--shards K``) of the graph GA run; none in --quick (tests/test_shards
     #: covers their correctness, and K=4 starts 21 processes)
@@ -52,7 +59,8 @@ QUICK = Sizes(throughput_population=300, throughput_reps=2, scaling_populations=
               graph_q_steps=100, graph_timeout=120.0, graph_shards=(),
               graph_walking_seeds=(5,),  # seed 5 walks after 69 generations
               graph_scaling_populations=(100,), graph_scaling_legs=(4,),
-              graph_scaling_generations=2)
+              graph_scaling_generations=2, graph_compose=("all",), floor_steps=200,
+              floor_warmup=50)
 
 
 # --- measuring
@@ -68,6 +76,16 @@ def proc_status(pid: int | str = "self") -> dict[str, int]:
     except (FileNotFoundError, ProcessLookupError, PermissionError):
         pass
     return out
+
+
+def proc_stat(pid: int) -> tuple[int, float] | None:
+    """(parent pid, CPU seconds user + system) of a process, or None if it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            rest = fh.read().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError, IndexError, PermissionError):
+        return None
+    return int(rest[1]), (int(rest[11]) + int(rest[12])) / CLK_TCK
 
 
 @dataclass
