@@ -15,6 +15,7 @@ import importlib
 import json
 import math
 import operator
+import struct
 from typing import Any
 
 import numpy as np
@@ -63,7 +64,17 @@ def _header_limit(layout: Layout) -> int:
     return HEADER_LIMIT_F32 if layout.dtype is np.float32 else HEADER_LIMIT
 
 
-def _header_elems(layout: Layout, header: dict[str, int]) -> np.ndarray:
+#: struct format of one header element, by element type (a uint8 layout's header is int32s)
+_HEADER_FORMAT = {np.int32: "i", np.uint8: "i", np.float32: "f", np.float64: "d"}
+
+
+def _header_bytes(layout: Layout, header: dict[str, int]) -> bytes:
+    """The header as the message's leading bytes, in the layout's element type."""
+    ints = _header_ints(layout, header)
+    return struct.pack(f"<{len(ints)}{_HEADER_FORMAT[layout.dtype]}", *ints)
+
+
+def _header_ints(layout: Layout, header: dict[str, int]) -> list[int]:
     missing = [k for k in layout.header if k not in header]
     if missing:
         raise CodecError(f"{layout.name}: header lacks {missing}", HEADER)
@@ -75,10 +86,7 @@ def _header_elems(layout: Layout, header: dict[str, int]) -> np.ndarray:
     limit = _header_limit(layout)
     if any(v < 0 or v >= limit for v in ints):
         raise CodecError(f"{layout.name}: header values must be in [0, {limit}): {ints}", HEADER)
-    vals = np.array(ints, dtype=np.int64)
-    if layout.dtype is np.uint8:
-        return vals.astype("<i4").view(np.uint8)
-    return vals.astype(layout.dtype)
+    return ints
 
 
 def _check_bounds(layout: Layout, a: np.ndarray) -> None:
@@ -94,6 +102,10 @@ def _check_bounds(layout: Layout, a: np.ndarray) -> None:
 
 def _body(layout: Layout, data: Any) -> np.ndarray:
     """``data`` as an array of the layout's element type, or CodecError (never a silent wrap)."""
+    if (type(data) is np.ndarray and data.dtype == layout.dtype
+            and data.ndim == len(layout.dims) and layout.dtype not in _FLOATS):
+        _check_bounds(layout, data)  # already the wire's element type: nothing to convert
+        return data
     name = layout.name
     try:
         a = np.asarray(data)
@@ -153,7 +165,7 @@ def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
     a = _body(layout, data)
     if layout.packed:
         header, a = _pack(layout, header, a)
-    head = _header_elems(layout, header)
+    head = _header_bytes(layout, header)
     cls = msg_class(layout.msg_type)
     dim_cls = msg_class("std_msgs/msg/MultiArrayDimension")
     msg = cls()
@@ -163,8 +175,8 @@ def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
         dims.append(dim_cls(label=label, size=int(size), stride=int(stride)))
         stride = stride // int(size) if size else 0
     msg.layout.dim = dims
-    msg.layout.data_offset = len(head)
-    raw = np.concatenate([head, a.ravel()]).astype(layout.dtype).tobytes()
+    msg.layout.data_offset = layout.header_elems
+    raw = head + np.ascontiguousarray(a, dtype=np.dtype(layout.dtype).newbyteorder("<")).tobytes()
     # bytes for an octet sequence: rclpy serializes it ~50x faster than an array('B')
     msg.data = raw if layout.dtype is np.uint8 else array.array(_TYPECODE[layout.dtype], raw)
     return msg
@@ -172,20 +184,18 @@ def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
 
 def _decode_header(layout: Layout, head: np.ndarray) -> list[int]:
     name = layout.name
-    if layout.dtype is np.uint8:
-        vals = head.view("<i4").astype(np.int64)
-    elif layout.dtype in _FLOATS:
+    if layout.dtype in _FLOATS:
         if not np.all(np.isfinite(head)) or np.any(head != np.round(head)):
             raise CodecError(f"{name}: header values must be integers: {head.tolist()}", HEADER)
         if np.any(np.abs(head) >= _header_limit(layout)):
             raise CodecError(f"{name}: header values must be below {_header_limit(layout)}: "
                              f"{head.tolist()}", HEADER)
-        vals = head.astype(np.int64)
-    else:
-        vals = head.astype(np.int64)
-    if np.any(vals < 0):
-        raise CodecError(f"{name}: negative header values {vals.tolist()}", HEADER)
-    return [int(v) for v in vals]
+        vals = [int(v) for v in head.tolist()]
+    else:  # int32 elements, or a uint8 layout's little-endian int32s
+        vals = list(struct.unpack(f"<{head.nbytes // 4}i", head.tobytes()))
+    if min(vals, default=0) < 0:
+        raise CodecError(f"{name}: negative header values {vals}", HEADER)
+    return vals
 
 
 def decode(layout: Layout, msg: Any) -> tuple[dict[str, int], np.ndarray]:
