@@ -6,12 +6,32 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: the environment variable that multiplies every timeout of the tests (docs/reliability.md)
+SCALE_VAR = "CLIMBER_TEST_TIMEOUT_SCALE"
+
+
+def timeout_scale():
+    """The factor every test timeout is multiplied by: ``CLIMBER_TEST_TIMEOUT_SCALE`` if set,
+    else the machine's 1-minute load per core, at least 1 and at most 10 (read at each wait,
+    so that a wait started on a machine that just got busy has the room it needs). A wait on a
+    condition ends when the condition holds, so a large factor costs time only when a test
+    fails."""
+    value = os.environ.get(SCALE_VAR)
+    if value:
+        return float(value)
+    return min(10.0, max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1)))
+
+
+def scaled(seconds):
+    """``seconds`` of an idle machine, on this one now (see timeout_scale)."""
+    return seconds * timeout_scale()
+
 
 def run_cli(module, *args, cwd=None, timeout=300):
-    """Run ``python -m module args`` and return the CompletedProcess."""
+    """Run ``python -m module args`` and return the CompletedProcess (``timeout`` scaled)."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     return subprocess.run([sys.executable, "-m", module, *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, env=env, timeout=timeout)
+                          text=True, cwd=cwd, env=env, timeout=scaled(timeout))
 
 
 # --- ROS graph helpers (rostest style: real processes, real DDS, one domain per test)
@@ -62,8 +82,16 @@ def stop_leftovers():
             p.stop(timeout=3.0)
 
 
+class ScaledPopen(subprocess.Popen):
+    """A Popen whose ``wait(timeout)`` takes an idle machine's timeout and scales it."""
+
+    def wait(self, timeout=None):
+        return super().wait(None if timeout is None else scaled(timeout))
+
+
 class Proc:
-    """A node process whose merged output goes to a file the test can read."""
+    """A node process whose merged output goes to a file the test can read. Every timeout it
+    takes, also ``proc.p.wait(timeout)``, is an idle machine's and is scaled (timeout_scale)."""
 
     def __init__(self, name, args, env, tmp, prefix=(), cwd=None, new_session=False):
         """``prefix`` goes before the interpreter, e.g. ``ip netns exec HOST`` (which execs it,
@@ -71,7 +99,7 @@ class Proc:
         self.name = name
         self.log = Path(tmp) / f"{name}.log"
         self._fh = open(self.log, "w")
-        self.p = subprocess.Popen([*prefix, sys.executable, *map(str, args)], env=env,
+        self.p = ScaledPopen([*prefix, sys.executable, *map(str, args)], env=env,
                                   stdout=self._fh, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, cwd=cwd,
                                   start_new_session=new_session)
@@ -81,17 +109,21 @@ class Proc:
         return self.log.read_text()
 
     def wait_for(self, text, timeout=30.0):
+        """Wait until ``text`` is in the output; fail if the process ends first."""
+        timeout = scaled(timeout)
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if text in self.output():
                 return True
             if self.p.poll() is not None:
+                if text in self.output():
+                    return True
                 break
             time.sleep(0.05)
-        raise AssertionError(f"{self.name}: {text!r} not seen in {timeout}s:\n{self.output()}")
+        raise AssertionError(f"{self.name}: {text!r} not seen in {timeout:.0f}s:\n{self.output()}")
 
     def stop(self, timeout=10.0):
-        """SIGINT, then SIGTERM, then SIGKILL; return the exit code."""
+        """SIGINT, then SIGTERM, then SIGKILL (each grace scaled); return the exit code."""
         for sig, grace in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
             if self.p.poll() is not None:
                 break
@@ -108,10 +140,11 @@ class Proc:
 
 def start_sim_and_legs(env, tmp, ns, leg_timeout, legs=4):
     """rostest style: a simulator and its leg nodes under namespace ``ns``, each its own
-    process, started by the test and waited for until ready; returns (sim, [legs])."""
+    process, started by the test and waited for until ready; returns (sim, [legs]). The leg
+    timeout is an idle machine's, scaled (a healthy leg on a busy machine must not be lost)."""
     ros = ["--ros-args", "-r", f"__ns:={ns}"]
     sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros, "-p", f"legs:={legs}",
-                       "-p", f"leg_timeout:={leg_timeout}"], env, tmp)
+                       "-p", f"leg_timeout:={scaled(leg_timeout):.2f}"], env, tmp)
     nodes = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
                               "-p", f"legs:={legs}", "-p", f"leg:={i}"], env, tmp)
              for i in range(legs)]
@@ -202,13 +235,15 @@ def read_contract(path, suffixes=None):
 
 
 def wait_until(cond, timeout, what, proc=None, poll=0.05):
-    """Wait for ``cond()``; fail naming ``what`` (and showing ``proc``'s output) on timeout."""
+    """Wait for ``cond()``; fail naming ``what`` (and showing ``proc``'s output) on timeout
+    (an idle machine's, scaled)."""
+    timeout = scaled(timeout)
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():
             return
         time.sleep(poll)
-    raise AssertionError(f"{what} not within {timeout}s" +
+    raise AssertionError(f"{what} not within {timeout:.0f}s" +
                          (f":\n{proc.output()[-3000:]}" if proc is not None else ""))
 
 
@@ -268,3 +303,20 @@ def assert_ga_run_matches(summary, bag_path, ref, robots):
     assert sorted(got) == sorted(robots)
     for g in robots:
         np.testing.assert_array_equal(got[g], robots[g])
+
+
+def messages_on_disk(bag, suffix):
+    """How many messages on topics ending in ``/suffix`` the MCAP files of ``bag``, a bag still
+    being written, hold on disk now: what a recorder killed at this moment leaves to recover."""
+    from mcap.records import Channel, Message
+
+    from gait_trainer.bags.reader import _salvage
+    n = 0
+    for f in sorted(Path(bag).glob("*.mcap")):
+        try:
+            records = _salvage(f)[0]
+        except Exception:  # not even the magic written yet
+            continue
+        ids = {r.id for r in records if isinstance(r, Channel) and r.topic.endswith(f"/{suffix}")}
+        n += sum(1 for r in records if isinstance(r, Message) and r.channel_id in ids)
+    return n

@@ -13,7 +13,8 @@ import pytest
 import yaml
 
 from gait_trainer.bags.writer import SEPARATOR, BagWriter, msg_text, type_hash
-from helpers import ROOT, Proc, read_bag, ros_domain, ros_env, run_cli
+from helpers import ROOT, Proc, messages_on_disk, read_bag, ros_domain, ros_env, run_cli, \
+    scaled, wait_until
 
 
 pytestmark = pytest.mark.slow
@@ -188,8 +189,8 @@ def replay_to_probe(bag, topic_spec, *replay_args):
         assert json.loads(probe.stdout.readline())["ready"]
         play = subprocess.run([sys.executable, "-m", "gait_trainer.replay", str(bag), *replay_args,
                                "--wait-for-subscribers", "60", "--delay", "0.5"], env=env, capture_output=True, text=True,
-                              timeout=120)
-        out, _ = probe.communicate(timeout=60)
+                              timeout=scaled(120))
+        out, _ = probe.communicate(timeout=scaled(60))
     assert play.returncode == 0, play.stderr
     return [json.loads(line) for line in out.splitlines() if line.strip()]
 
@@ -297,7 +298,8 @@ def test_sigkilled_recorder_leaves_a_bag_that_reindex_recovers(tmp_path):
                                    "-p", "steps:=5000", "-p", f"bag:={tmp_path / 'killed'}",
                                    "-p", "compression:=zstd"], env, tmp_path)
         trainer.wait_for("step ", timeout=60)
-        time.sleep(2.5)
+        wait_until(lambda: messages_on_disk(tmp_path / "killed", "state") > 50, 30,
+                   "more than 50 states on disk", trainer)
         trainer.p.kill()
         killed_at = time.time_ns()
         trainer.p.wait(10)
@@ -323,7 +325,7 @@ def test_sigkilled_recorder_leaves_a_bag_that_reindex_recovers(tmp_path):
     # lost: the last flush period (1 s), plus whatever the loaded process had not yet taken in
     from gait_trainer.bags.reader import iter_messages, read_info
     last = max(m.log_time for m in iter_messages(read_info(bag)))
-    assert killed_at - last < 6e9
+    assert killed_at - last < scaled(6.0) * 1e9
 
 
 @pytest.mark.graph

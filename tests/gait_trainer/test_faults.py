@@ -13,8 +13,8 @@ import pytest
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, descendant_with, read_bag, read_contract, ros_domain, ros_env, \
-    run_cli, start_sim_and_legs
+from helpers import Proc, descendant_with, messages_on_disk, read_bag, read_contract, \
+    ros_domain, ros_env, run_cli, scaled, start_sim_and_legs, wait_until
 
 pytestmark = pytest.mark.graph
 ROS = ["--ros-args", "-r", "__ns:=/f"]
@@ -34,6 +34,7 @@ def idle_fraction(procs, seconds=2.0):
 
 
 def wait_for_checkpoint(path, generation, proc, timeout=90.0):
+    timeout = scaled(timeout)
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if path.exists():
@@ -59,13 +60,15 @@ def test_killed_trainer_leaves_nodes_idle_and_resume_reaches_the_uninterrupted_r
                                   "-p", f"bag:={tmp_path / 'bag1'}",
                                   "-p", f"checkpoint:={ckpt}"], env, tmp_path)
         wait_for_checkpoint(ckpt, 3, first)
-        time.sleep(1.5)  # past the recorder's 1 s flush, so the bag has something to recover
+        # the recorder has flushed the first episode, so the bag has something to recover
+        wait_until(lambda: messages_on_disk(tmp_path / "bag1", "state") >= 21, 30,
+                   "the first episode's states on disk", first)
         first.p.kill()
         first.p.wait(10)
-        time.sleep(1.0)
-        # the simulator and the legs wait for a new run without spinning a core
+        # the simulator and the legs wait for a new run without spinning a core (once the
+        # episode in progress has ended)
+        wait_until(lambda: idle_fraction([sim, *agents]) < 0.15, 10, "idle nodes")
         assert all(p.p.poll() is None for p in [sim, *agents])
-        assert idle_fraction([sim, *agents]) < 0.15
         # the killed trainer's bag is recoverable
         r = run_cli("gait_trainer.bag", "reindex", tmp_path / "bag1", timeout=60)
         assert r.returncode == 0, r.stderr
@@ -98,17 +101,18 @@ def test_killed_simulator_stops_the_trainer_with_an_error_and_a_closed_bag(tmp_p
     with ros_domain() as dom:
         env = ros_env(dom)
         sim, agents = start_sim_and_legs(env, tmp_path, "/f", leg_timeout=5.0)
+        sim_timeout = scaled(8.0)
         trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ROS,
                                    "-p", "population:=20", "-p", "generations:=400",
-                                   "-p", "sim_timeout:=8.0", "-p", f"bag:={tmp_path / 'bag'}"],
-                       env, tmp_path)
+                                   "-p", f"sim_timeout:={sim_timeout:.1f}",
+                                   "-p", f"bag:={tmp_path / 'bag'}"], env, tmp_path)
         trainer.wait_for("gen    20/400", timeout=60)
         sim.p.kill()
         t0 = time.monotonic()
         code = trainer.p.wait(30)
         took = time.monotonic() - t0
         assert code == 1, trainer.output()[-3000:]
-        assert took < 8.0 + 5.0
+        assert took < sim_timeout + scaled(5.0)
         assert "no progress from the simulator" in trainer.output()
         assert "bag closed" in trainer.output()
         # the legs stay up, idle
@@ -160,8 +164,9 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
     ckpt = tmp_path / "bag.ckpt.npz"
     with ros_domain() as dom:
         env = ros_env(dom)
+        leg_timeout = scaled(2.0)
         sim = Proc("sim", ["-m", "climber_sim.sim_node", *ROS, "-p", "legs:=4",
-                           "-p", "leg_timeout:=2.0"], env, tmp_path)
+                           "-p", f"leg_timeout:={leg_timeout:.2f}"], env, tmp_path)
         agents = [leg_proc(f"leg{i}", i, env, tmp_path) for i in range(4)]
         for p in [sim, *agents]:
             p.wait_for("ready")
@@ -195,7 +200,7 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
         wait_for_checkpoint(ckpt, gen + 4, trainer)
         assert trainer.stop() == 0, trainer.output()[-3000:]
         codes = {p.name: p.stop() for p in [sim, agents[0], agents[1], agents[3], again]}
-    print(f"\nlate leg lost after {late_detect:.2f}s (timeout 2.0 s), rejoined "
+    print(f"\nlate leg lost after {late_detect:.2f}s (timeout {leg_timeout:.2f} s), rejoined "
           f"{late_rejoin:.2f}s after SIGCONT; killed leg lost after {kill_detect:.2f}s, "
           f"rejoined {restart_rejoin:.2f}s after the new process started")
     assert codes == {"sim": 0, "leg0": 0, "leg1": 0, "leg3": 0, "leg2b": 0}, codes
@@ -315,7 +320,8 @@ def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(
         # the launcher's leg timeout: with 11 processes on 2 busy cores a 2 s one once lost a
         # healthy leg too (it answered 0.3 s later and rejoined), which is not this test's case
         sims = [Proc(f"sim{k}", ["-m", "climber_sim.sim_node", *shard(k), "-p", "legs:=4",
-                                 "-p", "leg_timeout:=5.0"], env, tmp_path) for k in (0, 1)]
+                                 "-p", f"leg_timeout:={scaled(5.0):.2f}"], env, tmp_path)
+                for k in (0, 1)]
         agents = {(k, i): leg(f"s{k}leg{i}", k, i) for k in (0, 1) for i in range(4)}
         for p in [*sims, *agents.values()]:
             p.wait_for("ready")

@@ -10,7 +10,7 @@ from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
 from helpers import (Proc, assert_q_run_matches, read_bag, ros_domain, ros_env, run_cli,
-                     start_sim_and_legs)
+                     scaled, start_sim_and_legs)
 
 pytestmark = pytest.mark.graph
 
@@ -138,7 +138,7 @@ def test_two_graphs_on_two_domains_do_not_mix(tmp_path):
                  "--no-record", "--json", str(out / "s.json")],
                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=out)))
         for seed, out, p in runs:
-            log, _ = p.communicate(timeout=240)
+            log, _ = p.communicate(timeout=scaled(240))
             assert p.returncode == 0, log[-3000:]
     for seed, out, _ in runs:
         s = json.loads((out / "s.json").read_text())
@@ -209,7 +209,7 @@ def test_two_robots_on_one_domain_under_two_namespaces_do_not_mix(tmp_path):
                  "--bag", str(out / "bag"), "--json", str(out / "s.json")],
                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=out)))
         for ns, seed, out, p in runs:
-            log, _ = p.communicate(timeout=240)
+            log, _ = p.communicate(timeout=scaled(240))
             assert p.returncode == 0, log[-3000:]
     for ns, seed, out, _ in runs:
         s = json.loads((out / "s.json").read_text())

@@ -10,7 +10,7 @@ from climber_sim.geometry import NO_LEG, neighbours
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
-from helpers import ROOT, Proc, ros_domain, ros_env
+from helpers import ROOT, Proc, ros_domain, ros_env, scaled
 
 pytestmark = pytest.mark.graph
 LEGS, REPEAT = 4, 3
@@ -66,7 +66,8 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
         assert trainer.p.wait(300) == 0, trainer.output()[-3000:]
         probe.wait_for('"sent"', timeout=120)  # it gives up matching 90 s after its start
         alive = {p.name: p.p.poll() is None for p in [sim, *legs]}
-        time.sleep(2.5)  # two more rounds of /diagnostics from the nodes still running
+        # two more rounds of /diagnostics (1 s timers) from the nodes still running
+        time.sleep(scaled(2.5))
         codes = {p.name: p.stop() for p in [sim, *legs, probe]}
     assert all(alive.values()), alive
     assert codes == {**{p.name: 0 for p in [sim, *legs]}, "probe": 0}, codes

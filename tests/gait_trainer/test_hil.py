@@ -14,7 +14,7 @@ from climber_sim.rig import write_rig_map
 from gait_trainer.config import PAPER, TrainConfig
 from gait_trainer.q_run import QRun
 from helpers import (Proc, assert_ga_run_matches, assert_q_run_matches, in_process_ga_robots,
-                     read_bag, ros_domain, ros_env)
+                     read_bag, ros_domain, ros_env, scaled)
 
 pytest.importorskip("pymodbus")
 pytestmark = pytest.mark.graph
@@ -47,7 +47,7 @@ def params(d):
 def start_rig(tmp, env, port, mapfile, seed, seal_failure, faults=()):
     rig = Proc("rig", ["-m", "climber_sim.rig", "--map", mapfile, "--port", port, "--seed", seed,
                        "--seal-failure", seal_failure, "--travel-s", 0.01, "--vacuum-s", 0.01,
-                       "--duration", 170, *[x for f in faults for x in ("--fault", f)]], env, tmp)
+                       "--duration", round(scaled(170)), *[x for f in faults for x in ("--fault", f)]], env, tmp)
     rig.wait_for("[rig] serving", timeout=30)
     return rig
 

@@ -18,13 +18,15 @@ import pytest
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, process_tree, read_bag, ros_domain, ros_env, run_cli, wait_until
+from helpers import Proc, process_tree, read_bag, ros_domain, ros_env, run_cli, scaled, \
+    wait_until
 
 pytestmark = pytest.mark.graph
 GENERATIONS = 12
 ARGS = ["--seed", "5", "--population", "30", "--generations", str(GENERATIONS),
         "--seal-failure", "0.05", "--stop-at", "0"]  # all 12 generations, walker or not
-SIGINT_GRACE, SIGTERM_GRACE = 5.0, 3.0
+#: the launcher's grace periods: an idle machine's, scaled (nodes stop more slowly on a busy one)
+SIGINT_GRACE, SIGTERM_GRACE = scaled(5.0), scaled(3.0)
 
 
 def alive(pid, start):

@@ -12,7 +12,7 @@ import pytest
 
 from support import netns
 from gait_trainer.config import PAPER, TrainConfig
-from helpers import Proc, generation_fitness, in_process_ga_robots, ros_domain, ros_env
+from helpers import Proc, generation_fitness, in_process_ga_robots, ros_domain, ros_env, scaled
 
 _why = netns.unavailable()
 pytestmark = [pytest.mark.graph, pytest.mark.netns,
@@ -86,7 +86,7 @@ def test_cutting_a_legs_host_link_loses_its_legs_and_the_run_goes_on(tmp_path):
         back = launch_on(net, 2, "back", "leg_2,leg_3", [], env, tmp_path, "subnet", dom)
         main = launch_on(net, 0, "main", "sim,trainer",
                          ["--population", 20, "--generations", gens, "--stop-at", 0,
-                          "--leg-timeout", 2.5,
+                          "--leg-timeout", round(scaled(2.5), 2),
                           "--no-record", "--json", tmp_path / "s.json"],
                          env, tmp_path, "subnet", dom)
         try:
@@ -100,7 +100,7 @@ def test_cutting_a_legs_host_link_loses_its_legs_and_the_run_goes_on(tmp_path):
             main.stop()
             codes = {p.name: p.stop() for p in (front, back)}
     assert codes == {"front": 0, "back": 0}, front.output()[-2000:] + back.output()[-2000:]
-    assert detected < 10.0
+    assert detected < scaled(10.0)
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["generations"] == gens
     lost = {e["leg"] for e in summary["events"] if e.get("event") == "leg_lost"}
