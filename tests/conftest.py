@@ -1,6 +1,60 @@
-"""Shared test fixtures."""
+"""Shared test fixtures, and the order and grouping of the tests for parallel workers."""
+import os
+
 import numpy as np
 import pytest
+
+#: where the last run's test durations are kept (pytest's cache), to start the longest first
+DURATIONS_KEY = "climber/durations"
+#: a test's expected seconds when the last run did not time it: by marker, else this
+GUESS = {"graph": 20.0, "netns": 20.0, "slow": 5.0}
+UNKNOWN = 0.1
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``./dev test`` runs one worker per core, ``--dist loadgroup``):
+
+    * the tests of a module that share a module- or session-scoped fixture of the project (a
+      launched graph whose bag several tests read, a report) go to one worker, so the fixture
+      runs once;
+    * the longest tests start first (their time in the last run, else a guess by marker), so
+      that no graph test is left to run alone at the end while the other workers are idle.
+
+    Every test starts its graph on a ROS domain of its own (helpers.ros_domain), so tests on
+    different workers never hear each other. A serial run keeps the collection order."""
+    if "PYTEST_XDIST_WORKER" not in os.environ:  # not an xdist worker
+        return
+    last = config.cache.get(DURATIONS_KEY, {}) if config.cache is not None else {}
+
+    def expected(item):
+        if item.nodeid in last:
+            return last[item.nodeid]
+        return max([GUESS[m.name] for m in item.iter_markers() if m.name in GUESS],
+                   default=UNKNOWN)
+    items.sort(key=expected, reverse=True)   # stable: a module's tests keep their order
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        shared = [d for defs in (info.name2fixturedefs.values() if info else ())
+                  for d in defs[-1:] if d.scope in ("module", "session") and d.baseid]
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
+
+
+_durations = {}
+
+
+def pytest_runtest_logreport(report):
+    """Collect each test's time (setup + call + teardown) for the next run's order."""
+    _durations[report.nodeid.split("@", 1)[0]] = (
+        _durations.get(report.nodeid.split("@", 1)[0], 0.0) + report.duration)
+
+
+def pytest_sessionfinish(session):
+    if hasattr(session.config, "workerinput") or session.config.cache is None or not _durations:
+        return
+    known = session.config.cache.get(DURATIONS_KEY, {})
+    session.config.cache.set(DURATIONS_KEY, {**known, **_durations})
 
 
 @pytest.fixture(autouse=True)
