@@ -25,7 +25,8 @@ def pytest_collection_modifyitems(config, items):
     different workers never hear each other. A serial run keeps the collection order."""
     if "PYTEST_XDIST_WORKER" not in os.environ:  # not an xdist worker
         return
-    last = config.cache.get(DURATIONS_KEY, {}) if config.cache is not None else {}
+    cache = getattr(config, "cache", None)   # None with -p no:cacheprovider
+    last = cache.get(DURATIONS_KEY, {}) if cache is not None else {}
 
     def expected(item):
         if item.nodeid in last:
@@ -51,10 +52,10 @@ def pytest_runtest_logreport(report):
 
 
 def pytest_sessionfinish(session):
-    if hasattr(session.config, "workerinput") or session.config.cache is None or not _durations:
+    cache = getattr(session.config, "cache", None)
+    if "PYTEST_XDIST_WORKER" in os.environ or cache is None or not _durations:
         return
-    known = session.config.cache.get(DURATIONS_KEY, {})
-    session.config.cache.set(DURATIONS_KEY, {**known, **_durations})
+    cache.set(DURATIONS_KEY, {**cache.get(DURATIONS_KEY, {}), **_durations})
 
 
 @pytest.fixture(autouse=True)
