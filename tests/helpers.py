@@ -27,6 +27,17 @@ def scaled(seconds):
     return seconds * timeout_scale()
 
 
+#: the most a scaled leg timeout grows to: half the trainer's default ``sim_timeout`` (40 s), so
+#: that a trainer started with its defaults waits for a lost leg rather than giving up first
+LEG_TIMEOUT_MAX = 20.0
+
+
+def scaled_leg_timeout(seconds):
+    """A leg timeout of ``seconds`` on an idle machine, scaled, at most LEG_TIMEOUT_MAX (and
+    never below ``seconds``)."""
+    return max(seconds, min(scaled(seconds), LEG_TIMEOUT_MAX))
+
+
 def run_cli(module, *args, cwd=None, timeout=300):
     """Run ``python -m module args`` and return the CompletedProcess (``timeout`` scaled)."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -141,10 +152,11 @@ class Proc:
 def start_sim_and_legs(env, tmp, ns, leg_timeout, legs=4):
     """rostest style: a simulator and its leg nodes under namespace ``ns``, each its own
     process, started by the test and waited for until ready; returns (sim, [legs]). The leg
-    timeout is an idle machine's, scaled (a healthy leg on a busy machine must not be lost)."""
+    timeout is an idle machine's, scaled (scaled_leg_timeout: a healthy leg on a busy machine must not
+    be lost)."""
     ros = ["--ros-args", "-r", f"__ns:={ns}"]
     sim = Proc("sim", ["-m", "climber_sim.sim_node", *ros, "-p", f"legs:={legs}",
-                       "-p", f"leg_timeout:={scaled(leg_timeout):.2f}"], env, tmp)
+                       "-p", f"leg_timeout:={scaled_leg_timeout(leg_timeout):.2f}"], env, tmp)
     nodes = [Proc(f"leg{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
                               "-p", f"legs:={legs}", "-p", f"leg:={i}"], env, tmp)
              for i in range(legs)]

@@ -14,7 +14,7 @@ from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from helpers import Proc, descendant_with, messages_on_disk, read_bag, read_contract, \
-    ros_domain, ros_env, run_cli, scaled, start_sim_and_legs, wait_until
+    ros_domain, ros_env, run_cli, scaled, scaled_leg_timeout, start_sim_and_legs, wait_until
 
 pytestmark = pytest.mark.graph
 ROS = ["--ros-args", "-r", "__ns:=/f"]
@@ -164,7 +164,7 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
     ckpt = tmp_path / "bag.ckpt.npz"
     with ros_domain() as dom:
         env = ros_env(dom)
-        leg_timeout = scaled(2.0)
+        leg_timeout = scaled_leg_timeout(2.0)
         sim = Proc("sim", ["-m", "climber_sim.sim_node", *ROS, "-p", "legs:=4",
                            "-p", f"leg_timeout:={leg_timeout:.2f}"], env, tmp_path)
         agents = [leg_proc(f"leg{i}", i, env, tmp_path) for i in range(4)]
@@ -320,7 +320,8 @@ def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(
         # the launcher's leg timeout: with 11 processes on 2 busy cores a 2 s one once lost a
         # healthy leg too (it answered 0.3 s later and rejoined), which is not this test's case
         sims = [Proc(f"sim{k}", ["-m", "climber_sim.sim_node", *shard(k), "-p", "legs:=4",
-                                 "-p", f"leg_timeout:={scaled(5.0):.2f}"], env, tmp_path)
+                                 "-p", f"leg_timeout:={scaled_leg_timeout(5.0):.2f}"],
+                     env, tmp_path)
                 for k in (0, 1)]
         agents = {(k, i): leg(f"s{k}leg{i}", k, i) for k in (0, 1) for i in range(4)}
         for p in [*sims, *agents.values()]:

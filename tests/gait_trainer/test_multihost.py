@@ -12,7 +12,8 @@ import pytest
 
 from support import netns
 from gait_trainer.config import PAPER, TrainConfig
-from helpers import Proc, generation_fitness, in_process_ga_robots, ros_domain, ros_env, scaled
+from helpers import Proc, generation_fitness, in_process_ga_robots, ros_domain, ros_env, scaled, \
+    scaled_leg_timeout
 
 _why = netns.unavailable()
 pytestmark = [pytest.mark.graph, pytest.mark.netns,
@@ -86,7 +87,7 @@ def test_cutting_a_legs_host_link_loses_its_legs_and_the_run_goes_on(tmp_path):
         back = launch_on(net, 2, "back", "leg_2,leg_3", [], env, tmp_path, "subnet", dom)
         main = launch_on(net, 0, "main", "sim,trainer",
                          ["--population", 20, "--generations", gens, "--stop-at", 0,
-                          "--leg-timeout", round(scaled(2.5), 2),
+                          "--leg-timeout", round(scaled_leg_timeout(2.5), 2),
                           "--no-record", "--json", tmp_path / "s.json"],
                          env, tmp_path, "subnet", dom)
         try:
