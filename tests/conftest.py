@@ -13,13 +13,10 @@ UNKNOWN = 0.1
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Under pytest-xdist (``./dev test`` runs one worker per core, ``--dist loadgroup``):
-
-    * the tests of a module that share a module- or session-scoped fixture of the project (a
-      launched graph whose bag several tests read, a report) go to one worker, so the fixture
-      runs once;
-    * the longest tests start first (their time in the last run, else a guess by marker), so
-      that no graph test is left to run alone at the end while the other workers are idle.
+    """Under pytest-xdist (``./dev test`` runs one worker per core, ``--dist loadfile``: the
+    tests of a module stay on one worker, so a module-scoped fixture such as the launched graph
+    whose bags test_bags.py reads runs once), each worker runs the longest tests of its modules
+    first (their time in the last run, else a guess by marker).
 
     Every test starts its graph on a ROS domain of its own (helpers.ros_domain), so tests on
     different workers never hear each other. A serial run keeps the collection order."""
@@ -34,12 +31,6 @@ def pytest_collection_modifyitems(config, items):
         return max([GUESS[m.name] for m in item.iter_markers() if m.name in GUESS],
                    default=UNKNOWN)
     items.sort(key=expected, reverse=True)   # stable: a module's tests keep their order
-    for item in items:
-        info = getattr(item, "_fixtureinfo", None)
-        shared = [d for defs in (info.name2fixturedefs.values() if info else ())
-                  for d in defs[-1:] if d.scope in ("module", "session") and d.baseid]
-        if shared:
-            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
 
 
 _durations = {}
