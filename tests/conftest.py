@@ -1,6 +1,52 @@
-"""Shared test fixtures."""
+"""Shared test fixtures, and the order and grouping of the tests for parallel workers."""
+import os
+
 import numpy as np
 import pytest
+
+#: where the last run's test durations are kept (pytest's cache), to start the longest first
+DURATIONS_KEY = "climber/durations"
+#: a test's expected seconds when the last run did not time it: by marker, else this
+GUESS = {"graph": 20.0, "netns": 20.0, "slow": 5.0}
+UNKNOWN = 0.1
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``./dev test`` runs one worker per core, ``--dist loadfile``: the
+    tests of a module stay on one worker, so a module-scoped fixture such as the launched graph
+    whose bags test_bags.py reads runs once), each worker runs the longest tests of its modules
+    first (their time in the last run, else a guess by marker).
+
+    Every test starts its graph on a ROS domain of its own (helpers.ros_domain), so tests on
+    different workers never hear each other. A serial run keeps the collection order."""
+    if "PYTEST_XDIST_WORKER" not in os.environ:  # not an xdist worker
+        return
+    cache = getattr(config, "cache", None)   # None with -p no:cacheprovider
+    last = cache.get(DURATIONS_KEY, {}) if cache is not None else {}
+
+    def expected(item):
+        if item.nodeid in last:
+            return last[item.nodeid]
+        return max([GUESS[m.name] for m in item.iter_markers() if m.name in GUESS],
+                   default=UNKNOWN)
+    items.sort(key=expected, reverse=True)   # stable: a module's tests keep their order
+
+
+_durations = {}
+
+
+def pytest_runtest_logreport(report):
+    """Collect each test's time (setup + call + teardown) for the next run's order."""
+    _durations[report.nodeid.split("@", 1)[0]] = (
+        _durations.get(report.nodeid.split("@", 1)[0], 0.0) + report.duration)
+
+
+def pytest_sessionfinish(session):
+    cache = getattr(session.config, "cache", None)
+    if "PYTEST_XDIST_WORKER" in os.environ or cache is None or not _durations:
+        return
+    cache.set(DURATIONS_KEY, {**cache.get(DURATIONS_KEY, {}), **_durations})
 
 
 @pytest.fixture(autouse=True)
