@@ -205,8 +205,8 @@ def test_messages_before_the_run_configuration_are_kept():
     assert leg.on_state(1, 0, 0, mine.data) == []
     leg.configure(dataclasses.asdict(cfg))
     acted = leg.try_act()
-    assert [a[0] for a in acted] == ["message", "action"]
-    assert acted[1][1] == {"episode": 1, "step": 0, "leg": 0, "run": 0, "sender": leg.sender,
+    assert [a[0] for a in acted] == ["action"]  # nothing to post at step 0
+    assert acted[0][1] == {"episode": 1, "step": 0, "leg": 0, "run": 0, "sender": leg.sender,
                            "waiting": 0}
 
 

@@ -250,7 +250,7 @@ def test_a_neighbour_takes_messages_from_one_sender_one_step_one_run():
     leg.set_genomes(1, np.zeros((2, BITS), np.uint8))
     k = leg.listens[0]
     st0 = states_of(server.start_episode(1, 0, 2, 20, np.zeros(4, bool)))[0]
-    assert [r[0] for r in leg.on_state(1, 0, 0, *own(st0, 0)[:1], tok)] == ["message", "action"]
+    assert [r[0] for r in leg.on_state(1, 0, 0, *own(st0, 0)[:1], tok)] == ["action"]
     m = np.full(2, 0x14, np.uint8)
     assert leg.on_message(1, 1, k, m, 70, tok) == []                    # k's first: bound
     assert leg.on_message(1, 1, k, m + 1, 71, tok) == []                # another sender

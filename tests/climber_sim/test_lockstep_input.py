@@ -107,8 +107,7 @@ def test_a_bad_run_configuration_leaves_the_current_run_in_place():
     with pytest.raises(CodecError):
         leg.configure({**RUN, "run_id": "b", "algo": "q", "alpha": float("inf")})
     assert leg.run.run_id == "a" and leg.algo == "ga" and 1 in leg.genomes
-    assert [kind for kind, *_ in leg.on_state(1, 0, 0, np.full(3, 4, np.int32))] == [
-        "message", "action"]
+    assert [kind for kind, *_ in leg.on_state(1, 0, 0, np.full(3, 4, np.int32))] == ["action"]
 
 
 @pytest.mark.parametrize("population, steps, mask, text", [
@@ -146,8 +145,9 @@ def test_a_leg_refuses_states_that_do_not_fit_and_keeps_the_first_of_duplicates(
             a.on_state(1, 0, final, words, None, lost)
         assert err.value.kind == kind and text in str(err.value), str(err.value)
     assert a.states == {}
-    # step 0 needs no message list: the leg posts and acts; a second state for it is stale now
-    assert [k for k, *_ in a.on_state(1, 0, 0, np.full(3, 4, np.int32))] == ["message", "action"]
+    # step 0 needs no message list (and nobody reads one): the leg acts; a second state for it
+    # is stale now
+    assert [k for k, *_ in a.on_state(1, 0, 0, np.full(3, 4, np.int32))] == ["action"]
     assert a.last == (1, 0) and a.counters.acted == 1
     assert a.on_state(1, 0, 0, np.zeros(3, np.int32)) == [] and a.counters.stale == 1
 

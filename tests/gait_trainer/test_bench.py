@@ -162,8 +162,8 @@ def test_quick_bench_reports_every_section(tmp_path):
         assert nodes <= names
         assert all(p["VmHWM_kB"] > 0 for p in q["processes"].values())
         assert q["floor"]["decentralised"]["steps_per_s"] > 0
-    for r in g["floor"]["lockstep"]:  # every graph rate against the floor beside it
-        assert r["graph_steps_per_s"] > 0 and r["decentralised"]["ratio"] > 0
+    for row in g["floor"]["lockstep"]:  # every graph rate against the floor beside it
+        assert row["graph_steps_per_s"] > 0 and row["decentralised"]["ratio"] > 0
     assert g["floor"]["ga"]["ratio"] > 0
     sc = g["scaling"]  # one point in --quick: P=100, 4 legs
     assert [(r["legs"], r["population"]) for r in sc["rows"]] == [(4, 100)]

@@ -44,7 +44,7 @@ def test_ga_through_the_graph_equals_in_process(tmp_path, legs):
     assert len(bag[f"{ns}/reward"]) == 3 * 20
     for i in range(legs):
         assert len(bag[f"{ns}/leg_{i}/action"]) == 3 * 20
-        assert len(bag[f"{ns}/leg_{i}/message"]) == 3 * 20  # steps 0..19: none when final
+        assert len(bag[f"{ns}/leg_{i}/message"]) == 3 * 19  # steps 1..19: read from step 1
     assert_legs_hear_only_their_own_state(tmp_path / "bag", ns, legs)
     stats = bag[f"{ns}/ga_stats"]
     assert len(stats) == 3

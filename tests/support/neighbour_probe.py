@@ -71,8 +71,8 @@ def main() -> None:
         for t in (0, 1):
             pub["state"].publish(codec.encode(layouts.LEG_STATE, {
                 "episode": e, "step": t, "final": 0, "run": token, "lost": 0}, inputs[f"w{t}"]))
-            until(lambda: got("message", e, t), f"the leg's message of ({e}, {t})")
-        until(lambda: got("action", e, 0), f"the leg's action of ({e}, 0)")
+            what = ("message", e, t) if t else ("action", e, t)  # nothing is posted at step 0
+            until(lambda: got(*what), f"the leg's {what[0]} of ({e}, {t})")
         if got("action", e, 1):
             print(json.dumps({"acted_before_its_neighbours": [e, 1]}), flush=True)
         for k, sender in NEIGHBOUR_SENDERS.items():

@@ -343,9 +343,11 @@ class LegAgent:
         return out + self._act(key, held, f)
 
     def _post(self, key: tuple[int, int], final: int, f: dict[str, np.ndarray]) -> list[tuple]:
-        """This leg's message for ``key``, once; none for a final state, nor while the simulator
-        has this leg for lost (nobody listens to it then)."""
-        if key <= self.posted or final or f["lost"][0]:
+        """This leg's message for ``key``, once; none where nobody reads it: in a final state,
+        while the simulator has this leg for lost, and at step 0 unless the run's legs view the
+        whole robot (the message slots read 0 at step 0)."""
+        if (key <= self.posted or final or f["lost"][0]
+                or (key[1] == 0 and not self._robot_wide())):
             return []
         self.posted = key
         e, t = key

@@ -133,7 +133,7 @@ def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
     ns = rep["namespace"]
     expect = {f"{ns}/state": steps + 1, f"{ns}/reward": steps,
               **{f"{ns}/leg_{i}/state": steps + 1 for i in range(legs)},
-              **{f"{ns}/leg_{i}/message": steps for i in range(legs)},
+              **{f"{ns}/leg_{i}/message": steps - 1 for i in range(legs)},  # none at step 0
               **{f"{ns}/leg_{i}/action": steps for i in range(legs)}}
     bad += [f"bag has {counts.get(t)} messages on {t}, expected {n}"
             for t, n in expect.items() if counts.get(t) != n]

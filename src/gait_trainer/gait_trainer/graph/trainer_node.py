@@ -400,7 +400,8 @@ class TrainerNode(runtime.ContractNode):
                                name(topics.REWARD): cfg.steps,
                                **{name(topics.leg_state(i)): cfg.steps + 1
                                   for i in range(cfg.legs)},
-                               **{name(topics.leg_message(i)): cfg.steps for i in live},
+                               # from step 1 on (step 0 too with --q-view robot)
+                               **{name(topics.leg_message(i)): cfg.steps - 1 for i in live},
                                **{name(topics.leg_action(i)): cfg.steps for i in live}}
         return summarize_online(self.trace, self.inbox.events, time.perf_counter() - t0)
 
