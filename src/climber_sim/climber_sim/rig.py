@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import signal
 import sys
 import threading
 import time
@@ -469,15 +470,15 @@ def main(argv: list[str] | None = None) -> int:
         f"{regmap.unit} (travel {cfg.travel_s} s, vacuum {cfg.vacuum_s} s, seal failure "
         f"{cfg.seal_failure}, seed {cfg.seed})")
     end = time.monotonic() + ns.duration if ns.duration > 0 else None
-    try:
-        while not rig.stopped.wait(0.2):
-            if end is not None and time.monotonic() >= end:
-                say("[rig] duration reached")
-                break
-    except KeyboardInterrupt:
-        pass
+    asked = []  # SIGINT or SIGTERM: a stop request, taken between waits (never mid-shutdown)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: asked.append(signum))
+    while not asked and not rig.stopped.wait(0.2):
+        if end is not None and time.monotonic() >= end:
+            say("[rig] duration reached")
+            break
     stopped_by_fault = rig.robot.active("stop") is not None
-    rig.stop()
+    rig.stop(timeout=2.0)
     say("[rig] stopped")
     return 3 if stopped_by_fault else 0
 
