@@ -57,8 +57,7 @@ class LegNode(runtime.ContractNode):
         #: what this leg waits for (see LegAgent.waiting), since when, and whether it said so
         self.wait: tuple[tuple[int, ...], float, bool] = ((), 0.0, False)
         self.create_timer(1.0, self.on_diagnostics)
-        self.create_timer(0.05, self.announce)
-        self.create_timer(0.05, self.on_wait_check)
+        self.create_timer(0.05, self.on_tick)
         self.genomes_sub = None
         self.started = time.monotonic()
         self.ready_timer = self.create_timer(0.05, self.on_ready_check)
@@ -99,6 +98,11 @@ class LegNode(runtime.ContractNode):
             self.neighbour_subs[k] = self.create_subscription(
                 S, topics.leg_message(k), lambda msg, k=k: self.on_neighbour(msg, k),
                 qos.inbox(qos.LOCKSTEP))
+
+    def on_tick(self) -> None:
+        """The leg's one periodic check: announce a run, tell of a long wait."""
+        self.announce()
+        self.on_wait_check()
 
     def on_wait_check(self) -> None:
         """Tell the simulator which legs this one waits for, once it has waited
