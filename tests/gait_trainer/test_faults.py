@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from climber_sim.geometry import neighbours
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
@@ -242,8 +243,9 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     actions and messages for the current step from another sender, of another run and naming
     another leg, exact copies of the leg's own and old steps of its sender with other values. The
     run still equals the in-process one; the simulator and leg 2's listeners count each kind, and
-    the simulator reports the second sender once. Leg 3 is stopped for a moment three times, so
-    that copies also arrive while a step is open. The paper's message list (``--message
+    the simulator reports the second sender once. A leg that leg 2 does not listen to is
+    stopped for a moment three times, so that copies of leg 2's actions also arrive while a step
+    is open. The paper's message list (``--message
     action``), so that the listeners read the action part of leg 2's messages."""
     from pathlib import Path
     # 50 generations: about 8 s of run, so that the probe (which may match the graph seconds
@@ -262,17 +264,20 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
         probe.wait_for("probe ready", timeout=60)
         # an exact copy reaches the simulator after the leg's own action, one hop later: on a
         # quiet machine every leg has answered by then and the copy is merely stale. Stopping
-        # leg 3 for a moment keeps a step open, so the copies made meanwhile are duplicates
+        # another leg for a moment keeps a step open, so the copies made meanwhile are
+        # duplicates. Not a leg that leg 2 listens to: leg 2 would then wait for it as well, and
+        # act (and be copied) only once the step is about to close
         probe.wait_for("probe copying", timeout=120)
-        leg3 = descendant_with(launch.p.pid, "leg_agent.leg_node", "leg:=3")
+        held = next(k for k in range(4) if k != 2 and k not in neighbours(4)[2])
+        pid = descendant_with(launch.p.pid, "leg_agent.leg_node", f"leg:={held}")
         for _ in range(3):
-            assert launch.p.poll() is None, "the run ended before leg 3 was stopped"
-            os.kill(leg3, signal.SIGSTOP)
+            assert launch.p.poll() is None, f"the run ended before leg {held} was stopped"
+            os.kill(pid, signal.SIGSTOP)
             try:
                 time.sleep(0.6)  # long enough for a lagging probe to catch up; inside the 5 s
                 # leg timeout
             finally:
-                os.kill(leg3, signal.SIGCONT)
+                os.kill(pid, signal.SIGCONT)
             time.sleep(0.3)
         code = launch.p.wait(300)
         launch.stop()
