@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from climber_sim.model import SimParams
-from gait_trainer.bench import baseline
+from gait_trainer.bench import QUICK, baseline
 from gait_trainer.bench.graph import generation_times, step_times
 from gait_trainer.episode import EpisodeParams, run_episode
 from gait_trainer.ga import random_population
@@ -168,8 +168,9 @@ def test_quick_bench_reports_every_section(tmp_path):
     sc = g["scaling"]  # one point in --quick: P=100, 4 legs
     assert [(r["legs"], r["population"]) for r in sc["rows"]] == [(4, 100)]
     assert sc["rows"][0]["returncode"] == 0 and sc["rows"][0]["s_per_generation"] > 0
-    w = g["walking"]  # the default job through the graph, seed 5
-    assert [r["seed"] for r in w["rows"]] == [5] and w["rows"][0]["returncode"] == 0
+    w = g["walking"]  # the default job through the graph, on the quick seed
+    assert [r["seed"] for r in w["rows"]] == list(QUICK.graph_walking_seeds)
+    assert w["rows"][0]["returncode"] == 0
     assert w["rows"][0]["walked"] is True and w["walked"] == 1
     assert (tmp_path / "b.png").is_file() and (tmp_path / "b.svg").is_file()
     assert "[throughput]" in r.stdout and "[graph]" in r.stdout

@@ -102,12 +102,14 @@ def test_killed_simulator_stops_the_trainer_with_an_error_and_a_closed_bag(tmp_p
     with ros_domain() as dom:
         env = ros_env(dom)
         sim, agents = start_sim_and_legs(env, tmp_path, "/f", leg_timeout=5.0)
-        sim_timeout = scaled(8.0)
+        # no step for 4 s on an idle machine is a dead simulator (the run is 20 ms a step)
+        sim_timeout = scaled(4.0)
         trainer = Proc("trainer", ["-m", "gait_trainer.graph.trainer_node", *ROS,
-                                   "-p", "population:=20", "-p", "generations:=400",
+                                   "-p", "population:=20", "-p", "generations:=60",
                                    "-p", f"sim_timeout:={sim_timeout:.1f}",
                                    "-p", f"bag:={tmp_path / 'bag'}"], env, tmp_path)
-        trainer.wait_for("gen    20/400", timeout=60)
+        # a run under way, with statistics (a line every 3 generations), far from its end
+        trainer.wait_for("gen     3/60", timeout=60)
         sim.p.kill()
         t0 = time.monotonic()
         code = trainer.p.wait(30)
@@ -238,6 +240,21 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
         np.testing.assert_array_equal(mine[t], got[t])
 
 
+def last_copy_settles(probe, quiet=0.3, timeout=10.0):
+    """Wait until the probe has printed no new ``copied action`` line for ``quiet`` s (both
+    scaled): the step it copied last is the one the graph is held in."""
+    quiet, end = scaled(quiet), time.monotonic() + scaled(timeout)
+    last, since = None, time.monotonic()
+    while time.monotonic() < end:
+        copies = [line for line in probe.output().splitlines() if line.startswith("copied action")]
+        if copies and copies[-1] != last:
+            last, since = copies[-1], time.monotonic()
+        elif last is not None and time.monotonic() - since >= quiet:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the probe's copies did not settle in {timeout}s (last: {last})")
+
+
 def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):
     """A probe publishes on leg 2's action and message topics during a run (from episode 2 on):
     actions and messages for the current step from another sender, of another run and naming
@@ -255,8 +272,10 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     probe_py = Path(__file__).resolve().parents[1] / "support" / "action_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
+        # a leg timeout that outlasts the holds below on a loaded machine
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
                                  "--population", "30", "--generations", "50",
+                                 "--leg-timeout", f"{scaled_leg_timeout(5.0):.2f}",
                                  "--seal-failure", "0.05", "--message", "action",
                                  "--bag", tmp_path / "bag", "--json", tmp_path / "s.json"],
                       env, tmp_path)
@@ -274,8 +293,10 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
             assert launch.p.poll() is None, f"the run ended before leg {held} was stopped"
             os.kill(pid, signal.SIGSTOP)
             try:
-                time.sleep(0.6)  # long enough for a lagging probe to catch up; inside the 5 s
-                # leg timeout
+                # leg 2 acts once more, in the step held open, then waits: the probe has
+                # caught up once its copies stop, however far behind it ran
+                last_copy_settles(probe)
+                time.sleep(scaled(0.2))  # for that copy to reach the simulator
             finally:
                 os.kill(pid, signal.SIGCONT)
             time.sleep(0.3)

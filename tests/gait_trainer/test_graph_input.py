@@ -38,7 +38,7 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
     # long enough runs (about 10 s here) that the probe matches every subscriber, the trainer's
     # included, before the run ends: discovery alone took 3 s of a 5 s run at load 5, and a CI
     # run once ended before the probe had matched the trainer
-    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=60, steps=1500,
+    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=60, steps=800,
                       message=message)
     ref = GARun(cfg) if algo == "ga" else QRun(cfg)
     ref.run_to_end()

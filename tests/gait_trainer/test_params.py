@@ -232,6 +232,10 @@ def test_the_launch_file_starts_the_launchers_plan(monkeypatch, tmp_path, given)
     for name, mod in rec.modules.items():
         monkeypatch.setitem(sys.modules, name, mod)
     monkeypatch.chdir(tmp_path)  # the default bag folder
+    # the default bag name carries the second it was made in: the launch file and the launcher
+    # below make theirs in the same one
+    monkeypatch.setattr("gait_trainer.config.time",
+                        types.SimpleNamespace(strftime=lambda fmt: "20261217_120000"))
     path = ROOT / "src" / "gait_trainer" / "launch" / "climber.launch.py"
     spec = importlib.util.spec_from_file_location("climber_launch", path)
     launch_file = importlib.util.module_from_spec(spec)

@@ -7,8 +7,9 @@ with another run's token, and one whose header names another leg; for every real
 message of the leg it hears, an exact copy (a duplicate) and ones of the same sender for old steps
 with other values (stale); it prints ``probe copying`` with the first copy. A copy is a duplicate
 to the simulator only while it still waits for another leg's answer to that step (else it is
-stale), so the test holds another leg up now and then. On SIGINT it prints one JSON line: how
-many of each it sent.
+stale), so the test holds another leg up now and then; it prints ``copied action E T`` with each
+copy of an action, so the test can tell when it has copied the step held open. On SIGINT it
+prints one JSON line: how many of each it sent.
 """
 import json
 import sys
@@ -67,6 +68,8 @@ def main() -> None:
         if not sent["duplicate"]:
             print("probe copying", flush=True)
         send("duplicate", kind, head, a)
+        if kind == "action":
+            print(f"copied action {e} {t}", flush=True)
         high = kinds[kind][2]
         if t >= 2:
             send("stale", kind, {**head, "step": t - 2}, rng.integers(0, high, a.shape))

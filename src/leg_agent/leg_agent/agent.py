@@ -223,7 +223,8 @@ class LegAgent:
         for k in mask_legs(lost):  # it may come back as a new process: new sender
             if k != self.leg:
                 self.owner.pop(k, None)
-        self.states[key] = [final, w, run, lost]
+        # unpacked once: every message that arrives for the step looks at it again
+        self.states[key] = [final, w, run, lost, unpack_state_words(w[:, None])]
         self.population.setdefault(episode, w.size)
         return self.try_act()
 
@@ -238,7 +239,7 @@ class LegAgent:
         if b.ndim != 1:
             raise CodecError(f"message: expected one byte per robot, got shape {b.shape}",
                              LENGTH)
-        if b.size and (b.min() < 0 or b.max() > 255):
+        if b.dtype != np.uint8 and b.size and (b.min() < 0 or b.max() > 255):
             raise CodecError(f"message: bytes must be in 0..255, got {b.min()}..{b.max()}",
                              OUT_OF_RANGE)
         if leg not in self.listens:
@@ -293,7 +294,7 @@ class LegAgent:
     def _ready(self, key: tuple[int, int], held: list[Any], f: dict[str, np.ndarray]) -> bool:
         """Whether everything the step needs is here: the episode's rule sets (GA) and the
         messages of the legs listened to."""
-        final, words, _, lost = held
+        final, words, _, lost, _ = held
         if final or f["disabled"][0, 0]:
             return True
         if self.algo == "ga" and key[0] not in self.genomes:
@@ -327,7 +328,7 @@ class LegAgent:
             self.late_rejects.append((topics.leg_state(self.leg), CodecError(
                 f"state: {held[1].shape[0]} robots, Q-learning runs one", LENGTH)))
             return self._newest()
-        return key, held, unpack_state_words(held[1][:, None])
+        return key, held, held[4]
 
     def try_act(self) -> list[tuple]:
         newest = self._newest()
@@ -362,7 +363,7 @@ class LegAgent:
     def _act(self, key: tuple[int, int], held: list[Any], f: dict[str, np.ndarray]
              ) -> list[tuple]:
         e, t = key
-        final, words, _, lost = held
+        final, words, _, lost, _ = held
         if final:
             table = None if self.controller is None else self.controller.table()
             return [] if table is None else [("qtable", {"leg": self.leg, "steps": t}, table)]
@@ -390,7 +391,7 @@ class LegAgent:
         if newest is None:
             return (), []
         key, held, f = newest
-        final, words, _, lost = held
+        final, words, _, lost, _ = held
         if final or f["disabled"][0, 0] or (self.algo == "ga" and key[0] not in self.genomes):
             return (), []
         legs = self._unheard(key, lost, words.shape[0])

@@ -28,13 +28,17 @@ from climber_msgs_py.topics import TopicInfo
 from .writer import BagWriter, qos_yaml
 
 RECORD_DEPTH = 10000
+#: seconds between two takes of everything that arrived. Each take looks at every subscription,
+#: found empty or not, so a short period costs the host CPU while nothing moves; the queues are
+#: deep and the times recorded are the receive and source times, so a longer one loses nothing
+POLL_PERIOD = 0.02
 
 
 class Recorder:
     def __init__(self, node: Any, path: str | Path, topics: Iterable[TopicInfo], *,
                  overwrite: bool = False, compression: str = "none", chunk_size: int = 768 * 1024,
                  split_bytes: int = 0, split_seconds: float = 0.0,
-                 flush_period: float = 1.0, poll_period: float = 0.005) -> None:
+                 flush_period: float = 1.0, poll_period: float = POLL_PERIOD) -> None:
         self.node = node
         self.writer = BagWriter(path, overwrite=overwrite, compression=compression,
                                 chunk_size=chunk_size, split_bytes=split_bytes,
