@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import secrets
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
@@ -98,7 +98,7 @@ class LegAgent:
         self.genomes: dict[int, np.ndarray] = {}
         self.rules: dict[int, RulesController] = {}
         #: own states: (episode, step) -> [final, (P,) words, run token, lost mask]
-        self.states: dict[tuple[int, int], list[Any]] = {}
+        self.states: dict[tuple[int, int], _Held] = {}
         #: posted bytes of the legs listened to: (episode, step) -> {leg: ((P,) bytes, run)}
         self.messages: dict[tuple[int, int], dict[int, tuple[np.ndarray, int | None]]] = {}
         #: robots of each episode, from its rule sets or its first state
@@ -137,7 +137,7 @@ class LegAgent:
         self.token = run_token(spec.run_id) if spec.run_id else None
         self.owner.clear()
         if self.token is not None:
-            for k in [k for k, v in self.states.items() if v[2] not in (None, self.token)]:
+            for k in [k for k, v in self.states.items() if v.run not in (None, self.token)]:
                 del self.states[k]
             for held in self.messages.values():
                 for k in [k for k, v in held.items() if v[1] not in (None, self.token)]:
@@ -217,14 +217,13 @@ class LegAgent:
             self.counters.stale += 1
             return []
         held = self.states.get(key)
-        if held is not None and (lost == held[3] or lost & held[3] != held[3]):
+        if held is not None and (lost == held.lost or lost & held.lost != held.lost):
             self.counters.duplicate += 1
             return []
         for k in mask_legs(lost):  # it may come back as a new process: new sender
             if k != self.leg:
                 self.owner.pop(k, None)
-        # unpacked once: every message that arrives for the step looks at it again
-        self.states[key] = [final, w, run, lost, unpack_state_words(w[:, None])]
+        self.states[key] = _Held(final, w, run, lost, unpack_state_words(w[:, None]))
         self.population.setdefault(episode, w.size)
         return self.try_act()
 
@@ -291,10 +290,10 @@ class LegAgent:
         got = self._held_messages(key, robots)
         return [k for k in self.listens if not lost >> k & 1 and k not in got]
 
-    def _ready(self, key: tuple[int, int], held: list[Any], f: dict[str, np.ndarray]) -> bool:
+    def _ready(self, key: tuple[int, int], held: _Held, f: dict[str, np.ndarray]) -> bool:
         """Whether everything the step needs is here: the episode's rule sets (GA) and the
         messages of the legs listened to."""
-        final, words, _, lost, _ = held
+        final, words, lost = held.final, held.words, held.lost
         if final or f["disabled"][0, 0]:
             return True
         if self.algo == "ga" and key[0] not in self.genomes:
@@ -315,7 +314,7 @@ class LegAgent:
         elif t > 0 or self.last != (-1, -1):
             self.controller.reset_episode()
 
-    def _newest(self) -> tuple[tuple[int, int], list[Any], dict[str, np.ndarray]] | None:
+    def _newest(self) -> tuple[tuple[int, int], _Held, dict[str, np.ndarray]] | None:
         """The newest state not acted on yet, unpacked (None if there is none)."""
         if self.run is None or not self.states:
             return None
@@ -323,19 +322,19 @@ class LegAgent:
         if key <= self.last:
             return None
         held = self.states[key]
-        if self.algo in ONLINE and held[1].shape[0] != 1:  # held from before the configuration
+        if self.algo in ONLINE and held.words.shape[0] != 1:  # held from before the configuration
             del self.states[key]
             self.late_rejects.append((topics.leg_state(self.leg), CodecError(
-                f"state: {held[1].shape[0]} robots, Q-learning runs one", LENGTH)))
+                f"state: {held.words.shape[0]} robots, Q-learning runs one", LENGTH)))
             return self._newest()
-        return key, held, held[4]
+        return key, held, held.fields
 
     def try_act(self) -> list[tuple]:
         newest = self._newest()
         if newest is None:
             return []
         key, held, f = newest
-        out = self._post(key, held[0], f)
+        out = self._post(key, held.final, f)
         if not self._ready(key, held, f):
             return out
         self._learn(*key, f)
@@ -360,10 +359,10 @@ class LegAgent:
                 "sender": self.sender}
         return [("message", head, posted_byte(act, state))]
 
-    def _act(self, key: tuple[int, int], held: list[Any], f: dict[str, np.ndarray]
+    def _act(self, key: tuple[int, int], held: _Held, f: dict[str, np.ndarray]
              ) -> list[tuple]:
         e, t = key
-        final, words, _, lost, _ = held
+        final, words, lost = held.final, held.words, held.lost
         if final:
             table = None if self.controller is None else self.controller.table()
             return [] if table is None else [("qtable", {"leg": self.leg, "steps": t}, table)]
@@ -391,7 +390,7 @@ class LegAgent:
         if newest is None:
             return (), []
         key, held, f = newest
-        final, words, _, lost, _ = held
+        final, words, lost = held.final, held.words, held.lost
         if final or f["disabled"][0, 0] or (self.algo == "ga" and key[0] not in self.genomes):
             return (), []
         legs = self._unheard(key, lost, words.shape[0])
@@ -405,7 +404,7 @@ class LegAgent:
             return []
         self.counters.waiting += 1
         e, t, _ = tag
-        robots = self.states[(e, t)][1].shape[0]
+        robots = self.states[(e, t)].words.shape[0]
         return [("action", {**self._action_header(e, t), "waiting": legs_mask(legs)},
                  np.zeros(robots, np.uint8))]
 
@@ -437,6 +436,18 @@ class LegAgent:
             if not lost >> k & 1:
                 lift[:, k], swing[:, k] = heard_pistons(got[k][0])
         return robot_view(f["moved"], lift, swing, self.leg)
+
+
+class _Held(NamedTuple):
+    """A state this leg holds for a step: as it came (final flag, its (P,) words, the run's
+    token, the simulator's lost mask) and its fields unpacked once, for every message of the
+    step that looks at it again."""
+
+    final: int
+    words: np.ndarray
+    run: int | None
+    lost: int
+    fields: dict[str, np.ndarray]
 
 
 class _Outcome:
