@@ -243,16 +243,14 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
 def last_copy_settles(probe, quiet=0.3, timeout=10.0):
     """Wait until the probe has printed no new ``copied action`` line for ``quiet`` s (both
     scaled): the step it copied last is the one the graph is held in."""
-    quiet, end = scaled(quiet), time.monotonic() + scaled(timeout)
-    last, since = None, time.monotonic()
-    while time.monotonic() < end:
+    quiet, seen = scaled(quiet), {"last": None, "since": time.monotonic()}
+
+    def settled():
         copies = [line for line in probe.output().splitlines() if line.startswith("copied action")]
-        if copies and copies[-1] != last:
-            last, since = copies[-1], time.monotonic()
-        elif last is not None and time.monotonic() - since >= quiet:
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"the probe's copies did not settle in {timeout}s (last: {last})")
+        if copies and copies[-1] != seen["last"]:
+            seen.update(last=copies[-1], since=time.monotonic())
+        return seen["last"] is not None and time.monotonic() - seen["since"] >= quiet
+    wait_until(settled, timeout, "the probe's copies settling", probe)
 
 
 def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):
