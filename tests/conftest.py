@@ -4,6 +4,12 @@ import os
 import numpy as np
 import pytest
 
+from gait_trainer.graph.domains import NODE_DEFAULTS
+
+# every process a test starts (a node, a launcher, a CLI) runs as a launched node would
+for _name, _value in NODE_DEFAULTS.items():
+    os.environ.setdefault(_name, _value)
+
 #: where the last run's test durations are kept (pytest's cache), to start the longest first
 DURATIONS_KEY = "climber/durations"
 #: a test's expected seconds when the last run did not time it: by marker, else this

@@ -30,3 +30,10 @@ def test_the_environment_or_the_flags_open_it():
     assert env["ROS_DOMAIN_ID"] == "42"
     assert discovery_env(BASE, lc(discovery_range="SUBNET"))[
         "ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+
+
+def test_a_node_gets_one_blas_thread_unless_its_environment_says_otherwise():
+    from gait_trainer.graph.domains import node_env
+    assert node_env(BASE)["OPENBLAS_NUM_THREADS"] == "1"
+    assert node_env({**BASE, "OPENBLAS_NUM_THREADS": "4"})["OPENBLAS_NUM_THREADS"] == "4"
+    assert node_env(BASE)["PATH"] == "/usr/bin"

@@ -29,6 +29,7 @@ from .config import (OUTPUTS, CheckpointConfig, EvalBatch, RecordConfig, Shards,
                      add_train_arguments, check_save_config, file_layer, layered, save_config,
                      train_config_from_args)
 from .graph import supervisor
+from .graph.domains import node_env
 from .graph.plan import (LaunchConfig, NodeSpec, Run, discovery_env, node_specs, plan,
                          select_parts)
 
@@ -225,7 +226,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     json_path = None
     if with_trainer:  # the outputs are the trainer's; a launch without it writes none
         rec, json_path = outputs(parser, ns, cfg, rec)
-    env = discovery_env({**os.environ, "PYTHONUNBUFFERED": "1"}, lc)
+    env = discovery_env(node_env({**os.environ, "PYTHONUNBUFFERED": "1"}), lc)
     if lc.serve_discovery >= 0 and not env.get("ROS_DISCOVERY_SERVER"):
         parser.error("--serve-discovery: needs --discovery-server (or ROS_DISCOVERY_SERVER)")
     run = Run(cfg, lc, rec, ck, json_path)

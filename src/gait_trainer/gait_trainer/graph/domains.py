@@ -1,5 +1,6 @@
-"""ROS domain ids held exclusively across processes: the tests and the churn benchmark take one
-per group of nodes that runs at the same time, so no two groups on the machine cross-talk."""
+"""ROS domain ids held exclusively across processes (the tests and the churn benchmark take one
+per group of nodes that runs at the same time, so no two groups on the machine cross-talk), and
+the environment a node process starts in."""
 from __future__ import annotations
 
 import contextlib
@@ -34,7 +35,18 @@ def ros_domain() -> Iterator[int]:
     raise RuntimeError("no free ROS domain id")
 
 
+#: what a node process runs with unless its environment says otherwise: one OpenBLAS thread. A
+#: node's numpy work per message is far too small for a BLAS thread pool, and starting the pool
+#: costs every process about 0.15 s of CPU (docs/performance.md, "Start-up").
+NODE_DEFAULTS = {"OPENBLAS_NUM_THREADS": "1"}
+
+
+def node_env(env: dict[str, str]) -> dict[str, str]:
+    """``env`` with NODE_DEFAULTS filled in where it sets nothing."""
+    return {**NODE_DEFAULTS, **env}
+
+
 def ros_env(domain: int) -> dict[str, str]:
-    """This process's environment on ``domain``, discovering on this host only, unbuffered."""
-    return {**os.environ, "ROS_DOMAIN_ID": str(domain),
+    """A node's environment on ``domain``, discovering on this host only, unbuffered."""
+    return {**node_env(dict(os.environ)), "ROS_DOMAIN_ID": str(domain),
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"}
