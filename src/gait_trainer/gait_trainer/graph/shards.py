@@ -67,12 +67,16 @@ class LegHealth:
     def __post_init__(self) -> None:
         self.lost = np.zeros((self.shards, self.legs), bool)
         self.disabled = np.zeros((self.shards, self.legs), bool)
+        #: the last answer of dead_shards and what it was computed from: the trainer asks at
+        #: every spin, and the legs change only on an event
+        self._memo: tuple[Any, list[int]] = (None, [])
 
     def on_event(self, shard: int, ev: dict[str, Any]) -> None:
         leg = ev.get("leg")
         if not isinstance(leg, int) or not 0 <= leg < self.legs:
             return
         kind = ev.get("event")
+        self._memo = (None, [])
         if kind == "leg_lost":
             self.lost[shard, leg] = True
         elif kind == "leg_rejoined":
@@ -82,10 +86,13 @@ class LegHealth:
 
     def dead_shards(self, run_disabled: np.ndarray | None = None) -> list[int]:
         """Shards with no leg left; ``run_disabled`` (N,) are the legs the run itself disables."""
-        gone = self.lost | self.disabled
-        if run_disabled is not None:
-            gone = gone | np.asarray(run_disabled, bool)[None, :]
-        return [int(k) for k in np.flatnonzero(gone.all(axis=1))]
+        key = None if run_disabled is None else np.asarray(run_disabled, bool).tobytes()
+        if self._memo[0] != (key,):
+            gone = self.lost | self.disabled
+            if run_disabled is not None:
+                gone = gone | np.asarray(run_disabled, bool)[None, :]
+            self._memo = ((key,), [int(k) for k in np.flatnonzero(gone.all(axis=1))])
+        return list(self._memo[1])
 
     def describe(self, shard: int) -> str:
         lost = np.flatnonzero(self.lost[shard]).tolist()
