@@ -165,6 +165,10 @@ def test_quick_bench_reports_every_section(tmp_path):
     for row in g["floor"]["lockstep"]:  # every graph rate against the floor beside it
         assert row["graph_steps_per_s"] > 0 and row["decentralised"]["ratio"] > 0
     assert g["floor"]["ga"]["ratio"] > 0
+    bound = g["floor"]["ga"]["floor_bound"]  # the floor's lock-steps of a generation, alone
+    assert bound["floor_lockstep_s"] > 0 and bound["floor_ratio_to_in_process"] > 0
+    assert g["ga"]["floor"]["population"] == QUICK.graph_ga_population
+    assert all(ms > 0 for ms in g["ga"]["floor"]["cpu_ms_per_step_by_process"].values())
     sc = g["scaling"]  # one point in --quick: P=100, 4 legs
     assert [(r["legs"], r["population"]) for r in sc["rows"]] == [(4, 100)]
     assert sc["rows"][0]["returncode"] == 0 and sc["rows"][0]["s_per_generation"] > 0

@@ -86,6 +86,25 @@ def test_fixed_cost_as_a_multiple_of_an_episode_of_floor_steps():
     assert "4.0 x 20 bare lock-steps" in ratios.format_scaling_floor(out)[0]
 
 
+def test_the_floor_bounds_a_ratio_to_in_process_from_below():
+    b = ratios.floor_bound({"steps_per_s": 400.0}, 20, 0.025)
+    assert b["floor_lockstep_s"] == pytest.approx(0.05)          # 20 steps at 400/s
+    assert b["floor_ratio_to_in_process"] == pytest.approx(2.0)
+    assert ratios.floor_bound({"error": "no output from the hub"}, 20, 0.025) == {}
+    ga = {"population": 2000, "legs": 4, "graph_s_per_generation": 0.3,
+          "graph_median_s_per_generation": 0.3, "in_process_s_per_generation": 0.025,
+          "ratio": 12.0, "ratio_median": 12.0, "target_ratio": 2.0, "floor_bound": b}
+    text = "\n".join(ratios.format_summary({"target_ratio": 0.6, "topologies": [],
+                                            "lockstep": [], "ga": ga}))
+    assert "lock-steps at P=2000 alone (400 steps/s): 50 ms = 2.0x the in-process" in text
+
+
+def test_cpu_by_process_groups_the_numbered_processes():
+    text = ratios.cpu_by_process({"sim": 4.93, "leg_0": 3.05, "leg_1": 2.91, "trainer": 3.2})
+    assert text == "sim 4.9, leg_0..leg_1 2.9-3.0, trainer 3.2"
+    assert ratios.cpu_by_process({"hub,spokes,recorder": 1.7}) == "hub,spokes,recorder 1.7"
+
+
 @pytest.mark.graph
 @pytest.mark.parametrize("topology, compose", [("decentralised", "none"), ("central", "all")])
 def test_a_floor_runs_and_reports_rate_and_cpu(topology, compose):
@@ -96,3 +115,6 @@ def test_a_floor_runs_and_reports_rate_and_cpu(topology, compose):
     assert r["steps"] == 100 and r["steps_per_s"] > 0 and r["median_ms"] > 0
     assert r["cpu_ms_per_step"] > 0
     assert r["processes"] == (6 if compose == "none" else 1)
+    by = r["cpu_ms_per_step_by_process"]
+    assert list(by) == floor.processes(4, compose) and all(ms > 0 for ms in by.values())
+    assert sum(by.values()) == pytest.approx(r["cpu_ms_per_step"])

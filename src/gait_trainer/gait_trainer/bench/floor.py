@@ -364,20 +364,21 @@ def run_floor(topology: str, legs: int, executor: str = "events", compose: str =
               "--executor", executor, "--steps", steps, "--warmup", warmup, "--timeout", timeout]
     row: dict[str, Any] = {"topology": topology, "legs": legs, "executor": executor,
                            "compose": compose, "population": population}
-    procs = [subprocess.Popen([sys.executable, "-m", __name__, "--roles", roles,
+    roles = processes(legs, compose)
+    procs = [subprocess.Popen([sys.executable, "-m", __name__, "--roles", r,
                                *map(str, common)], env=env, stdin=subprocess.DEVNULL,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for roles in processes(legs, compose)]
+             for r in roles]
     row["processes"] = len(procs)
     try:
-        row.update(_timed(procs, timeout))
+        row.update(_timed(procs, roles, timeout))
     finally:
         _stop(procs)
     return row
 
 
-def _timed(procs: list[subprocess.Popen], timeout: float) -> dict[str, Any]:
-    """Read the hub's lines; CPU of every process at START and at END."""
+def _timed(procs: list[subprocess.Popen], roles: list[str], timeout: float) -> dict[str, Any]:
+    """Read the hub's lines; CPU of every process (named by its roles) at START and at END."""
     hub, cpu0, tail = procs[-1], None, []
     import selectors
     sel = selectors.DefaultSelector()
@@ -393,10 +394,12 @@ def _timed(procs: list[subprocess.Popen], timeout: float) -> dict[str, Any]:
         if line.startswith("START"):
             cpu0 = [_cpu_s(p.pid) for p in procs]
         elif line.startswith("END ") and cpu0 is not None:
-            cpu = sum(_cpu_s(p.pid) - c for p, c in zip(procs, cpu0))
+            used = [_cpu_s(p.pid) - c for p, c in zip(procs, cpu0)]
             out = json.loads(line[4:])
             return {**out, "steps_per_s": out["steps"] / out["wall_s"],
-                    "cpu_ms_per_step": 1e3 * cpu / out["steps"]}
+                    "cpu_ms_per_step": 1e3 * sum(used) / out["steps"],
+                    "cpu_ms_per_step_by_process": {r: 1e3 * u / out["steps"]
+                                                   for r, u in zip(roles, used)}}
     return {"error": "\n".join(tail[-5:]) or "no output from the hub"}
 
 

@@ -382,6 +382,8 @@ def bench_graph_walking(sz: Sizes, domain_id: int, workdir: Path,
         out["skipped"] = "not in --quick"
         return out
     ref = {r["seed"]: r for r in in_process}
+    cfg = TrainConfig()
+    out["floor"] = ratios.default_floor(sz, cfg.legs, cfg.population, domain_id)
     for seed in sz.graph_walking_seeds:
         run = run_launch(["--seed", seed], workdir, f"walk{seed}", domain_id, sz.graph_timeout)
         row: dict[str, Any] = {"seed": seed, "returncode": run["returncode"],
@@ -396,6 +398,8 @@ def bench_graph_walking(sz: Sizes, domain_id: int, workdir: Path,
                 row["same_generation_as_in_process"] = s["generations"] == r["generation"] + 1
                 row["in_process_s"] = r["seconds"]
                 row["ratio_to_in_process"] = s["wall_s"] / r["seconds"]
+                row["floor_bound"] = ratios.floor_bound(
+                    out["floor"], s["generations"] * cfg.episode_steps, r["seconds"])
         else:
             row["log_tail"] = run.get("log_tail")
         out["rows"].append(row)
@@ -431,6 +435,9 @@ def _bench_graph(sz: Sizes, domain_id: int, workdir: Path,
                           "returncode": run["returncode"], "process_wall_s": run["process_wall_s"],
                           "in_process_s_per_generation": sum(timing.wall) / g,
                           "in_process_cpu_s_per_generation": sum(timing.cpu) / g}
+    ga["floor"] = ratios.default_floor(sz, cfg.legs, p, domain_id)
+    ga["floor_bound"] = ratios.floor_bound(ga["floor"], cfg.episode_steps,
+                                           ga["in_process_s_per_generation"])
     msgs = _control_or_none(run)
     window = _window(msgs, "ga_stats")
     ga["processes"] = _process_table(run["processes"], window,
@@ -641,6 +648,10 @@ def format_graph_walking(w: dict[str, Any]) -> list[str]:
         if "ratio_to_in_process" in r:
             extra = (f"; in process {r['in_process_s']:.1f} s ({r['ratio_to_in_process']:.0f}x), "
                      f"same generation: {r['same_generation_as_in_process']}")
+            b = r.get("floor_bound") or {}
+            if b:
+                extra += (f"; the floor's lock-steps alone {b['floor_lockstep_s']:.1f} s "
+                          f"({b['floor_ratio_to_in_process']:.1f}x)")
         lines.append(f"    seed {r['seed']}: walked={r['walked']} after {r['generations']} "
                      f"generations, {r['training_s']:.1f} s of training, "
                      f"{r['end_to_end_s']:.1f} s end to end{extra}")

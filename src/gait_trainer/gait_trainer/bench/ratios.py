@@ -27,6 +27,26 @@ def floors_beside(sz: Sizes, choice: str, legs: int, executor: str, compose: str
             for t in topologies(choice)}
 
 
+def default_floor(sz: Sizes, legs: int, population: int, domain_id: int) -> dict[str, Any]:
+    """The floor of the default graph (decentralised, events executor, a process per node) with
+    ``population`` robots per message: what a lock-step of a GA run costs at the least."""
+    return run_floor("decentralised", legs, "events", "none", population=population,
+                     steps=sz.floor_steps, warmup=sz.floor_warmup, domain_id=domain_id,
+                     timeout=sz.graph_timeout)
+
+
+def floor_bound(floor: dict[str, Any], steps: int, in_process_s: float | None) -> dict[str, Any]:
+    """``steps`` lock-steps at the floor's rate, and that time over the in-process run's: no
+    graph run can have a smaller ratio, since it sends at least the floor's messages and does
+    the in-process computation as well."""
+    rate = floor.get("steps_per_s")
+    if not rate or not in_process_s:
+        return {}
+    took = steps / rate
+    return {"floor_steps_per_s": rate, "floor_lockstep_s": took,
+            "floor_ratio_to_in_process": took / in_process_s}
+
+
 def graph_rate(row: dict[str, Any]) -> float | None:
     """A graph lock-step run's steps/s: over the bag's steps (no start-up), else the summary's."""
     return (row.get("from_bag") or {}).get("steps_per_s") or row.get("steps_per_s")
@@ -43,12 +63,30 @@ def lockstep_ratio(row: dict[str, Any]) -> dict[str, Any]:
     """One graph lock-step run against each floor beside it."""
     rate = graph_rate(row)
     out: dict[str, Any] = {k: row.get(k) for k in ("legs", "executor", "compose")}
-    out.update(graph_steps_per_s=rate, graph_cpu_ms_per_step=cpu_ms_per_unit(row["processes"]))
+    out.update(graph_steps_per_s=rate, graph_cpu_ms_per_step=cpu_ms_per_unit(row["processes"]),
+               graph_cpu_ms_per_step_by_process={
+                   n: r["cpu_ms_per_unit"] for n, r in row["processes"].items()
+                   if n != "launch" and r.get("cpu_ms_per_unit") is not None})
     for topo, fl in (row.get("floor") or {}).items():
         f_rate = fl.get("steps_per_s")
         out[topo] = {"floor_steps_per_s": f_rate, "floor_cpu_ms_per_step":
-                     fl.get("cpu_ms_per_step"), "ratio": rate / f_rate if rate and f_rate else None}
+                     fl.get("cpu_ms_per_step"), "ratio": rate / f_rate if rate and f_rate else None,
+                     "floor_cpu_ms_per_step_by_process": fl.get("cpu_ms_per_step_by_process")}
     return out
+
+
+def cpu_by_process(cpu: dict[str, float] | None) -> str:
+    """``{process: ms}`` as ``sim 4.9, leg_0..leg_3 3.0-3.1, trainer 3.3``: processes that differ
+    only in their number share one entry, with the range of their figures."""
+    groups: dict[str, list[tuple[str, float]]] = {}
+    for name, ms in (cpu or {}).items():
+        groups.setdefault(name.rstrip("0123456789:_"), []).append((name, ms))
+    cells = []
+    for members in groups.values():
+        lo, hi = min(m for _, m in members), max(m for _, m in members)
+        names = members[0][0] if len(members) == 1 else f"{members[0][0]}..{members[-1][0]}"
+        cells.append(f"{names} {lo:.1f}" + (f"-{hi:.1f}" if hi - lo >= 0.05 else ""))
+    return ", ".join(cells)
 
 
 def summary(graph: dict[str, Any], choice: str) -> dict[str, Any]:
@@ -67,7 +105,7 @@ def summary(graph: dict[str, Any], choice: str) -> dict[str, Any]:
                    "in_process_s_per_generation": ga.get("in_process_s_per_generation"),
                    "ratio": ga.get("ratio_graph_to_in_process"),
                    "ratio_median": ga.get("ratio_median_generation_to_in_process"),
-                   "target_ratio": GA_TARGET_RATIO}}
+                   "target_ratio": GA_TARGET_RATIO, "floor_bound": ga.get("floor_bound") or {}}}
 
 
 def scaling_floor(fits: dict[str, Any], floors: dict[int, dict[str, Any]]) -> dict[str, Any]:
@@ -103,6 +141,13 @@ def format_summary(s: dict[str, Any]) -> list[str]:
         lines.append(f"    {r['legs']} legs, {r['executor']}, compose {r['compose']}: graph "
                      f"{_fmt(r['graph_steps_per_s'], '.0f')} "
                      f"({_fmt(r['graph_cpu_ms_per_step'], '.1f')} ms); " + "; ".join(cells))
+        floors = [f"{t} floor {cpu_by_process(r[t]['floor_cpu_ms_per_step_by_process'])}"
+                  for t in s["topologies"] if r.get(t, {}).get(
+                      "floor_cpu_ms_per_step_by_process")]
+        if r.get("graph_cpu_ms_per_step_by_process") and floors:
+            lines.append(f"      CPU ms per step by process: graph "
+                         f"{cpu_by_process(r['graph_cpu_ms_per_step_by_process'])}; "
+                         + "; ".join(floors))
     ga = s["ga"]
     if ga.get("ratio") is not None:
         lines.append(f"    GA P={ga['population']}, {ga['legs']} legs: graph "
@@ -110,6 +155,12 @@ def format_summary(s: dict[str, Any]) -> list[str]:
                      f"{_fmt(ga['graph_median_s_per_generation'], '.3f')}), in process "
                      f"{ga['in_process_s_per_generation']:.4f}: {ga['ratio']:.1f}x (median "
                      f"{_fmt(ga['ratio_median'], '.1f')}x; target <= {ga['target_ratio']}x)")
+        b = ga["floor_bound"]
+        if b:
+            lines.append(f"      the floor's {TrainConfig.episode_steps} lock-steps at "
+                         f"P={ga['population']} alone ({b['floor_steps_per_s']:.0f} steps/s): "
+                         f"{b['floor_lockstep_s'] * 1e3:.0f} ms = "
+                         f"{b['floor_ratio_to_in_process']:.1f}x the in-process generation")
     return lines
 
 
