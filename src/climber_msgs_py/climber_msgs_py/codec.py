@@ -200,31 +200,38 @@ def _decode_header(layout: Layout, head: np.ndarray) -> list[int]:
 
 def decode(layout: Layout, msg: Any) -> tuple[dict[str, int], np.ndarray]:
     """(header, array) of a message that must follow ``layout``."""
-    name = layout.name
     expected = msg_class(layout.msg_type)
     if not isinstance(msg, expected):
-        raise CodecError(f"{name}: expected {layout.msg_type}, got {type(msg).__name__}",
+        raise CodecError(f"{layout.name}: expected {layout.msg_type}, got {type(msg).__name__}",
                          WRONG_TYPE)
-    dims = list(msg.layout.dim)
-    labels = tuple(d.label for d in dims)
-    if labels != layout.dims:
-        raise CodecError(f"{name}: dimension labels {labels} are not {layout.dims}", LAYOUT)
-    off = int(msg.layout.data_offset)
-    if off != layout.header_elems:
-        raise CodecError(f"{name}: data_offset {off} is not the header size "
-                         f"{layout.header_elems}", LAYOUT)
+    dims = [(d.label, int(d.size), int(d.stride)) for d in msg.layout.dim]
     n = len(msg.data)
     raw = np.frombuffer(memoryview(msg.data).cast("B"), dtype=layout.dtype) \
         if n else np.zeros(0, layout.dtype)
-    sizes = [int(d.size) for d in dims]
+    return checked(layout, dims, int(msg.layout.data_offset), raw)
+
+
+def checked(layout: Layout, dims: list[tuple[str, int, int]], off: int, raw: np.ndarray
+            ) -> tuple[dict[str, int], np.ndarray]:
+    """(header, array) from a message's parts, whichever way they were read (a message object
+    here, serialized bytes in :mod:`.cdr`): its (label, size, stride) dimensions, data_offset
+    and every data element, checked against ``layout``."""
+    name = layout.name
+    labels = tuple(label for label, _, _ in dims)
+    if labels != layout.dims:
+        raise CodecError(f"{name}: dimension labels {labels} are not {layout.dims}", LAYOUT)
+    if off != layout.header_elems:
+        raise CodecError(f"{name}: data_offset {off} is not the header size "
+                         f"{layout.header_elems}", LAYOUT)
+    sizes = [size for _, size, _ in dims]
     total = math.prod(sizes)  # Python ints: uint32 sizes cannot overflow here
     if len(raw) != off + total:
         raise CodecError(f"{name}: {len(raw) - off} data elements for dimensions {sizes}",
                          LENGTH)
     stride = total
-    for d, size in zip(dims, sizes):
-        if int(d.stride) != stride:
-            raise CodecError(f"{name}: stride of {d.label!r} is {d.stride}, expected {stride}",
+    for label, size, got in dims:
+        if got != stride:
+            raise CodecError(f"{name}: stride of {label!r} is {got}, expected {stride}",
                              LAYOUT)
         stride = stride // size if size else 0
     head = dict(zip(layout.header, _decode_header(layout, raw[:off])))

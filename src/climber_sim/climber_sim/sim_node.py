@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from climber_msgs_py import codec, layouts, qos, runtime, topics
+from climber_msgs_py import cdr, codec, layouts, qos, runtime, topics
 from climber_msgs_py.config import ConfigError
 from climber_msgs_py.ros_params import declare
 
@@ -77,7 +77,7 @@ class SimNode(runtime.ContractNode):
             self.create_subscription(codec.msg_class(layouts.ACTION.msg_type),
                                      topics.leg_action(i),
                                      lambda msg, leg=i: self.on_action(msg, leg),
-                                     qos.inbox(qos.LOCKSTEP))
+                                     qos.inbox(qos.LOCKSTEP), raw=True)
         self.server: LockstepServer | None = None
         self.run_id: str | None = None
         #: a checked episode command that came before the run configuration
@@ -204,7 +204,7 @@ class SimNode(runtime.ContractNode):
     def on_action(self, msg: Any, leg: int) -> None:
         topic = topics.leg_action(leg)
         try:
-            head, actions = codec.decode(layouts.ACTION, msg)
+            head, actions = cdr.from_cdr(layouts.ACTION, msg)
             if head["leg"] != leg:
                 raise codec.CodecError(f"action: the header says leg {head['leg']} on the "
                                        f"topic of leg {leg}", codec.LEG_INDEX)
@@ -227,11 +227,11 @@ class SimNode(runtime.ContractNode):
             head = {**o.header, "run": layouts.run_token(self.run_id)}
             if o.kind == "leg_state":
                 self.pub_leg_state[o.header["leg"]].publish(
-                    codec.encode(layouts.LEG_STATE, head, o.data))
+                    cdr.to_cdr(layouts.LEG_STATE, head, o.data))
             elif o.kind == "state":
-                self.pub_state.publish(codec.encode(layouts.STATE, head, o.data))
+                self.pub_state.publish(cdr.to_cdr(layouts.STATE, head, o.data))
             elif o.kind == "reward":
-                self.pub_reward.publish(codec.encode(layouts.REWARD, head, o.data))
+                self.pub_reward.publish(cdr.to_cdr(layouts.REWARD, head, o.data))
             elif o.kind == "fitness":
                 self.pub_fitness.publish(codec.encode(layouts.FITNESS, head, o.data))
             elif o.kind == "event":

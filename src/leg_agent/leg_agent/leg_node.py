@@ -21,7 +21,7 @@ import sys
 import time
 from typing import Any, Callable
 
-from climber_msgs_py import codec, layouts, qos, runtime, topics
+from climber_msgs_py import cdr, codec, layouts, qos, runtime, topics
 from climber_msgs_py.ros_params import declare
 from climber_sim.geometry import NO_LEG, leg_name
 
@@ -48,8 +48,9 @@ class LegNode(runtime.ContractNode):
         S = codec.msg_class
         self.create_subscription(S("std_msgs/msg/String"), topics.RUN_CONFIG, self.on_run_config,
                                  qos.inbox(qos.LATCHED))
+        # the lock-step topics go as serialized bytes both ways (climber_msgs_py.cdr)
         self.create_subscription(S(layouts.LEG_STATE.msg_type), topics.leg_state(leg),
-                                 self.on_state, qos.inbox(qos.LOCKSTEP))
+                                 self.on_state, qos.inbox(qos.LOCKSTEP), raw=True)
         self.neighbour_subs: dict[int, Any] = {}
         self.listen()  # discovery starts now, on the message list's legs
         #: a run configuration not yet announced on ``configured`` (waiting for its neighbours)
@@ -97,7 +98,7 @@ class LegNode(runtime.ContractNode):
         for k in sorted(want - set(self.neighbour_subs)):
             self.neighbour_subs[k] = self.create_subscription(
                 S, topics.leg_message(k), lambda msg, k=k: self.on_neighbour(msg, k),
-                qos.inbox(qos.LOCKSTEP))
+                qos.inbox(qos.LOCKSTEP), raw=True)
 
     def on_tick(self) -> None:
         """The leg's one periodic check: announce a run, tell of a long wait."""
@@ -138,9 +139,9 @@ class LegNode(runtime.ContractNode):
     def send(self, outs: list[tuple]) -> None:
         for kind, head, data in outs:
             if kind == "message":
-                self.pub_message.publish(codec.encode(layouts.MESSAGE, head, data))
+                self.pub_message.publish(cdr.to_cdr(layouts.MESSAGE, head, data))
             elif kind == "action":
-                self.pub_action.publish(codec.encode(layouts.ACTION, head, data))
+                self.pub_action.publish(cdr.to_cdr(layouts.ACTION, head, data))
             elif kind == "qtable":
                 self.pub_qtable.publish(codec.encode(layouts.QTABLE, head, data))
         for ev in self.agent.events:
@@ -182,14 +183,14 @@ class LegNode(runtime.ContractNode):
 
     def on_state(self, msg: Any) -> None:
         def work() -> list[tuple]:
-            head, words = codec.decode(layouts.LEG_STATE, msg)
+            head, words = cdr.from_cdr(layouts.LEG_STATE, msg)
             return self.agent.on_state(head["episode"], head["step"], head["final"], words,
                                        head["run"], head["lost"])
         self.receive(topics.leg_state(self.cfg.leg), work)
 
     def on_neighbour(self, msg: Any, k: int) -> None:
         def work() -> list[tuple]:
-            head, posted = codec.decode(layouts.MESSAGE, msg)
+            head, posted = cdr.from_cdr(layouts.MESSAGE, msg)
             if head["leg"] != k:
                 raise codec.CodecError(f"message: the header says leg {head['leg']} on the "
                                        f"topic of leg {k}", codec.LEG_INDEX)
