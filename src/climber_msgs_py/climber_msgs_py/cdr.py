@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .codec import LAYOUT, LENGTH, CodecError, _body, _header_bytes, _pack, checked
+from .codec import LAYOUT, LENGTH, CodecError, checked, payload
 from .layouts import Layout
 
 #: encapsulation headers: CDR little endian (what every machine here writes), CDR big endian
@@ -36,16 +36,14 @@ def _pad(pos: int, size: int) -> int:
 
 
 @functools.lru_cache(maxsize=256)
-def _prefix(layout: Layout, shape: tuple[int, ...]) -> bytes:
-    """Everything before the data elements for an array of ``shape`` (little endian)."""
-    out = bytearray(struct.pack("<I", len(shape)))
-    stride = int(np.prod(shape)) if shape and all(shape) else 0
-    for label, size in zip(layout.dims, shape):
+def _prefix(layout: Layout, dims: tuple[tuple[str, int, int], ...], count: int) -> bytes:
+    """Everything before the data elements: the (label, size, stride) dimensions, data_offset
+    and the element count (little endian)."""
+    out = bytearray(struct.pack("<I", len(dims)))
+    for label, size, stride in dims:
         text = label.encode() + b"\0"
         out += b"\0" * _pad(len(out), 4) + struct.pack("<I", len(text)) + text
         out += b"\0" * _pad(len(out), 4) + struct.pack("<II", size, stride)
-        stride = stride // size if size else 0
-    count = layout.header_elems + (int(np.prod(shape)) if shape else 0)
     out += b"\0" * _pad(len(out), 4) + struct.pack("<II", layout.header_elems, count)
     out += b"\0" * _pad(len(out), np.dtype(layout.dtype).itemsize)
     return CDR_LE + bytes(out)
@@ -53,13 +51,9 @@ def _prefix(layout: Layout, shape: tuple[int, ...]) -> bytes:
 
 def to_cdr(layout: Layout, header: dict[str, int], data: Any) -> bytes:
     """The serialized message of ``layout`` carrying ``header`` and ``data``: what
-    :func:`codec.encode` builds, as bytes (the same checks; a packed layout's ``bits`` may be
-    left out)."""
-    a = _body(layout, data)
-    if layout.packed:
-        header, a = _pack(layout, header, a)
-    body = np.ascontiguousarray(a, dtype=np.dtype(layout.dtype).newbyteorder("<")).tobytes()
-    return _prefix(layout, a.shape) + _header_bytes(layout, header) + body
+    :func:`codec.encode` builds, as bytes (the same :func:`codec.payload`)."""
+    dims, raw = payload(layout, header, data)
+    return _prefix(layout, tuple(dims), len(raw) // np.dtype(layout.dtype).itemsize) + raw
 
 
 @functools.lru_cache(maxsize=16)

@@ -159,24 +159,34 @@ def _unpack(layout: Layout, head: dict[str, int], body: np.ndarray) -> np.ndarra
     return out[..., :bits]
 
 
-def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
-    """A ``*MultiArray`` message of ``layout`` carrying ``header`` and ``data`` (for a packed
-    layout, ``bits`` may be left out of the header: it is the data's last dimension)."""
+def payload(layout: Layout, header: dict[str, int], data: Any
+            ) -> tuple[list[tuple[str, int, int]], bytes]:
+    """What a message of ``layout`` carries, checked: its (label, size, stride) dimensions and
+    its data elements as little-endian bytes, the header first (for a packed layout, ``bits``
+    may be left out of the header: it is the data's last dimension). :func:`encode` puts them in
+    a message object, :func:`climber_msgs_py.cdr.to_cdr` in serialized bytes."""
     a = _body(layout, data)
     if layout.packed:
         header, a = _pack(layout, header, a)
     head = _header_bytes(layout, header)
-    cls = msg_class(layout.msg_type)
-    dim_cls = msg_class("std_msgs/msg/MultiArrayDimension")
-    msg = cls()
     stride = int(np.prod(a.shape)) if a.size else 0
     dims = []
     for label, size in zip(layout.dims, a.shape):
-        dims.append(dim_cls(label=label, size=int(size), stride=int(stride)))
+        dims.append((label, int(size), int(stride)))
         stride = stride // int(size) if size else 0
-    msg.layout.dim = dims
+    return dims, head + np.ascontiguousarray(
+        a, dtype=np.dtype(layout.dtype).newbyteorder("<")).tobytes()
+
+
+def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
+    """A ``*MultiArray`` message of ``layout`` carrying ``header`` and ``data`` (see
+    :func:`payload`)."""
+    dims, raw = payload(layout, header, data)
+    dim_cls = msg_class("std_msgs/msg/MultiArrayDimension")
+    msg = msg_class(layout.msg_type)()
+    msg.layout.dim = [dim_cls(label=label, size=size, stride=stride)
+                      for label, size, stride in dims]
     msg.layout.data_offset = layout.header_elems
-    raw = head + np.ascontiguousarray(a, dtype=np.dtype(layout.dtype).newbyteorder("<")).tobytes()
     # bytes for an octet sequence: rclpy serializes it ~50x faster than an array('B')
     msg.data = raw if layout.dtype is np.uint8 else array.array(_TYPECODE[layout.dtype], raw)
     return msg
