@@ -14,6 +14,10 @@ from helpers import ROOT, Proc, ros_domain, ros_env, scaled
 
 pytestmark = pytest.mark.graph
 LEGS, REPEAT = 4, 3
+#: the probe's writers ask for acknowledgements every 0.1 s (Fast DDS's default: every 3 s), so
+#: its wait for them ends while the trainer, which the run's end stops, is still there to answer
+FAST_HEARTBEAT = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "support" /
+                                                       "fast_heartbeat.xml")}
 
 
 def subscribed(legs, algo):
@@ -35,10 +39,9 @@ def json_lines(text):
 
 @pytest.mark.parametrize("algo, message", [("ga", "action"), ("q", "state")])
 def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
-    # long enough runs (about 10 s here) that the probe matches every subscriber, the trainer's
-    # included, before the run ends: discovery alone took 3 s of a 5 s run at load 5, and a CI
-    # run once ended before the probe had matched the trainer
-    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=60, steps=800,
+    # the trainer starts once the probe has matched the simulator and the legs, so the run
+    # (about 4 s on an idle machine) need only outlast the trainer's discovery and the flood
+    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=20, steps=300,
                       message=message)
     ref = GARun(cfg) if algo == "ga" else QRun(cfg)
     ref.run_to_end()
@@ -50,11 +53,12 @@ def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
         legs = [Proc(f"leg_{i}", ["-m", "leg_agent.leg_node", *ros, "-r", f"__node:=leg_{i}",
                                   "-p", f"legs:={LEGS}", "-p", f"leg:={i}"], env, tmp_path)
                 for i in range(LEGS)]
-        probe = Proc("probe", [ROOT / "tests" / "support" / "bad_probe.py", LEGS, algo, REPEAT, 90, message,
-                               *ros],
-                     env, tmp_path)
+        probe = Proc("probe", [ROOT / "tests" / "support" / "bad_probe.py", LEGS, algo, REPEAT, 90,
+                               message, *ros], {**env, **FAST_HEARTBEAT}, tmp_path)
         for p in [sim, *legs, probe]:
             p.wait_for("ready")
+        probe.wait_for('"others_matched"', timeout=90)
+        assert '"others_matched": true' in probe.output(), probe.output()[-2000:]
         trainer = Proc("gait_trainer", ["-m", "gait_trainer.graph.trainer_node", *ros,
                                         "-p", f"algo:={algo}", "-p", f"legs:={LEGS}",
                                         "-p", f"seed:={cfg.seed}", "-p", f"steps:={cfg.steps}",

@@ -2,8 +2,10 @@
 MESSAGE --ros-args -r __ns:=/ns`` (MESSAGE: the run's message list, ``action`` or ``state``; the
 legs hear their own state and their neighbours' messages whichever it is).
 
-Once the run is under way (it has heard a ``state``) and every subscriber of each topic is
-matched, it publishes ``REPEAT`` copies of each malformed message below on every topic the
+It prints ``{"others_matched": bool}`` once every subscription of the simulator and the legs
+is matched (the trainer's not counted: the test starts the trainer on that line). Once the run
+is under way (it has heard a ``state``) and every subscriber of each topic is matched, it
+publishes ``REPEAT`` copies of each malformed message below on every topic the
 simulator, the legs and the trainer (of an ``ALGO`` run) subscribe to (from publishers deep
 enough to hold them all), waits until every subscriber has acknowledged them, then prints one
 JSON line ``{"sent": [[topic, kind, count], ...], "unacked": [topic, ...], "matched": bool}``
@@ -178,6 +180,12 @@ def set_first(layout, header, data, value):
 QOS = {topics.RUN_CONFIG: qos.LATCHED, topics.EPISODE: qos.LATCHED}
 
 
+def trainer_topics(legs, algo):
+    """The topics only the trainer subscribes to, of those the probe floods."""
+    q = [topics.STATE] + [topics.leg_qtable(k) for k in range(legs)] if algo == "q" else []
+    return {topics.FITNESS, topics.EVENTS, *q}
+
+
 def main() -> None:
     legs, algo = int(sys.argv[1]), sys.argv[2]
     repeat, timeout = int(sys.argv[3]), float(sys.argv[4])  # argv[5]: the run's message list
@@ -218,8 +226,15 @@ def main() -> None:
     signal.signal(signal.SIGINT, lambda *_: stop.__setitem__(0, True))
     print(json.dumps({"ready": True}), flush=True)
     end = time.monotonic() + timeout
-    def matched():
-        return all(pubs[t].get_subscription_count() >= n for t, n in need.items())
+
+    def matched(names=need):
+        return all(pubs[t].get_subscription_count() >= need[t] for t in names)
+    # the simulator's and the legs' subscriptions first: the test starts the trainer (and so
+    # the run, whose length need then only cover the trainer's discovery and the flood) on this
+    theirs = [t for t in need if t not in trainer_topics(legs, algo)]
+    while not stop[0] and time.monotonic() < end and not matched(theirs):
+        rclpy.spin_once(node, timeout_sec=0.05)
+    print(json.dumps({"others_matched": matched(theirs)}), flush=True)
     while not stop[0] and time.monotonic() < end and not (started[0] and matched()):
         rclpy.spin_once(node, timeout_sec=0.05)
     # false: the run ended (or TIMEOUT passed) before every subscriber had matched; then it
