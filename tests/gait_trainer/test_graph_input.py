@@ -39,9 +39,12 @@ def json_lines(text):
 
 @pytest.mark.parametrize("algo, message", [("ga", "action"), ("q", "state")])
 def test_a_flood_of_malformed_messages_changes_nothing(tmp_path, algo, message):
-    # the trainer starts once the probe has matched the simulator and the legs, so the run
-    # (about 4 s on an idle machine) need only outlast the trainer's discovery and the flood
-    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=20, steps=300,
+    # the trainer starts once the probe has matched the simulator and the legs; the run (800
+    # lock-steps, about 8 s on an idle machine) must outlast the probe's discovery of the
+    # trainer and the flood. Discovery that loses a packet waits for Fast DDS to repair it,
+    # seconds more: runs of 300 steps (3 s) ended before the probe had matched the trainer once
+    # in a dozen, and so did a 10 s run in a loaded CI run when the probe had to match everyone
+    cfg = TrainConfig(algo=algo, legs=LEGS, seed=9, population=20, generations=40, steps=800,
                       message=message)
     ref = GARun(cfg) if algo == "ga" else QRun(cfg)
     ref.run_to_end()
