@@ -85,8 +85,9 @@ class Recorder:
         return n
 
     def _write(self, name: str, data: bytes, info: Any) -> None:
-        now = self.node.get_clock().now().nanoseconds
-        recv = int(info.get("received_timestamp") or now)
+        # the node's clock only where the middleware gave no receive time (reading it costs
+        # more than writing the message)
+        recv = int(info.get("received_timestamp") or self.node.get_clock().now().nanoseconds)
         src = int(info.get("source_timestamp") or recv)
         self.writer.write(name, bytes(data), log_time=recv, publish_time=src)
         self.counts[name] = self.counts.get(name, 0) + 1

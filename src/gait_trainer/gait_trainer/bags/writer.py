@@ -227,9 +227,10 @@ class BagWriter:
         self._fh.close()
 
     def _maybe_split(self, log_time: int) -> None:
+        if not (self.split_bytes or self.split_ns):
+            return
         f = self.files[-1]
-        size = self._fh.tell()
-        if (self.split_bytes and size >= self.split_bytes) or \
+        if (self.split_bytes and self._fh.tell() >= self.split_bytes) or \
                 (self.split_ns and f.start is not None and log_time - f.start >= self.split_ns):
             self._finish_file()
             self._open_file()

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from rclpy.executors import ExternalShutdownException
 
-from climber_msgs_py import codec, layouts, params_file, qos, runtime, topics
+from climber_msgs_py import cdr, codec, layouts, params_file, qos, runtime, topics
 from climber_msgs_py.config import ConfigError, check_output_file, to_dict
 from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
@@ -112,7 +112,8 @@ class TrainerNode(runtime.ContractNode):
                 sub(S("std_msgs/msg/String"), sh(topics.leg_configured(i), k),
                     lambda msg, k=k, i=i: self.on_configured(msg, k, i), qos.inbox(qos.LATCHED))
         if self.cfg.online:
-            sub(S(layouts.STATE.msg_type), topics.STATE, self.on_state, qos.inbox(qos.LOCKSTEP))
+            sub(S(layouts.STATE.msg_type), topics.STATE, self.on_state, qos.inbox(qos.LOCKSTEP),
+                raw=True)  # a lock-step topic: its serialized bytes, as the legs take theirs
             for i in range(self.cfg.legs):
                 sub(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
                     lambda msg, i=i: self.on_qtable(msg, i), qos.inbox(qos.LATCHED))
@@ -163,9 +164,9 @@ class TrainerNode(runtime.ContractNode):
         except codec.CodecError as exc:
             self.reject(topics.in_shard(topics.FITNESS, shard, self.shards), exc)
 
-    def on_state(self, msg: Any) -> None:
+    def on_state(self, msg: bytes) -> None:
         try:
-            head, words = codec.decode(layouts.STATE, msg)
+            head, words = cdr.from_cdr(layouts.STATE, msg)
             t = self.inbox.on_state(head, words, self.episode)
         except codec.CodecError as exc:
             self.reject(topics.STATE, exc)
