@@ -237,17 +237,21 @@ def test_replay_at_double_rate_keeps_order_content_and_timing(recorded):
     got = replay_to_probe(recorded / "q", "/climber/state:std_msgs/msg/Int32MultiArray",
                           "--rate", "2", "--topics", "/climber/state")
     assert [g["data"] for g in got] == [w[1] for w in want]  # order and content
-    # timing: arrival offsets follow recorded offsets / 2: 95 % within 50 ms + 5 %, and the
-    # fitted rate within 10 % of 2 (1x would be off by 100 %). The player keeps to its own
-    # schedule, so a stall of the shared machine delays a message or two, not the rest; the
-    # fit over all of them (151 here, over 0.49 s) is not moved by one late arrival, while the
-    # ratio of the first to the last arrival once was
+    # timing, from the player's send times (each message's source timestamp, stamped as it is
+    # published), so that a stall of the probe or a repaired loss on the way does not count:
+    # send offsets follow recorded offsets / 2, 95 % within 50 ms + 5 % (an idle machine's 50
+    # ms, scaled), and the rate fitted with the median of the pairwise slopes within 10 % of
+    # 2 (1x would be off by 100 %). The player keeps to its own schedule, so a stall of the
+    # shared machine delays the messages due during it, not the rest, and the median slope is
+    # not moved by them (a least-squares fit over this bag's 0.25 s of playback once was)
     t_rec = np.array([w[2] for w in want], dtype=float) / 1e9
-    t_got = np.array([g["t"] for g in got])
+    t_got = np.array([g["source_ns"] for g in got], dtype=float) / 1e9
     expect = (t_rec - t_rec[0]) / 2.0
     err = np.abs((t_got - t_got[0]) - expect)
-    assert np.mean(err <= 0.05 + 0.05 * expect) >= 0.95, np.sort(err)[-10:]
-    slope = np.polyfit(expect, t_got - t_got[0], 1)[0]
+    assert np.mean(err <= scaled(0.05) + 0.05 * expect) >= 0.95, np.sort(err)[-10:]
+    i, j = np.triu_indices(len(expect), 1)
+    apart = expect[j] - expect[i] > 0.02  # pairs far enough apart for a slope to mean something
+    slope = np.median((t_got[j] - t_got[i])[apart] / (expect[j] - expect[i])[apart])
     assert abs(slope - 1.0) <= 0.10, (slope, np.sort(err)[-10:])
 
 

@@ -1,6 +1,6 @@
 """A test subscriber: ``python probe.py SECONDS TOPIC:TYPE ...`` prints one JSON line per message
-(topic, arrival time, the serialized bytes as hex) and exits SECONDS after the last message (or 60 s
-after starting if none comes)."""
+(topic, arrival time, the publisher's source time in ns, the serialized bytes as hex) and exits
+SECONDS after the last message (or 60 s after starting if none comes)."""
 import json
 import sys
 import time
@@ -21,10 +21,11 @@ def main() -> None:
                      durability=DurabilityPolicy.VOLATILE)
 
     def cb(topic):
-        def f(data):
+        def f(data, info):  # rclpy passes the message info to a callback that takes two
             last[0] = time.monotonic()
-            print(json.dumps({"topic": topic, "t": time.monotonic(), "data": bytes(data).hex()}),
-                  flush=True)
+            print(json.dumps({"topic": topic, "t": time.monotonic(),
+                              "source_ns": info["source_timestamp"],
+                              "data": bytes(data).hex()}), flush=True)
         return f
     for spec in sys.argv[2:]:
         topic, type_name = spec.split(":")
