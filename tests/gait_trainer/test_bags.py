@@ -180,8 +180,8 @@ def replay_to_probe(bag, topic_spec, *replay_args):
     """Replay ``bag`` to a probe subscriber on a fresh domain, once the player's publishers have
     matched the probe (a fixed 3 s delay was sometimes too short under load: the first messages
     were lost, or came late in a burst); return the probe's messages (topic, arrival time,
-    source time, hex data) in arrival order. The 0.5 s after the match lets the probe's side of it complete too
-    (the player's count can come first)."""
+    source time, hex data) in arrival order. The 0.5 s after the match lets the probe's side of
+    it complete too (the player's count can come first)."""
     with ros_domain() as dom:
         env = ros_env(dom)
         probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "support" / "probe.py"), "3",
