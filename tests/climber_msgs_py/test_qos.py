@@ -57,3 +57,19 @@ def test_a_burst_cannot_push_the_real_message_out(ros_node):
     deep = received_after_burst(node, ctx, qos.inbox(qos.LATCHED), "deep")
     assert "real" not in shallow  # what a depth-1 subscription does to it
     assert deep[0] == "real" and len(deep) == 21
+
+
+def test_the_lockstep_history_holds_a_bounded_share_of_the_run_and_a_q_run_the_most():
+    from climber_msgs_py.config import (HISTORY_BYTES, HISTORY_MAX, HISTORY_MIN,
+                                        lockstep_history_for)
+    assert lockstep_history_for(1, 4) == lockstep_history_for(1, 8) == HISTORY_MAX
+    for legs in (4, 6, 8):
+        depths = [lockstep_history_for(p, legs) for p in (1, 10, 300, 2000, 10_000, 10**6)]
+        assert depths == sorted(depths, reverse=True)  # more robots, fewer messages kept
+        assert all(HISTORY_MIN <= d <= HISTORY_MAX for d in depths)
+        for p, d in zip((300, 2000, 10_000), depths[2:5]):
+            # the reward (the largest message) times the history fits the budget, unless the
+            # history is at its floor
+            assert d == HISTORY_MIN or d * 8 * p * legs <= HISTORY_BYTES
+    assert qos.lockstep(100).depth == 100 and qos.LOCKSTEP == qos.lockstep()
+

@@ -14,8 +14,9 @@ from climber_sim.geometry import neighbours
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, descendant_with, messages_on_disk, read_bag, read_contract, \
-    ros_domain, ros_env, run_cli, scaled, scaled_leg_timeout, start_sim_and_legs, wait_until
+from helpers import Proc, assert_q_run_matches, descendant_with, messages_on_disk, read_bag, \
+    read_contract, ros_domain, ros_env, run_cli, scaled, scaled_leg_timeout, start_sim_and_legs, \
+    wait_until
 
 pytestmark = pytest.mark.graph
 ROS = ["--ros-args", "-r", "__ns:=/f"]
@@ -398,3 +399,38 @@ def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(
     old = {h["sender"] for h, _ in acts if h["episode"] < lost[0]["episode"]}
     new = {h["sender"] for h, _ in acts if h["episode"] >= back[0]["episode"]}
     assert len(old) == len(new) == 1 and old != new
+
+
+def test_a_stalled_recorder_loses_no_step_of_a_q_run(tmp_path):
+    """The trainer, whose process records the bag, is stopped (SIGSTOP) for 1 s in the middle of
+    a Q run, which the simulator and the legs go on stepping without it (a loaded machine does
+    this to any process). Messages that reached the trainer while it was stopped, or were lost
+    on the way, come when it goes on, repaired by the reliable protocol from the publishers'
+    history: the bag has every step of every lock-step topic, and the run equals the in-process
+    one. With a history of 16 messages per publisher a 0.5 s stop lost about 20 messages per
+    topic (docs/reliability.md)."""
+    from climber_msgs_py import topics
+    from gait_trainer.q_run import QRun
+    steps, legs = 2000, 4
+    with ros_domain() as dom:
+        launch = Proc("launch", ["-m", "gait_trainer.launch", "--algo", "q", "--legs", legs,
+                                 "--steps", steps, "--seed", "6", "--bag", tmp_path / "bag",
+                                 "--json", tmp_path / "s.json"], ros_env(dom), tmp_path)
+        launch.wait_for(f"/{steps}  forward", timeout=60)  # the first progress line
+        trainer = descendant_with(launch.p.pid, "gait_trainer.graph.trainer_node")
+        os.kill(trainer, signal.SIGSTOP)
+        try:
+            time.sleep(1.0)
+        finally:
+            os.kill(trainer, signal.SIGCONT)
+        assert f"step {steps:8d}/" not in launch.output(), "the run ended before the stop"
+        code = launch.p.wait(300)
+        launch.stop()
+    out = launch.output()
+    assert code == 0 and "the bag misses messages" not in out, out[-3000:]
+    bag = read_bag(tmp_path / "bag")
+    got = {t: len(bag.get(f"/climber/{t}", [])) for t in topics.q_run_counts(steps, legs)}
+    assert got == topics.q_run_counts(steps, legs)
+    ref = QRun(TrainConfig(algo="q", legs=legs, steps=steps, seed=6))
+    ref.run_to_end()
+    assert_q_run_matches(json.loads((tmp_path / "s.json").read_text()), bag, "/climber", ref)

@@ -263,3 +263,16 @@ def test_the_launch_file_starts_the_launchers_plan(monkeypatch, tmp_path, given)
         given_params = [argv[i + 1] for i, a in enumerate(argv) if a == "-p"]
         from climber_msgs_py.ros_params import params_args
         assert params_args(node["parameters"][-1])[1::2] == given_params
+
+
+def test_the_launcher_gives_the_simulator_and_legs_the_runs_history():
+    from climber_msgs_py.config import lockstep_history_for
+    from gait_trainer.config import CheckpointConfig, RecordConfig
+    from gait_trainer.graph import plan
+    for cfg, robots in ((TrainConfig(algo="q", legs=6), 1),
+                        (TrainConfig(legs=4, population=2000), 2000)):
+        run = plan.Run(cfg, plan.LaunchConfig(), RecordConfig(), CheckpointConfig())
+        specs = plan.node_specs(run, plan.graph_parts(cfg.legs, 1))
+        want = lockstep_history_for(robots, cfg.legs)
+        assert {s.package: s.params.get("lockstep_history") for s in specs} == {
+            "climber_sim": want, "leg_agent": want, "gait_trainer": None}

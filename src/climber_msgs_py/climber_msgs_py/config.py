@@ -245,3 +245,30 @@ class ExecutorOption:
     executor: str = option("events", "rclpy executor of the node (events: the Jazzy "
                            "EventsExecutor; single: the SingleThreadedExecutor)",
                            choices=EXECUTORS)
+
+
+#: the lock-step history of a node started on its own (the launcher sizes each run's: see
+#: lockstep_history_for)
+LOCKSTEP_HISTORY = 64
+#: the most bytes of its largest message a lock-step publisher's history holds, and its bounds in
+#: messages
+HISTORY_BYTES, HISTORY_MIN, HISTORY_MAX = 8 << 20, 16, 1024
+
+
+@dataclasses.dataclass
+class LockstepHistory:
+    """How many messages each lock-step publisher keeps: what a reliable subscriber that fell
+    behind can still have repaired, and what a late joiner gets (docs/reliability.md)."""
+
+    lockstep_history: int = option(LOCKSTEP_HISTORY, "messages each lock-step publisher keeps "
+                                   "for a subscriber that fell behind (a stalled recorder) and "
+                                   "for late joiners", low=1, high=65536)
+
+
+def lockstep_history_for(robots: int, legs: int) -> int:
+    """The lock-step history of a run of ``robots`` robots per episode: as many of its largest
+    lock-step message (the reward, a float64 per robot and leg) as fit in HISTORY_BYTES, within
+    [HISTORY_MIN, HISTORY_MAX]. A Q run (one robot) keeps HISTORY_MAX: it is paced by the legs
+    and the simulator alone, so its recorder may fall furthest behind."""
+    largest = 8 * max(1, robots) * legs
+    return max(HISTORY_MIN, min(HISTORY_MAX, HISTORY_BYTES // largest))

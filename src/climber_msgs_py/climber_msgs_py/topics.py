@@ -71,6 +71,18 @@ def leg_message(leg: int) -> str:
     return f"leg_{leg}/message"
 
 
+def q_run_counts(steps: int, legs: int, live: list[int] | None = None) -> dict[str, int]:
+    """{topic: messages} a Q run (one episode of ``steps`` lock-steps) puts at least on each
+    lock-step topic, with the legs ``live`` (default: all) answering every step: a state for
+    step 0 and for each step after, a reward and an action for each step, and a leg's message
+    from step 1 on (step 0 too with ``--q-view robot``). What a complete bag of the run holds."""
+    live = list(range(legs)) if live is None else live
+    return {STATE: steps + 1, REWARD: steps,
+            **{leg_state(i): steps + 1 for i in range(legs)},
+            **{leg_message(i): steps - 1 for i in live},
+            **{leg_action(i): steps for i in live}}
+
+
 def leg_genomes(leg: int) -> str:
     """Leg ``leg``'s rule sets for an episode (latched): trainer -> leg."""
     return f"leg_{leg}/genomes"

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-from climber_msgs_py.config import ConfigError, ExecutorOption, option
+from climber_msgs_py.config import ConfigError, ExecutorOption, LockstepHistory, option
 
 from .geometry import LEG_COUNTS
 from .model import VETOES, SimParams
@@ -114,7 +114,7 @@ class LegTimeouts:
 
 
 @dataclass
-class SimNodeConfig(LegTimeouts, PlantOptions, ExecutorOption, LegCount):
+class SimNodeConfig(LegTimeouts, PlantOptions, LockstepHistory, ExecutorOption, LegCount):
     """The simulator node's parameters."""
 
     viz_rate: float = option(10.0, "Hz of joint_states, range and markers of robot 0 (0 = off)",

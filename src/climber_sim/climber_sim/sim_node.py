@@ -50,18 +50,18 @@ class SimNode(runtime.ContractNode):
         if self.cfg.plant == "bridge":
             # refuse a driver (or its register map) that is not there at start, not later
             self.check_driver(load_driver(self.cfg.driver))
-        n = self.cfg.legs
+        n, lockstep = self.cfg.legs, qos.lockstep(self.cfg.lockstep_history)
         self.pub_state = self.create_publisher(codec.msg_class(layouts.STATE.msg_type),
-                                               topics.STATE, qos.LOCKSTEP)
+                                               topics.STATE, lockstep)
         self.pub_leg_state = [self.create_publisher(codec.msg_class(layouts.LEG_STATE.msg_type),
-                                                    topics.leg_state(i), qos.LOCKSTEP)
+                                                    topics.leg_state(i), lockstep)
                               for i in range(n)]
         self.pub_reward = self.create_publisher(codec.msg_class(layouts.REWARD.msg_type),
-                                                topics.REWARD, qos.LOCKSTEP)
+                                                topics.REWARD, lockstep)
         self.pub_fitness = self.create_publisher(codec.msg_class(layouts.FITNESS.msg_type),
-                                                 topics.FITNESS, qos.LOCKSTEP)
+                                                 topics.FITNESS, lockstep)
         self.pub_events = self.create_publisher(codec.msg_class("std_msgs/msg/String"),
-                                                topics.EVENTS, qos.LOCKSTEP)
+                                                topics.EVENTS, lockstep)
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState, Range
         from visualization_msgs.msg import MarkerArray

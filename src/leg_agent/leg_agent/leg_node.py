@@ -35,10 +35,11 @@ class LegNode(runtime.ContractNode):
         self.cfg = declare(self, LegNodeConfig)
         leg, n = self.cfg.leg, self.cfg.legs
         self.agent = LegAgent(leg, n)
+        lockstep = qos.lockstep(self.cfg.lockstep_history)
         self.pub_action = self.create_publisher(codec.msg_class(layouts.ACTION.msg_type),
-                                                topics.leg_action(leg), qos.LOCKSTEP)
+                                                topics.leg_action(leg), lockstep)
         self.pub_message = self.create_publisher(codec.msg_class(layouts.MESSAGE.msg_type),
-                                                 topics.leg_message(leg), qos.LOCKSTEP)
+                                                 topics.leg_message(leg), lockstep)
         self.pub_qtable = self.create_publisher(codec.msg_class(layouts.QTABLE.msg_type),
                                                 topics.leg_qtable(leg), qos.LATCHED)
         self.pub_configured = self.create_publisher(codec.msg_class("std_msgs/msg/String"),

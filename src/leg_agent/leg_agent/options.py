@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from climber_msgs_py.config import ConfigError, ExecutorOption, option
+from climber_msgs_py.config import ConfigError, ExecutorOption, LockstepHistory, option
 from climber_sim.options import LegCount
 
 from .classifier import MATCHING
@@ -121,7 +121,7 @@ class DetectorOptions:
 
 
 @dataclass
-class LegNodeConfig(ExecutorOption, LegCount):
+class LegNodeConfig(LockstepHistory, ExecutorOption, LegCount):
     """A leg node's parameters."""
 
     leg: int = option(0, "this leg's index (row-major: L1=0, R1=1, L2=2, ...)", low=0, high=7)

@@ -25,6 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from climber_msgs_py import topics
+from climber_msgs_py.config import lockstep_history_for
+
 from ..config import TrainConfig
 from ..q_run import QRun
 
@@ -131,10 +134,7 @@ def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
         bad += [f"leg {i} {k} = {leg[k]}" for k in LEG_ZERO if leg.get(k)]
     counts = rep.get("bag_counts", {})
     ns = rep["namespace"]
-    expect = {f"{ns}/state": steps + 1, f"{ns}/reward": steps,
-              **{f"{ns}/leg_{i}/state": steps + 1 for i in range(legs)},
-              **{f"{ns}/leg_{i}/message": steps - 1 for i in range(legs)},  # none at step 0
-              **{f"{ns}/leg_{i}/action": steps for i in range(legs)}}
+    expect = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
     bad += [f"bag has {counts.get(t)} messages on {t}, expected {n}"
             for t, n in expect.items() if counts.get(t) != n]
     for k in ("curve_matches_in_process", "qtables_match_in_process"):
@@ -174,12 +174,15 @@ def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
         rep["step_intervals"] = state_intervals(run["bag"], f"{ns}/state")
     iv = rep.get("step_intervals")
     window = tuple(iv["window_ns"]) if iv else None
-    rss = {name: rss_slope(r["rss_trace"], window) for name, r in run["processes"].items()
-           if name != "launch"}
+    # the publishers' histories fill for their first lockstep_history steps: growth, not a leak
+    warmup = min(0.8, max(0.2, 1.2 * lockstep_history_for(1, legs) / steps))
+    rss = {name: rss_slope(r["rss_trace"], window, warmup)
+           for name, r in run["processes"].items() if name != "launch"}
     rep["rss"] = rss
     rep["rss_what"] = ("VmRSS of each node process, sampled every second; the slope is a least-"
-                       "squares fit over the lock-step window (first to last state) after its "
-                       "first 20 %")
+                       f"squares fit over the lock-step window (first to last state) after its "
+                       f"first {warmup:.0%} (20 %, or longer while the publishers' histories "
+                       "fill)")
     if "summary" in run:
         s = run["summary"]
         rep["wall_s"] = s["wall_s"]

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from climber_msgs_py import topics
-from climber_msgs_py.config import ConfigError, ExecutorOption, option, group_of
+from climber_msgs_py.config import (ConfigError, ExecutorOption, group_of,
+                                    lockstep_history_for, option)
 from climber_sim.options import LegTimeouts, PlantOptions
 from climber_msgs_py.ros_params import changed, params_args
 
@@ -206,19 +207,22 @@ def _namespace(lc: LaunchConfig, shard: int) -> str:
 
 def node_spec(part: Part, run: Run) -> NodeSpec:
     """The node of one part of the graph. Every node gets the leg count and the executor; the
-    simulator what it drives and when it gives up on a leg; the trainer the run, its recording
-    and checkpoints, the evaluation batch and the shards."""
+    simulator and the legs their lock-step history, sized to the run; the simulator what it
+    drives and when it gives up on a leg; the trainer the run, its recording and checkpoints,
+    the evaluation batch and the shards."""
     lc, name = run.lc, part.name(run.lc.shards)
     common = {"legs": run.cfg.legs, "executor": lc.executor}
+    lock = {"lockstep_history": lockstep_history_for(
+        1 if run.cfg.online else run.cfg.population, run.cfg.legs)}
     ns = _namespace(lc, part.shard)
     if part.role == "sim":
         return NodeSpec(name, "climber_sim", "sim_node", "climber_sim.sim_node", ns,
-                        topics.SIM_NODE, {**common, **changed(group_of(PlantOptions, lc)),
-                                   **changed(group_of(LegTimeouts, lc))},
+                        topics.SIM_NODE, {**common, **lock, **changed(group_of(PlantOptions, lc)),
+                                          **changed(group_of(LegTimeouts, lc))},
                         "climber_sim.sim_node:SimNode")
     if part.role == "leg":
         return NodeSpec(name, "leg_agent", "leg_node", "leg_agent.leg_node", ns,
-                        topics.leg_node(part.leg), {**common, "leg": part.leg},
+                        topics.leg_node(part.leg), {**common, **lock, "leg": part.leg},
                         "leg_agent.leg_node:LegNode")
     return NodeSpec(name, "gait_trainer", "trainer_node", "gait_trainer.graph.trainer_node",
                     lc.namespace, topics.TRAINER_NODE, trainer_params(run),

@@ -396,14 +396,8 @@ class TrainerNode(runtime.ContractNode):
         self.spin_until(lambda: all(i in self.inbox.qtables for i in live), "the legs' Q-tables",
                         timeout=5.0 if cfg.algo == "q" else 60.0)
         if self.recorder is not None:  # what the bag must hold: every step of every live leg
-            name = self.resolve_topic_name
-            self.bag_expect = {name(topics.STATE): cfg.steps + 1,
-                               name(topics.REWARD): cfg.steps,
-                               **{name(topics.leg_state(i)): cfg.steps + 1
-                                  for i in range(cfg.legs)},
-                               # from step 1 on (step 0 too with --q-view robot)
-                               **{name(topics.leg_message(i)): cfg.steps - 1 for i in live},
-                               **{name(topics.leg_action(i)): cfg.steps for i in live}}
+            self.bag_expect = {self.resolve_topic_name(t): n for t, n in
+                               topics.q_run_counts(cfg.steps, cfg.legs, live).items()}
         return summarize_online(self.trace, self.inbox.events, time.perf_counter() - t0)
 
     def run(self) -> None:
