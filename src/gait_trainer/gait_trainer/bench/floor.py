@@ -3,8 +3,8 @@
 A hub (the simulator's place) publishes a step, spokes (the legs' places) answer, the hub waits
 for every answer, and a recorder (the trainer's place) subscribes to every lock-step topic; plain
 rclpy nodes publishing prebuilt ``std_msgs`` ``*MultiArray`` messages of the graph's sizes, with
-the contract's lock-step QoS (``climber_msgs_py.qos.LOCKSTEP`` for publishers, its inbox for
-subscribers), the same executor and the same process count (``compose``: one process per node,
+the contract's lock-step QoS (``climber_msgs_py.qos.lockstep`` for publishers, with the history
+the launcher gives the graph, its inbox for subscribers), the same executor and the same process count (``compose``: one process per node,
 the spokes in one process, or everything in one). The rate it reaches is what rclpy and Fast DDS
 allow this topology on this machine; the benchmark reports every graph lock-step rate against it.
 
@@ -144,17 +144,20 @@ def get_step(msg: Any, kind: str) -> int:
 
 
 # --- nodes
-def _qos() -> tuple[Any, Any]:
-    """(publisher, subscriber) QoS: the contract's lock-step profile and its inbox."""
+def _qos(topo: Topology) -> tuple[Any, Any]:
+    """(publisher, subscriber) QoS: the contract's lock-step profile with the history the
+    launcher gives a graph of this size, and its inbox."""
     from climber_msgs_py import qos
-    return qos.LOCKSTEP, qos.inbox(qos.LOCKSTEP)
+    from climber_msgs_py.config import lockstep_history_for
+    return (qos.lockstep(lockstep_history_for(topo.population, topo.legs)),
+            qos.inbox(qos.LOCKSTEP))
 
 
 class Hub:
     """Publishes a step, counts the legs' answers; the step is done when all have answered."""
 
     def __init__(self, node: Any, topo: Topology) -> None:
-        pub_qos, sub_qos = _qos()
+        pub_qos, sub_qos = _qos(topo)
         self.node, self.topo = node, topo
         self.out = [(w, node.create_publisher(_msg_class(w.kind), w.name, pub_qos),
                      make_message(w)) for w in topo.hub_out()]
@@ -187,7 +190,7 @@ class Spoke:
     """One leg: on its trigger it tells its neighbours, and answers once it heard them all."""
 
     def __init__(self, node: Any, topo: Topology, leg: int) -> None:
-        pub_qos, sub_qos = _qos()
+        pub_qos, sub_qos = _qos(topo)
         self.hears = topo.neighbours(leg)
         self.trigger_kind = "i32"
         self.action_w, self.message_w = topo.action(leg), topo.message(leg)
@@ -229,7 +232,7 @@ class Recorder:
     """Subscribes to every lock-step topic, taking the serialized messages, and counts them."""
 
     def __init__(self, node: Any, topo: Topology) -> None:
-        _, sub_qos = _qos()
+        _, sub_qos = _qos(topo)
         self.count = 0
         for w in topo.wires():
             node.create_subscription(_msg_class(w.kind), w.name, self.on_message, sub_qos,
