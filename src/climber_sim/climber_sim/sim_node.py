@@ -60,8 +60,10 @@ class SimNode(runtime.ContractNode):
                                                 topics.REWARD, lockstep)
         self.pub_fitness = self.create_publisher(codec.msg_class(layouts.FITNESS.msg_type),
                                                  topics.FITNESS, lockstep)
+        # events are few and carry no run token: a late joiner gets the node's default history
+        # of them, not a run's worth
         self.pub_events = self.create_publisher(codec.msg_class("std_msgs/msg/String"),
-                                                topics.EVENTS, lockstep)
+                                                topics.EVENTS, qos.LOCKSTEP)
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState, Range
         from visualization_msgs.msg import MarkerArray

@@ -12,7 +12,8 @@ from typing import Any
 
 from climber_msgs_py import params_file, topics
 from climber_msgs_py.config import (ConfigError, ExecutorOption, add_arguments, check_value,
-                                    check_output_file, field_specs, from_args, option,
+                                    check_output_file, field_specs, from_args,
+                                    lockstep_history_for, option,
                                     to_dict)
 from climber_sim.options import ModelOptions, RewardOptions, RunOptions
 from leg_agent.lcs import LCSParams
@@ -111,6 +112,11 @@ class TrainConfig(DetectorOptions, LCSOptions, QOptions, OnlineRunOptions, GAOpt
 
     def lcs_params(self) -> LCSParams:
         return LCSParams.from_settings(dataclasses.asdict(self))
+
+    def lockstep_history(self) -> int:
+        """The lock-step history of this run's simulator and legs: sized to its robots per
+        episode (one in an online run; climber_msgs_py.config.lockstep_history_for)."""
+        return lockstep_history_for(1 if self.online else self.population, self.legs)
 
 
 def preset(name: str) -> Path:

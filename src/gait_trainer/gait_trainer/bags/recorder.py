@@ -38,7 +38,10 @@ class Recorder:
     def __init__(self, node: Any, path: str | Path, topics: Iterable[TopicInfo], *,
                  overwrite: bool = False, compression: str = "none", chunk_size: int = 768 * 1024,
                  split_bytes: int = 0, split_seconds: float = 0.0,
-                 flush_period: float = 1.0, poll_period: float = POLL_PERIOD) -> None:
+                 flush_period: float = 1.0, poll_period: float = POLL_PERIOD,
+                 lockstep_history: int | None = None) -> None:
+        """``lockstep_history``: the history the lock-step topics' publishers keep (the bag's
+        offered QoS says so; default the contract's profile)."""
         self.node = node
         self.writer = BagWriter(path, overwrite=overwrite, compression=compression,
                                 chunk_size=chunk_size, split_bytes=split_bytes,
@@ -53,6 +56,8 @@ class Recorder:
         self._by_name: dict[str, Any] = {}
         for t in topics:
             offered = contract_qos.PROFILES[t.qos]
+            if t.qos == "lockstep" and lockstep_history is not None:
+                offered = contract_qos.lockstep(lockstep_history)
             profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
                                  reliability=offered.reliability, durability=offered.durability)
             name = node.resolve_topic_name(t.name)
@@ -66,8 +71,12 @@ class Recorder:
         #: monotonic time of the last lock-step or latched message recorded (see ``drain``)
         self.last_control = time.monotonic()
         self._control = {node.resolve_topic_name(t.name) for t in topics if t.qos != "sensor"}
-        #: messages recorded per topic (resolved name)
+        #: messages recorded per topic (resolved name) that were published after the recorder
+        #: started: a node's history from before (a transient-local copy of an earlier run) is
+        #: written but not counted. Source times are the publishers' clocks: one on a host whose
+        #: clock runs behind this one's would be written but not counted either
         self.counts: dict[str, int] = {}
+        self.started_ns = time.time_ns()
 
     def poll(self) -> int:
         """Take and write every message that has arrived; how many there were."""
@@ -90,7 +99,8 @@ class Recorder:
         recv = int(info.get("received_timestamp") or self.node.get_clock().now().nanoseconds)
         src = int(info.get("source_timestamp") or recv)
         self.writer.write(name, bytes(data), log_time=recv, publish_time=src)
-        self.counts[name] = self.counts.get(name, 0) + 1
+        if src >= self.started_ns:  # not a transient-local copy of an earlier run's message
+            self.counts[name] = self.counts.get(name, 0) + 1
         if name in self._control:
             self.last_control = time.monotonic()
 

@@ -17,8 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from climber_msgs_py import topics
-from climber_msgs_py.config import (ConfigError, ExecutorOption, group_of,
-                                    lockstep_history_for, option)
+from climber_msgs_py.config import ConfigError, ExecutorOption, option, group_of
 from climber_sim.options import LegTimeouts, PlantOptions
 from climber_msgs_py.ros_params import changed, params_args
 
@@ -212,8 +211,7 @@ def node_spec(part: Part, run: Run) -> NodeSpec:
     the evaluation batch and the shards."""
     lc, name = run.lc, part.name(run.lc.shards)
     common = {"legs": run.cfg.legs, "executor": lc.executor}
-    lock = {"lockstep_history": lockstep_history_for(
-        1 if run.cfg.online else run.cfg.population, run.cfg.legs)}
+    lock = {"lockstep_history": run.cfg.lockstep_history()}
     ns = _namespace(lc, part.shard)
     if part.role == "sim":
         return NodeSpec(name, "climber_sim", "sim_node", "climber_sim.sim_node", ns,

@@ -112,8 +112,10 @@ class TrainerNode(runtime.ContractNode):
                 sub(S("std_msgs/msg/String"), sh(topics.leg_configured(i), k),
                     lambda msg, k=k, i=i: self.on_configured(msg, k, i), qos.inbox(qos.LATCHED))
         if self.cfg.online:
-            sub(S(layouts.STATE.msg_type), topics.STATE, self.on_state, qos.inbox(qos.LOCKSTEP),
-                raw=True)  # a lock-step topic: its serialized bytes, as the legs take theirs
+            # a lock-step topic: its serialized bytes, as the legs take theirs. Nothing waits for
+            # the trainer in a Q run, so its queue holds what the publisher's history does
+            sub(S(layouts.STATE.msg_type), topics.STATE, self.on_state,
+                qos.inbox(qos.lockstep(self.cfg.lockstep_history())), raw=True)
             for i in range(self.cfg.legs):
                 sub(S(layouts.QTABLE.msg_type), topics.leg_qtable(i),
                     lambda msg, i=i: self.on_qtable(msg, i), qos.inbox(qos.LATCHED))
@@ -125,7 +127,8 @@ class TrainerNode(runtime.ContractNode):
         try:
             recorder = Recorder(self, self.bag_path, topics.catalogue(self.cfg.legs, self.shards),
                                 overwrite=nc.overwrite, compression=nc.compression,
-                                split_bytes=nc.max_bag_size, split_seconds=nc.max_bag_duration)
+                                split_bytes=nc.max_bag_size, split_seconds=nc.max_bag_duration,
+                                lockstep_history=self.cfg.lockstep_history())
         except FileExistsError as exc:
             raise ConfigError("bag", str(exc), parameter=True) from None
         except OSError as exc:  # an unwritable or impossible place
@@ -386,15 +389,16 @@ class TrainerNode(runtime.ContractNode):
             return 1 in self.inbox.fitness
         self.spin_until(done, "the end of the Q-learning run")
         # the fitness and the last states travel on different topics: wait for the trace to be
-        # complete, or its last-episode window would be off by the states still in flight
-        self.spin_until(lambda: self.trace.t >= cfg.steps, "the Q run's last states",
-                        timeout=5.0)
+        # complete, or its last-episode window would be off by the states still in flight (a
+        # trainer that a busy machine held back takes a while to catch up, and a message lost on
+        # the way waits for the publisher's next heartbeat: the usual sim_timeout)
+        self.spin_until(lambda: self.trace.t >= cfg.steps, "the Q run's last states")
         live = [i for i in range(cfg.legs) if not any(
             ev.get("event") in ("leg_lost", "leg_disabled") and ev.get("leg") == i
             for ev in self.inbox.events)]
         # (a classifier system's table over 16-bit words takes the leg seconds to compute)
         self.spin_until(lambda: all(i in self.inbox.qtables for i in live), "the legs' Q-tables",
-                        timeout=5.0 if cfg.algo == "q" else 60.0)
+                        timeout=None if cfg.algo == "q" else max(60.0, self.node_cfg.sim_timeout))
         if self.recorder is not None:  # what the bag must hold: every step of every live leg
             self.bag_expect = {self.resolve_topic_name(t): n for t, n in
                                topics.q_run_counts(cfg.steps, cfg.legs, live).items()}
