@@ -401,36 +401,71 @@ def test_a_restarted_leg_rejoins_its_own_shard_and_the_other_shard_is_untouched(
     assert len(old) == len(new) == 1 and old != new
 
 
+def publish_times(bag, topic):
+    """The publish (source) times of ``topic``'s messages in a bag, read with the mcap package."""
+    from pathlib import Path
+
+    from mcap.reader import make_reader
+    out = []
+    for f in sorted(Path(bag).glob("*.mcap")):
+        with open(f, "rb") as fh:
+            out += [m.publish_time for _s, _c, m in make_reader(fh).iter_messages(topics=[topic])]
+    return out
+
 def test_a_stalled_recorder_loses_no_step_of_a_q_run(tmp_path):
-    """The trainer, whose process records the bag, is stopped (SIGSTOP) for 1 s in the middle of
-    a Q run, which the simulator and the legs go on stepping without it (a loaded machine does
-    this to any process). Messages that reached the trainer while it was stopped, or were lost
-    on the way, come when it goes on, repaired by the reliable protocol from the publishers'
-    history: the bag has every step of every lock-step topic, and the run equals the in-process
-    one. With a history of 16 messages per publisher a 0.5 s stop lost about 20 messages per
-    topic (docs/reliability.md)."""
-    from climber_msgs_py import topics
+    """The trainer, whose process records the bag and the run's trace, is stopped (SIGSTOP) in
+    the middle of a Q run, which the simulator and the legs go on stepping without it (a loaded
+    machine does this to any process), until a probe has seen 500 more states: more than the
+    trainer's queue of 256 by default and than the smallest history, fewer than a Q run's
+    history of 1024. What reached the trainer meanwhile, or was lost on the way, comes when it
+    goes on, repaired by the reliable protocol from the publishers' history: the bag has every
+    step of every lock-step topic, and the run equals the in-process one. With every
+    publisher's history at 16 messages a 0.5 s stop lost about 20 messages per topic
+    (docs/reliability.md)."""
+    from pathlib import Path
+
+    from climber_msgs_py import qos, topics
     from gait_trainer.q_run import QRun
-    steps, legs = 2000, 4
+    steps, legs, held = 2000, 4, 500
+    probe_py = Path(__file__).resolve().parents[1] / "support" / "probe.py"
     with ros_domain() as dom:
+        env = ros_env(dom)
+        probe = Proc("probe", [probe_py, "30", "/climber/state:std_msgs/msg/Int32MultiArray"],
+                     env, tmp_path)
+        probe.wait_for('"ready"', timeout=30)
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--algo", "q", "--legs", legs,
                                  "--steps", steps, "--seed", "6", "--bag", tmp_path / "bag",
-                                 "--json", tmp_path / "s.json"], ros_env(dom), tmp_path)
-        launch.wait_for(f"/{steps}  forward", timeout=60)  # the first progress line
+                                 "--json", tmp_path / "s.json"], env, tmp_path)
+        launch.wait_for(f"step {200:8d}/{steps}", timeout=60)
         trainer = descendant_with(launch.p.pid, "gait_trainer.graph.trainer_node")
+
+        def states():
+            return probe.output().count('"topic"')
         os.kill(trainer, signal.SIGSTOP)
+        stopped, seen = time.time_ns(), states()
         try:
-            time.sleep(1.0)
+            wait_until(lambda: states() >= seen + held, 60, f"{held} states while stopped",
+                       probe)
         finally:
+            went_on = time.time_ns()
             os.kill(trainer, signal.SIGCONT)
-        assert f"step {steps:8d}/" not in launch.output(), "the run ended before the stop"
-        code = launch.p.wait(300)
-        launch.stop()
+        try:
+            code = launch.p.wait(300)
+        finally:
+            launch.stop()
+            probe.stop()
     out = launch.output()
     assert code == 0 and "the bag misses messages" not in out, out[-3000:]
+    # the lock-step went on while the trainer was stopped, for more steps than its queue holds,
+    # and after it (publish times: the simulator's clock, this host's)
+    sent = publish_times(tmp_path / "bag", "/climber/state")
+    during = sum(stopped <= t <= went_on for t in sent)
+    assert during > qos.INBOX_DEPTH and max(sent) > went_on, during
     bag = read_bag(tmp_path / "bag")
-    got = {t: len(bag.get(f"/climber/{t}", [])) for t in topics.q_run_counts(steps, legs)}
-    assert got == topics.q_run_counts(steps, legs)
+    # at least: a leg that waited long for a neighbour also sent a notice on its action topic
+    want = topics.q_run_counts(steps, legs)
+    got = {t: len(bag.get(f"/climber/{t}", [])) for t in want}
+    assert all(got[t] >= n for t, n in want.items()), (got, want)
     ref = QRun(TrainConfig(algo="q", legs=legs, steps=steps, seed=6))
     ref.run_to_end()
     assert_q_run_matches(json.loads((tmp_path / "s.json").read_text()), bag, "/climber", ref)

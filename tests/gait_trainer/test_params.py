@@ -274,5 +274,6 @@ def test_the_launcher_gives_the_simulator_and_legs_the_runs_history():
         run = plan.Run(cfg, plan.LaunchConfig(), RecordConfig(), CheckpointConfig())
         specs = plan.node_specs(run, plan.graph_parts(cfg.legs, 1))
         want = lockstep_history_for(robots, cfg.legs)
+        assert cfg.lockstep_history() == want
         assert {s.package: s.params.get("lockstep_history") for s in specs} == {
             "climber_sim": want, "leg_agent": want, "gait_trainer": None}
