@@ -33,3 +33,21 @@ def test_soak_counts_every_step_and_memory_stays_flat(tmp_path):
     for name, row in rep["rss"].items():
         bound = RSS_KB_PER_1000_STEPS.get(name, RSS_KB_PER_1000_STEPS_NODE)
         assert row["slope_kB_per_1000_steps"] < bound, (name, row)
+
+
+def test_the_soak_counts_a_legs_notices_among_its_actions():
+    """A leg that waited long for a neighbour sends a notice on its action topic: the bag then
+    holds one action message more than the steps, which the leg's counters account for."""
+    from climber_msgs_py import topics
+    from gait_trainer.bench.soak import check
+    steps, legs, ns = 50, 4, "/climber"
+    counters = {"climber_sim": {"steps": steps},
+                **{f"leg_{i}": {"acted": steps, "waiting": int(i == 2)} for i in range(legs)}}
+    bag = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
+    bag[f"{ns}/leg_2/action"] += 1
+    rep = {"returncode": 0, "timed_out": False, "counters": counters, "bag_counts": bag,
+           "namespace": ns, "curve_matches_in_process": True, "qtables_match_in_process": True}
+    assert check(rep, steps, legs) == []
+    counters["leg_2"]["waiting"] = 0
+    assert check(rep, steps, legs) == [
+        f"bag has {steps + 1} messages on {ns}/leg_2/action, expected {steps}"]

@@ -135,6 +135,8 @@ def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
     counts = rep.get("bag_counts", {})
     ns = rep["namespace"]
     expect = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
+    for i in range(legs):  # and each notice a leg sent (it waited long for a neighbour's message)
+        expect[f"{ns}/{topics.leg_action(i)}"] += c.get(f"leg_{i}", {}).get("waiting", 0)
     bad += [f"bag has {counts.get(t)} messages on {t}, expected {n}"
             for t, n in expect.items() if counts.get(t) != n]
     for k in ("curve_matches_in_process", "qtables_match_in_process"):
