@@ -46,7 +46,7 @@ def recorded(tmp_path_factory):
         r = run_cli("gait_trainer.launch", "--population", 20, "--generations", 2, "--domain-id",
                     dom, "--bag", tmp / "ga", "--compression", "none", cwd=tmp)
         assert r.returncode == 0, r.stderr[-3000:]
-        r = run_cli("gait_trainer.launch", "--algo", "q", "--steps", 150, "--domain-id", dom,
+        r = run_cli("gait_trainer.launch", "--algo", "q", "--steps", 600, "--domain-id", dom,
                     "--bag", tmp / "q", cwd=tmp)
         assert r.returncode == 0, r.stderr[-3000:]
     return tmp
@@ -243,7 +243,9 @@ def test_replay_at_double_rate_keeps_order_content_and_timing(recorded):
     # ms, scaled), and the rate fitted with the median of the pairwise slopes within 10 % of
     # 2 (1x would be off by 100 %). The player keeps to its own schedule, so a stall of the
     # shared machine delays the messages due during it, not the rest, and the median slope is
-    # not moved by them (a least-squares fit over this bag's 0.25 s of playback once was)
+    # not moved by them while they are a minority: the Q run has 600 steps, about 1 s of
+    # playback at 2x on an idle machine (with 150 steps, 0.25 s, a 0.2 s stall of a loaded
+    # machine delayed most of them and moved it to 1.13)
     t_rec = np.array([w[2] for w in want], dtype=float) / 1e9
     t_got = np.array([g["source_ns"] for g in got], dtype=float) / 1e9
     expect = (t_rec - t_rec[0]) / 2.0
