@@ -5,8 +5,9 @@ for every answer, and a recorder (the trainer's place) subscribes to every lock-
 rclpy nodes publishing prebuilt ``std_msgs`` ``*MultiArray`` messages of the graph's sizes, with
 the contract's lock-step QoS (``climber_msgs_py.qos.lockstep`` for publishers, with the history
 the launcher gives the graph, its inbox for subscribers), the same executor and the same process
-count (``compose``: one process per node, the spokes in one process, or everything in one). The rate it reaches is what rclpy and Fast DDS
-allow this topology on this machine; the benchmark reports every graph lock-step rate against it.
+count (``compose``: one process per node, the spokes in one process, or everything in one). The
+rate it reaches is what rclpy and Fast DDS allow this topology on this machine; the benchmark
+reports every graph lock-step rate against it.
 
 Two topologies (:data:`TOPOLOGIES`):
 
