@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 
 from climber_msgs_py import topics
-from climber_msgs_py.config import lockstep_history_for
 
 from ..config import TrainConfig
 from ..q_run import QRun
@@ -177,7 +176,7 @@ def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
     iv = rep.get("step_intervals")
     window = tuple(iv["window_ns"]) if iv else None
     # the publishers' histories fill for their first lockstep_history steps: growth, not a leak
-    warmup = min(0.8, max(0.2, 1.2 * lockstep_history_for(1, legs) / steps))
+    warmup = min(0.8, max(0.2, 1.2 * cfg.lockstep_history() / steps))
     rss = {name: rss_slope(r["rss_trace"], window, warmup)
            for name, r in run["processes"].items() if name != "launch"}
     rep["rss"] = rss
