@@ -6,6 +6,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: a node environment whose reliable writers ask for acknowledgements every 0.1 s (Fast DDS's
+#: default: every 3 s), for a probe or player that waits until its messages are acknowledged
+FAST_HEARTBEAT = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "support" /
+                                                       "fast_heartbeat.xml")}
+
 #: the environment variable that multiplies every timeout of the tests (docs/reliability.md)
 SCALE_VAR = "CLIMBER_TEST_TIMEOUT_SCALE"
 

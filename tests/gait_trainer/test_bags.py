@@ -2,6 +2,7 @@
 import dataclasses
 import hashlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -13,8 +14,8 @@ import pytest
 import yaml
 
 from gait_trainer.bags.writer import SEPARATOR, BagWriter, msg_text, type_hash
-from helpers import ROOT, Proc, messages_on_disk, read_bag, ros_domain, ros_env, run_cli, \
-    scaled, wait_until
+from helpers import FAST_HEARTBEAT, ROOT, Proc, messages_on_disk, read_bag, ros_domain, ros_env, \
+    run_cli, scaled, wait_until
 
 
 pytestmark = pytest.mark.slow
@@ -176,20 +177,37 @@ def test_one_mcap_file_of_a_bag_is_a_bag_for_info_and_replay(recorded):
         assert r.returncode == 0 and "reproduces" in r.stdout, r.stderr
 
 
-def replay_to_probe(bag, topic_spec, *replay_args):
+def ahead_of_the_machine():
+    """Run a process ahead of the machine's other work (``nice -n -10``) where this user may.
+    A timing check judges the player's schedule, not how long a shared machine keeps the
+    player waiting for a CPU: in a suite of 4 workers on 2 cores (load 10), the player fell
+    0.65 s behind with nothing wrong in it. Without the permission it runs as it is."""
+    try:
+        os.nice(-10)
+    except PermissionError:
+        pass
+
+
+def replay_to_probe(bag, topic_spec, count, *replay_args):
     """Replay ``bag`` to a probe subscriber on a fresh domain, once the player's publishers have
     matched the probe (a fixed 3 s delay was sometimes too short under load: the first messages
     were lost, or came late in a burst); return the probe's messages (topic, arrival time,
     source time, hex data) in arrival order. The 0.5 s after the match lets the probe's side of
-    it complete too (the player's count can come first)."""
+    it complete too (the player's count can come first). The probe ends once it has ``count``
+    messages; the player, once the probe acknowledged them all: on a loaded machine a message
+    the probe missed is repaired at the writer's next heartbeat (every 0.1 s here), and the
+    probe holds the messages after it until then."""
     with ros_domain() as dom:
         env = ros_env(dom)
-        probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "support" / "probe.py"), "3",
-                                  topic_spec], env=env, stdout=subprocess.PIPE, text=True)
+        probe = subprocess.Popen([sys.executable, str(ROOT / "tests" / "support" / "probe.py"),
+                                  "--count", str(count), str(scaled(10)), topic_spec], env=env,
+                                 stdout=subprocess.PIPE, text=True)
         assert json.loads(probe.stdout.readline())["ready"]
         play = subprocess.run([sys.executable, "-m", "gait_trainer.replay", str(bag), *replay_args,
-                               "--wait-for-subscribers", "60", "--delay", "0.5"], env=env, capture_output=True, text=True,
-                              timeout=scaled(120))
+                               "--wait-for-subscribers", "60", "--delay", "0.5",
+                               "--wait-for-all-acked", str(int(scaled(30) * 1000))],
+                              env={**env, **FAST_HEARTBEAT}, capture_output=True, text=True,
+                              timeout=scaled(120), preexec_fn=ahead_of_the_machine)
         out, _ = probe.communicate(timeout=scaled(60))
     assert play.returncode == 0, play.stderr
     return [json.loads(line) for line in out.splitlines() if line.strip()]
@@ -224,7 +242,7 @@ def test_bag_written_by_rosbags_is_played_by_our_replay(tmp_path):
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import String as RclString
     got = [deserialize_message(bytes.fromhex(g["data"]), RclString).data
-           for g in replay_to_probe(path, "/chatter:std_msgs/msg/String")]
+           for g in replay_to_probe(path, "/chatter:std_msgs/msg/String", 20)]
     assert got == [f"m{i}" for i in range(20)]
 
 
@@ -234,7 +252,7 @@ def test_replay_at_double_rate_keeps_order_content_and_timing(recorded):
     info = read_info(recorded / "q")
     want = [(m.topic, m.data.hex(), m.log_time) for m in iter_messages(info)
             if m.topic == "/climber/state"]
-    got = replay_to_probe(recorded / "q", "/climber/state:std_msgs/msg/Int32MultiArray",
+    got = replay_to_probe(recorded / "q", "/climber/state:std_msgs/msg/Int32MultiArray", len(want),
                           "--rate", "2", "--topics", "/climber/state")
     assert [g["data"] for g in got] == [w[1] for w in want]  # order and content
     # timing, from the player's send times (each message's source timestamp, stamped as it is

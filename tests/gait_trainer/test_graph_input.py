@@ -10,14 +10,10 @@ from climber_sim.geometry import NO_LEG, neighbours
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
-from helpers import ROOT, Proc, ros_domain, ros_env, scaled
+from helpers import FAST_HEARTBEAT, ROOT, Proc, ros_domain, ros_env, scaled
 
 pytestmark = pytest.mark.graph
 LEGS, REPEAT = 4, 3
-#: the probe's writers ask for acknowledgements every 0.1 s (Fast DDS's default: every 3 s), so
-#: its wait for them ends while the trainer, which the run's end stops, is still there to answer
-FAST_HEARTBEAT = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(ROOT / "tests" / "support" /
-                                                       "fast_heartbeat.xml")}
 
 
 def subscribed(legs, algo):

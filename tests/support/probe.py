@@ -1,6 +1,7 @@
-"""A test subscriber: ``python probe.py SECONDS TOPIC:TYPE ...`` prints one JSON line per message
-(topic, arrival time, the publisher's source time in ns, the serialized bytes as hex) and exits
-SECONDS after the last message (or 60 s after starting if none comes)."""
+"""A test subscriber: ``python probe.py [--count N] SECONDS TOPIC:TYPE ...`` prints one JSON line
+per message (topic, arrival time, the publisher's source time in ns, the serialized bytes as hex)
+and exits once it has N messages, or SECONDS after the last message (or 60 s after starting if
+none comes)."""
 import json
 import sys
 import time
@@ -13,25 +14,30 @@ from climber_msgs_py.codec import msg_class
 
 
 def main() -> None:
-    idle = float(sys.argv[1])
+    args, count = sys.argv[1:], None
+    if args[0] == "--count":
+        count, args = int(args[1]), args[2:]
+    idle = float(args[0])
     rclpy.init()
     node = Node("probe")
     last = [time.monotonic() + 60.0 - idle]
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
+    got = [0]
 
     def cb(topic):
         def f(data, info):  # rclpy passes the message info to a callback that takes two
             last[0] = time.monotonic()
+            got[0] += 1
             print(json.dumps({"topic": topic, "t": time.monotonic(),
                               "source_ns": info["source_timestamp"],
                               "data": bytes(data).hex()}), flush=True)
         return f
-    for spec in sys.argv[2:]:
+    for spec in args[1:]:
         topic, type_name = spec.split(":")
         node.create_subscription(msg_class(type_name), topic, cb(topic), qos, raw=True)
     print(json.dumps({"ready": True}), flush=True)
-    while time.monotonic() - last[0] < idle:
+    while time.monotonic() - last[0] < idle and got[0] != count:
         rclpy.spin_once(node, timeout_sec=0.05)
     node.destroy_node()
     rclpy.try_shutdown()

@@ -2,8 +2,10 @@
 
 Options users know from ``ros2 bag play``: ``--rate``, ``--loop``, ``--topics`` /
 ``--exclude-topics`` / ``--topics-regex``, ``--start-offset``, ``--playback-duration``, ``--delay``,
-``--clock [HZ]`` (publish ``/clock``), ``--start-paused``, ``--remap FROM:=TO``; each topic is
-published with the QoS its recorded publisher offered. ``--wait-for-subscribers S`` holds playback
+``--clock [HZ]`` (publish ``/clock``), ``--start-paused``, ``--remap FROM:=TO``,
+``--wait-for-all-acked MS`` (exit only once every subscriber acknowledged every message: a
+reliable writer repairs a lost message only while it exists); each topic is published with the
+QoS its recorded publisher offered. ``--wait-for-subscribers S`` holds playback
 until every played topic has a matched subscriber (at most S seconds; exit 1 naming the topics
 without one), so that nothing is published before a listener could hear it. While playing, the services
 ``~/pause``, ``~/resume`` and ``~/toggle_paused`` (``std_srvs/srv/Trigger``) pause and resume.
@@ -118,6 +120,18 @@ class Player:
         end = time.monotonic() + 0.5  # give late subscribers' reliable queues time to drain
         while time.monotonic() < end:
             self.ex.spin_once(timeout_sec=0.05)
+        if self.ns.wait_for_all_acked is not None:
+            self.wait_for_all_acked(self.ns.wait_for_all_acked)
+
+    def wait_for_all_acked(self, ms: int) -> None:
+        """Wait until every matched subscriber acknowledged every message (0 ms: for ever);
+        warn naming the topics that were not acknowledged in time."""
+        from rclpy.duration import Duration
+        timeout = Duration(nanoseconds=-1 if ms == 0 else ms * 1_000_000)
+        late = sorted(t for t, p in self.pubs.items() if not p.wait_for_all_acked(timeout))
+        if late:
+            print(f"warning: not acknowledged by every subscriber within {ms} ms: "
+                  f"{', '.join(late)}", file=sys.stderr)
 
     def play_once(self) -> None:
         """One pass over the chosen span of the bag, on the bag's clock times ``--rate``."""
@@ -267,6 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                    help="before playing (and --delay), wait up to S seconds for every played "
                    "topic to have a matched subscriber; exit 1 if one has none (0 = do not wait)")
+    p.add_argument("--wait-for-all-acked", type=int, metavar="MS",
+                   help="before exiting, wait up to MS milliseconds for every subscriber to "
+                   "acknowledge every message (0 = for ever; default: do not wait)")
     p.add_argument("--clock", type=float, nargs="?", const=40.0, metavar="HZ",
                    help="publish /clock with the bag time (default 40 Hz)")
     p.add_argument("-p", "--start-paused", action="store_true", help="start paused")
@@ -285,6 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     for flag in ("start_offset", "playback_duration", "delay", "wait_for_subscribers"):
         if getattr(ns, flag) < 0:
             parser.error(f"--{flag.replace('_', '-')}: must be >= 0")
+    if ns.wait_for_all_acked is not None and ns.wait_for_all_acked < 0:
+        parser.error("--wait-for-all-acked: must be >= 0 ms")
     if ns.clock is not None and ns.clock <= 0:
         parser.error("--clock: the rate must be > 0 Hz")
     for r in ns.remap:
