@@ -177,13 +177,14 @@ def test_one_mcap_file_of_a_bag_is_a_bag_for_info_and_replay(recorded):
         assert r.returncode == 0 and "reproduces" in r.stdout, r.stderr
 
 
-def ahead_of_the_machine():
-    """Run a process ahead of the machine's other work (``nice -n -10``) where this user may.
-    A timing check judges the player's schedule, not how long a shared machine keeps the
-    player waiting for a CPU: in a suite of 4 workers on 2 cores (load 10), the player fell
-    0.65 s behind with nothing wrong in it. Without the permission it runs as it is."""
+def ahead_of_the_machine(pid):
+    """Run process ``pid`` ahead of the machine's other work (nice -10) where this user may (the
+    threads it starts from then on inherit it). A timing check judges the player's schedule,
+    not how long a shared machine keeps the player waiting for a CPU: in a suite of 4 workers on
+    2 cores (load 10), the player fell 0.65 s behind its schedule. Without the permission it
+    runs as it is."""
     try:
-        os.nice(-10)
+        os.setpriority(os.PRIO_PROCESS, pid, -10)
     except PermissionError:
         pass
 
@@ -203,13 +204,16 @@ def replay_to_probe(bag, topic_spec, count, *replay_args):
                                   "--count", str(count), str(scaled(10)), topic_spec], env=env,
                                  stdout=subprocess.PIPE, text=True)
         assert json.loads(probe.stdout.readline())["ready"]
-        play = subprocess.run([sys.executable, "-m", "gait_trainer.replay", str(bag), *replay_args,
-                               "--wait-for-subscribers", "60", "--delay", "0.5",
-                               "--wait-for-all-acked", str(int(scaled(30) * 1000))],
-                              env={**env, **FAST_HEARTBEAT}, capture_output=True, text=True,
-                              timeout=scaled(120), preexec_fn=ahead_of_the_machine)
+        play = subprocess.Popen([sys.executable, "-m", "gait_trainer.replay", str(bag),
+                                 *replay_args, "--wait-for-subscribers", "60", "--delay", "0.5",
+                                 "--wait-for-all-acked", str(int(scaled(30) * 1000))],
+                                env={**env, **FAST_HEARTBEAT}, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        ahead_of_the_machine(play.pid)
+        _, err = play.communicate(timeout=scaled(120))
         out, _ = probe.communicate(timeout=scaled(60))
-    assert play.returncode == 0, play.stderr
+    assert play.returncode == 0, err
+    assert f"replayed {count} messages" in err, err  # no more than the probe waited for
     return [json.loads(line) for line in out.splitlines() if line.strip()]
 
 

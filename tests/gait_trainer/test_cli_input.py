@@ -144,11 +144,11 @@ def test_a_bag_that_is_not_there_is_a_usage_error(tmp_path, cmd):
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--rate", "0"], ["--rate", "must be > 0"]),
-    (["--delay", "-1"], ["--delay", "must be >= 0"]),
-    (["--wait-for-subscribers", "-2"], ["--wait-for-subscribers", "must be >= 0"]),
-    (["--wait-for-all-acked", "-1"], ["--wait-for-all-acked", "must be >= 0 ms"]),
-    (["--wait-for-all-acked", "soon"], ["--wait-for-all-acked", "invalid int value"])])
+    (["--rate", "0"], ["--rate: 0.0 must be > 0"]),
+    (["--delay", "-1"], ["--delay: must be >= 0"]),
+    (["--wait-for-subscribers", "-2"], ["--wait-for-subscribers: must be >= 0"]),
+    (["--wait-for-all-acked", "-1"], ["--wait-for-all-acked: must be >= 0 ms"]),
+    (["--wait-for-all-acked", "soon"], ["--wait-for-all-acked: invalid int value: 'soon'"])])
 def test_bad_replay_flags_are_refused_before_the_bag_is_read(tmp_path, args, words):
     missing = tmp_path / "no_such_bag"  # the flags are checked first
     refused(run_cli("gait_trainer.replay", missing, *args, timeout=60), *words)

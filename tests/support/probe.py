@@ -37,7 +37,7 @@ def main() -> None:
         topic, type_name = spec.split(":")
         node.create_subscription(msg_class(type_name), topic, cb(topic), qos, raw=True)
     print(json.dumps({"ready": True}), flush=True)
-    while time.monotonic() - last[0] < idle and got[0] != count:
+    while time.monotonic() - last[0] < idle and (count is None or got[0] < count):
         rclpy.spin_once(node, timeout_sec=0.05)
     node.destroy_node()
     rclpy.try_shutdown()

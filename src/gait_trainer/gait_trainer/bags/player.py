@@ -3,8 +3,8 @@
 Options users know from ``ros2 bag play``: ``--rate``, ``--loop``, ``--topics`` /
 ``--exclude-topics`` / ``--topics-regex``, ``--start-offset``, ``--playback-duration``, ``--delay``,
 ``--clock [HZ]`` (publish ``/clock``), ``--start-paused``, ``--remap FROM:=TO``,
-``--wait-for-all-acked MS`` (exit only once every subscriber acknowledged every message: a
-reliable writer repairs a lost message only while it exists); each topic is published with the
+``--wait-for-all-acked MS`` (exit only once every subscriber of a reliable topic acknowledged
+every message: a reliable writer repairs a lost message only while it exists); each topic is published with the
 QoS its recorded publisher offered. ``--wait-for-subscribers S`` holds playback
 until every played topic has a matched subscriber (at most S seconds; exit 1 naming the topics
 without one), so that nothing is published before a listener could hear it. While playing, the services
@@ -124,14 +124,21 @@ class Player:
             self.wait_for_all_acked(self.ns.wait_for_all_acked)
 
     def wait_for_all_acked(self, ms: int) -> None:
-        """Wait until every matched subscriber acknowledged every message (0 ms: for ever);
-        warn naming the topics that were not acknowledged in time."""
+        """Wait until every matched subscriber of each reliable topic acknowledged every message
+        (at most ``ms`` in all; 0: for ever); warn naming the topics that were not. rclpy's wait
+        holds the GIL, so it is asked in slices of 0.1 s, and a Ctrl-C ends it between them."""
         from rclpy.duration import Duration
-        timeout = Duration(nanoseconds=-1 if ms == 0 else ms * 1_000_000)
-        late = sorted(t for t, p in self.pubs.items() if not p.wait_for_all_acked(timeout))
-        if late:
+        deadline = None if ms == 0 else time.monotonic() + ms / 1000
+        waiting = dict(self.pubs)
+        while waiting and self.node.context.ok():
+            for topic, pub in list(waiting.items()):
+                if pub.wait_for_all_acked(Duration(nanoseconds=100_000_000)):
+                    del waiting[topic]
+            if deadline is not None and time.monotonic() > deadline:
+                break
+        if waiting:
             print(f"warning: not acknowledged by every subscriber within {ms} ms: "
-                  f"{', '.join(late)}", file=sys.stderr)
+                  f"{', '.join(sorted(waiting))}", file=sys.stderr)
 
     def play_once(self) -> None:
         """One pass over the chosen span of the bag, on the bag's clock times ``--rate``."""
@@ -282,8 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="before playing (and --delay), wait up to S seconds for every played "
                    "topic to have a matched subscriber; exit 1 if one has none (0 = do not wait)")
     p.add_argument("--wait-for-all-acked", type=int, metavar="MS",
-                   help="before exiting, wait up to MS milliseconds for every subscriber to "
-                   "acknowledge every message (0 = for ever; default: do not wait)")
+                   help="before exiting, wait up to MS milliseconds for every subscriber of "
+                   "a reliable topic to acknowledge every message (0 = for ever; default: do "
+                   "not wait)")
     p.add_argument("--clock", type=float, nargs="?", const=40.0, metavar="HZ",
                    help="publish /clock with the bag time (default 40 Hz)")
     p.add_argument("-p", "--start-paused", action="store_true", help="start paused")
