@@ -34,6 +34,8 @@ def scaled(seconds):
 
 #: the most a scaled leg timeout grows to: half the trainer's default ``sim_timeout`` (40 s), so
 #: that a trainer started with its defaults waits for a lost leg rather than giving up first
+#: (each loss the simulator reports counts as its progress, so legs lost one after the other
+#: each have a whole leg timeout)
 LEG_TIMEOUT_MAX = 20.0
 
 

@@ -196,6 +196,9 @@ class TrainerNode(runtime.ContractNode):
             self.reject(topics.in_shard(topics.EVENTS, shard, self.shards), exc)
             return
         if ev is not None:
+            # a simulator that reports an event is alive and stepping: two legs lost on
+            # successive steps take two leg timeouts, which may add up to more than sim_timeout
+            self.progress_at = time.monotonic()
             if self.shards > 1:
                 ev["shard"] = shard
             self.events.append(ev)
