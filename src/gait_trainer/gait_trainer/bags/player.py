@@ -4,9 +4,9 @@ Options users know from ``ros2 bag play``: ``--rate``, ``--loop``, ``--topics`` 
 ``--exclude-topics`` / ``--topics-regex``, ``--start-offset``, ``--playback-duration``, ``--delay``,
 ``--clock [HZ]`` (publish ``/clock``), ``--start-paused``, ``--remap FROM:=TO``,
 ``--wait-for-all-acked MS`` (exit only once every subscriber of a reliable topic acknowledged
-every message: a reliable writer repairs a lost message only while it exists); each topic is published with the
-QoS its recorded publisher offered. ``--wait-for-subscribers S`` holds playback
-until every played topic has a matched subscriber (at most S seconds; exit 1 naming the topics
+every message: a reliable writer repairs a lost message only while it exists); each topic is
+published with the QoS its recorded publisher offered. ``--wait-for-subscribers S`` holds
+playback until every played topic has a matched subscriber (at most S seconds; exit 1 naming the topics
 without one), so that nothing is published before a listener could hear it. While playing, the services
 ``~/pause``, ``~/resume`` and ``~/toggle_paused`` (``std_srvs/srv/Trigger``) pause and resume.
 
