@@ -237,7 +237,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         commands = plan(run, parts, env, files)
     except ConfigError as exc:
         parser.error(str(exc))
-    children = supervisor.start(commands, interrupt)
+    with supervisor.starting(lc.spawn, commands) as how:
+        children = supervisor.start(commands, interrupt, how)
     if interrupt.signum is None:
         announce(len(children), lc, env)
     if with_trainer:

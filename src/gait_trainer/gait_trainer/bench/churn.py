@@ -1,4 +1,5 @@
-"""The exit churn: ``python -m gait_trainer.bench --churn EXITS [--churn-executor KIND]``.
+"""The exit churn: ``python -m gait_trainer.bench --churn EXITS [--churn-executor KIND]
+[--churn-spawn fork|exec]``.
 
 Starts and stops the real node processes (simulator, legs, trainer, with the command lines the
 launcher plans) again and again, in the ways the graph ends, and counts every node exit that is
@@ -29,6 +30,7 @@ from typing import Any
 
 from ..graph import supervisor
 from ..graph.domains import ros_domain, ros_env
+from ..graph.plan import SPAWN
 
 SCENARIOS = ("normal_end", "sigint", "sigterm", "peer_killed", "lost_leg")
 #: seconds a node may take to leave after it was asked to (the launcher's SIGINT grace)
@@ -77,10 +79,10 @@ def plan_commands(executor: str, run: dict[str, Any]) -> dict[str, Any]:
     return {c.name: c for c in plan(planned, graph_parts(cfg.legs, 1), {})}
 
 
-def start(cmd: Any, env: dict[str, str]) -> Node:
+def start(cmd: Any, env: dict[str, str], how: supervisor.Start) -> Node:
     lines: list[str] = []
-    node = Node(cmd.name, supervisor.Child(cmd.name, cmd.argv, env, out=lines.append), lines)
-    return node
+    child = supervisor.Child(cmd.name, cmd.argv, env, out=lines.append, start=how)
+    return Node(cmd.name, child, lines)
 
 
 def wait_until(what: Any, timeout: float) -> bool:
@@ -125,18 +127,19 @@ def kill(node: Node) -> None:
     node.child.proc.wait()
 
 
-def round_of(scenario: str, executor: str, domain: int) -> list[Exit]:
+def round_of(scenario: str, executor: str, domain: int, how: supervisor.Start) -> list[Exit]:
     """One round of ``scenario``: start the graph, end it that way, judge every exit."""
     cmds = plan_commands(executor, LOST_LEG_RUN if scenario == "lost_leg" else RUN)
     env = ros_env(domain)
-    graph = [start(c, env) for name, c in cmds.items() if name != "trainer"]
+    graph = [start(c, env, how) for name, c in cmds.items() if name != "trainer"]
     try:
-        return _end(scenario, graph, cmds["trainer"], env)
+        return _end(scenario, graph, cmds["trainer"], env, how)
     finally:
         supervisor.stop_all([n.child for n in graph], 0.0, 3.0)
 
 
-def _end(scenario: str, graph: list[Node], trainer_cmd: Any, env: dict[str, str]) -> list[Exit]:
+def _end(scenario: str, graph: list[Node], trainer_cmd: Any, env: dict[str, str],
+         how: supervisor.Start) -> list[Exit]:
     if not wait_until(lambda: all(n.said(" ready") for n in graph), START_S):
         return [Exit(scenario, n.name, n.child.proc.poll(), "not_ready", START_S,
                      "".join(n.lines)[-2000:]) for n in graph if not n.said(" ready")]
@@ -146,7 +149,7 @@ def _end(scenario: str, graph: list[Node], trainer_cmd: Any, env: dict[str, str]
     if scenario == "peer_killed":
         kill(sim)
         return stop(scenario, legs, signal.SIGINT)
-    trainer = start(trainer_cmd, env)
+    trainer = start(trainer_cmd, env, how)
     if scenario == "lost_leg":
         wait_until(lambda: trainer.said("generation") or trainer.child.proc.poll() is not None,
                    RUN_S)
@@ -179,9 +182,11 @@ class Tally:
 
 
 def churn(exits: int, executor: str, groups: int = 2,
-          scenarios: tuple[str, ...] = SCENARIOS, progress: bool = True) -> dict[str, Any]:
+          scenarios: tuple[str, ...] = SCENARIOS, progress: bool = True,
+          spawn: str = SPAWN[0]) -> dict[str, Any]:
     """Rounds of every scenario in turn on ``groups`` domains at once, until ``exits`` node
-    exits were judged; the counts per scenario and every exit that was not clean."""
+    exits were judged, each node started as the launcher's ``--spawn`` says; the counts per
+    scenario and every exit that was not clean."""
     tally = Tally()
     t0 = time.monotonic()
     turn = [0]
@@ -193,19 +198,20 @@ def churn(exits: int, executor: str, groups: int = 2,
             turn[0] += 1
             return scenarios[(turn[0] - 1) % len(scenarios)]
 
-    def group() -> None:
+    def group(how: supervisor.Start) -> None:
         with ros_domain() as dom:
             while (scenario := next_scenario()) is not None:
-                tally.add(round_of(scenario, executor, dom))
+                tally.add(round_of(scenario, executor, dom, how))
                 if progress:
                     print(f"[churn] {executor}: {tally.exits()} exits, {len(tally.bad)} not "
                           f"clean, {time.monotonic() - t0:.0f} s", flush=True)
-    threads = [threading.Thread(target=group) for _ in range(groups)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    return {"executor": executor, "exits": tally.exits(), "groups": groups,
+    with supervisor.starting(spawn, list(plan_commands(executor, RUN).values())) as how:
+        threads = [threading.Thread(target=group, args=(how,)) for _ in range(groups)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    return {"executor": executor, "spawn": spawn, "exits": tally.exits(), "groups": groups,
             "scenarios": {s: tally.counts.get(s, {}) for s in scenarios},
             "slowest_exit_s": tally.slowest, "wall_s": round(time.monotonic() - t0, 1),
             "not_clean": [vars(e) for e in tally.bad], "ok": not tally.bad,
@@ -233,7 +239,8 @@ def format_churn(rep: dict[str, Any]) -> list[str]:
     return lines
 
 
-def leave_latency(executor: str, timeout: float = 60.0) -> dict[str, Any]:
+def leave_latency(executor: str, timeout: float = 60.0, spawn: str = SPAWN[0]
+                  ) -> dict[str, Any]:
     """How long after a leg process exits (SIGINT) a peer's graph still lists it: this process
     joins the leg's domain and polls the node names and the leg's action publisher count."""
     import rclpy
@@ -247,7 +254,8 @@ def leave_latency(executor: str, timeout: float = 60.0) -> dict[str, Any]:
         peer = rclpy.create_node("churn_peer", context=ctx)
         action = f"{topics.NAMESPACE}/{topics.leg_action(0).lstrip('/')}"
         try:
-            node = start(leg, ros_env(dom))
+            with supervisor.starting(spawn, [leg]) as how:
+                node = start(leg, ros_env(dom), how)
             listed = lambda: "leg_0" in peer.get_node_names()  # noqa: E731
             seen = wait_until(lambda: node.said(" ready") and listed(), START_S)
             exit_ = stop("leave", [node], signal.SIGINT)[0]

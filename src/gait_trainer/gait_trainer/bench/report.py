@@ -37,6 +37,7 @@ import numpy as np
 
 from ..config import TrainConfig
 
+from ..graph.plan import SPAWN
 from .churn import SCENARIOS as CHURN_SCENARIOS
 from .inprocess import bench_scaling, bench_throughput, bench_walking
 from .timing import FULL, QUICK, fit_columns, fmt_rate, proc_status
@@ -178,6 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "judged, counting crashes, hangs and wrong exit codes (exit 1 if any)")
     p.add_argument("--churn-executor", default="events", choices=("events", "single"),
                    help="executor of the churned nodes (default events)")
+    p.add_argument("--churn-spawn", default=SPAWN[0], choices=SPAWN,
+                   help=f"how the churned nodes start, as the launcher's --spawn (default "
+                   f"{SPAWN[0]})")
     p.add_argument("--churn-groups", type=int, default=2, metavar="N",
                    help="graphs churned at once, each on its own ROS domain (default 2)")
     p.add_argument("--churn-scenarios", default=",".join(CHURN_SCENARIOS), metavar="LIST",
@@ -275,8 +279,9 @@ def churn_main(parser: argparse.ArgumentParser, ns: argparse.Namespace) -> int:
     rep: dict[str, Any] = {"host": {"cpus": os.cpu_count(), "loadavg_start": list(os.getloadavg()),
                                     "python": platform.python_version(),
                                     "platform": platform.platform()}}
-    rep["churn"] = churn(ns.churn, ns.churn_executor, ns.churn_groups, scenarios)
-    rep["churn"]["leave"] = leave_latency(ns.churn_executor)
+    rep["churn"] = churn(ns.churn, ns.churn_executor, ns.churn_groups, scenarios,
+                         spawn=ns.churn_spawn)
+    rep["churn"]["leave"] = leave_latency(ns.churn_executor, spawn=ns.churn_spawn)
     if ns.json:
         Path(ns.json).write_text(json.dumps(rep, indent=1) + "\n")
     print("\n".join(format_churn(rep["churn"])))

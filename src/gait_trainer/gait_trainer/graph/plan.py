@@ -25,6 +25,7 @@ from ..config import CheckpointConfig, EvalBatch, RecordConfig, Shards, TrainCon
 
 DISCOVERY_RANGES = ("inherit", "LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 COMPOSE = ("none", "legs", "all")
+SPAWN = ("fork", "exec")  # the first is the default
 
 
 @dataclass
@@ -51,6 +52,10 @@ class LaunchConfig(Shards, EvalBatch, LegTimeouts, PlantOptions, ExecutorOption)
                           "executor (gait_trainer.graph.container): none = one process per "
                           "node; legs = each shard's legs in one process; all = every node "
                           "started here in one process", choices=COMPOSE)
+    spawn: str = option(SPAWN[0], "how each node process starts: fork = from a process that has "
+                        "imported numpy, rclpy and the nodes once (each node is still its own "
+                        "process, with its own command line); exec = a new interpreter each",
+                        choices=SPAWN)
     serve_discovery: int = option(-1, "also run Fast DDS discovery server number ID of "
                                   "--discovery-server on this machine (-1 = none)", low=-1,
                                   high=255)

@@ -6,34 +6,70 @@ stopped with SIGINT, then SIGTERM, then SIGKILL after grace periods (docs/contra
 """
 from __future__ import annotations
 
+import contextlib
 import signal
 import subprocess
 import sys
 import threading
 import time
-from typing import Callable
+from typing import Any, Callable, Iterator
 
+from . import forkserver
 from .plan import Command
+
+
+#: how a process starts: (argv, env, ours) -> a running process with Popen's poll, wait,
+#: send_signal, returncode and a text stdout. ``ours`` marks a climber node
+Start = Callable[[list[str], dict[str, str], bool], Any]
+
+
+def exec_start(cmd: list[str], env: dict[str, str], ours: bool) -> subprocess.Popen:
+    """A new interpreter (or program) for ``cmd``, in its own session.
+
+    A node starts with SIGINT blocked (the mask is inherited through exec), and unblocks it
+    once rclpy is up (climber_msgs_py.runtime): a Ctrl-C that comes while it is still importing
+    waits until it can stop cleanly, instead of a fatal error in site.py. Not for a program that
+    is not ours (the discovery server), which would never unblock."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT} if ours else set())
+    try:
+        return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True, text=True,
+                                bufsize=1)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextlib.contextmanager
+def starting(how: str, commands: list[Command]) -> Iterator[Start]:
+    """The :data:`Start` of ``how``: ``exec``, or ``fork`` (our nodes forked from a server that
+    has imported them once, :mod:`.forkserver`; anything else, or a machine without child
+    subreapers, is exec'd). The server lives as long as the block."""
+    nodes = [c for c in commands if c.ours and forkserver.forkable(c.argv)]
+    if how != "fork" or not nodes or not forkserver.become_subreaper():
+        yield exec_start
+        return
+    server = forkserver.ForkServer(nodes[0].env, sorted({c.argv[2] for c in nodes}))
+
+    def start(cmd: list[str], env: dict[str, str], ours: bool) -> Any:
+        if ours and forkserver.forkable(cmd):
+            return server.spawn(cmd, env, block_sigint=True)
+        return exec_start(cmd, env, ours)
+
+    try:
+        yield start
+    finally:
+        server.close()
 
 
 class Child:
     def __init__(self, name: str, cmd: list[str], env: dict[str, str],
-                 block_sigint: bool = True, out: Callable[[str], None] | None = None) -> None:
-        """``out`` takes each line of the child's output (default: to stderr, prefixed with
-        the child's name)."""
+                 block_sigint: bool = True, out: Callable[[str], None] | None = None,
+                 start: Start = exec_start) -> None:
+        """``block_sigint`` marks a climber node (see :func:`exec_start`); ``out`` takes each
+        line of the child's output (default: to stderr, prefixed with the child's name)."""
         self.name = name
         self.out = out or self._to_stderr
-        # a node starts with SIGINT blocked (the mask is inherited through exec), and unblocks
-        # it once rclpy is up (climber_msgs_py.runtime): a Ctrl-C that comes while it is still
-        # importing waits until it can stop cleanly, instead of a fatal error in site.py.
-        # Not for a program that is not ours (the discovery server), which would never unblock.
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT} if block_sigint else set())
-        try:
-            self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
-                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                         start_new_session=True, text=True, bufsize=1)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        self.proc = start(cmd, env, block_sigint)
         self.thread = threading.Thread(target=self._pump, daemon=True)
         self.thread.start()
 
@@ -101,13 +137,14 @@ def stop_all(children: list[Child], sigint_grace: float, sigterm_grace: float,
 
 
 
-def start(commands: list[Command], interrupt: Interrupt) -> list[Child]:
+def start(commands: list[Command], interrupt: Interrupt, how: Start = exec_start
+          ) -> list[Child]:
     """Start the commands in order; stop starting once a signal came."""
     children = []
     for c in commands:
         if interrupt.signum is not None:
             break
-        children.append(Child(c.name, c.argv, c.env, block_sigint=c.ours))
+        children.append(Child(c.name, c.argv, c.env, block_sigint=c.ours, start=how))
     return children
 
 
