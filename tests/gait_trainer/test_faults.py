@@ -415,37 +415,42 @@ def publish_times(bag, topic):
 def test_a_stalled_recorder_loses_no_step_of_a_q_run(tmp_path):
     """The trainer, whose process records the bag and the run's trace, is stopped (SIGSTOP) in
     the middle of a Q run, which the simulator and the legs go on stepping without it (a loaded
-    machine does this to any process), until a probe has seen 500 more states: more than the
-    trainer's queue of 256 by default and than the smallest history, fewer than a Q run's
-    history of 1024. What reached the trainer meanwhile, or was lost on the way, comes when it
-    goes on, repaired by the reliable protocol from the publishers' history: the bag has every
-    step of every lock-step topic, and the run equals the in-process one. With every
-    publisher's history at 16 messages a 0.5 s stop lost about 20 messages per topic
-    (docs/reliability.md)."""
+    machine does this to any process), for 500 steps: more than the trainer's queue of 256 by
+    default and than the smallest history, fewer than a Q run's history of 1024. A probe that
+    keeps only the newest state tells the test the step the graph is at (a probe that queued
+    every state fell up to 580 behind, and the stop then outlasted the history). What reached
+    the trainer meanwhile, or was lost on the way, comes when it goes on, repaired by the
+    reliable protocol from the publishers' history: the bag has every step of every lock-step
+    topic, and the run equals the in-process one. With every publisher's history at 16
+    messages a 0.5 s stop lost about 20 messages per topic (docs/reliability.md)."""
     from pathlib import Path
 
-    from climber_msgs_py import qos, topics
+    from climber_msgs_py import cdr, layouts, qos, topics
     from gait_trainer.q_run import QRun
     steps, legs, held = 2000, 4, 500
+    cfg = TrainConfig(algo="q", legs=legs, steps=steps, seed=6)
     probe_py = Path(__file__).resolve().parents[1] / "support" / "probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
-        probe = Proc("probe", [probe_py, "30", "/climber/state:std_msgs/msg/Int32MultiArray"],
-                     env, tmp_path)
+        probe = Proc("probe", [probe_py, "--latest", "30",
+                               "/climber/state:std_msgs/msg/Int32MultiArray"], env, tmp_path)
         probe.wait_for('"ready"', timeout=30)
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--algo", "q", "--legs", legs,
                                  "--steps", steps, "--seed", "6", "--bag", tmp_path / "bag",
                                  "--json", tmp_path / "s.json"], env, tmp_path)
         launch.wait_for(f"step {200:8d}/{steps}", timeout=60)
+        probe.wait_for('"topic"', timeout=30)  # it has matched the simulator
         trainer = descendant_with(launch.p.pid, "gait_trainer.graph.trainer_node")
 
-        def states():
-            return probe.output().count('"topic"')
+        def step():  # the newest state the probe has, at most one message old
+            done = probe.output().rpartition("\n")[0]  # whole lines only
+            last = [ln for ln in done.splitlines() if '"topic"' in ln][-1]
+            head, _ = cdr.from_cdr(layouts.STATE, bytes.fromhex(json.loads(last)["data"]))
+            return head["step"]
         os.kill(trainer, signal.SIGSTOP)
-        stopped, seen = time.time_ns(), states()
+        stopped, at = time.time_ns(), step()
         try:
-            wait_until(lambda: states() >= seen + held, 60, f"{held} states while stopped",
-                       probe)
+            wait_until(lambda: step() >= at + held, 60, f"{held} steps while stopped", probe)
         finally:
             went_on = time.time_ns()
             os.kill(trainer, signal.SIGCONT)
@@ -460,12 +465,12 @@ def test_a_stalled_recorder_loses_no_step_of_a_q_run(tmp_path):
     # and after it (publish times: the simulator's clock, this host's)
     sent = publish_times(tmp_path / "bag", "/climber/state")
     during = sum(stopped <= t <= went_on for t in sent)
-    assert during > qos.INBOX_DEPTH and max(sent) > went_on, during
+    assert qos.INBOX_DEPTH < during < cfg.lockstep_history() and max(sent) > went_on, during
     bag = read_bag(tmp_path / "bag")
     # at least: a leg that waited long for a neighbour also sent a notice on its action topic
     want = topics.q_run_counts(steps, legs)
     got = {t: len(bag.get(f"/climber/{t}", [])) for t in want}
     assert all(got[t] >= n for t, n in want.items()), (got, want)
-    ref = QRun(TrainConfig(algo="q", legs=legs, steps=steps, seed=6))
+    ref = QRun(cfg)
     ref.run_to_end()
     assert_q_run_matches(json.loads((tmp_path / "s.json").read_text()), bag, "/climber", ref)

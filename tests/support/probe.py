@@ -1,7 +1,10 @@
-"""A test subscriber: ``python probe.py [--count N] SECONDS TOPIC:TYPE ...`` prints one JSON line
-per message (topic, arrival time, the publisher's source time in ns, the serialized bytes as hex)
-and exits once it has N messages, or SECONDS after the last message (or 60 s after starting if
-none comes)."""
+"""A test subscriber: ``python probe.py [--count N] [--latest] SECONDS TOPIC:TYPE ...`` prints one
+JSON line per message (topic, arrival time, the publisher's source time in ns, the serialized
+bytes as hex) and exits once it has N messages, or SECONDS after the last message (or 60 s after
+starting if none comes). ``--latest`` takes the topics best effort and keeps one message of each
+instead of 1000, so that a probe that falls behind skips to the newest: what it prints last is
+at most one message old (a reliable reader that keeps one can wait for the repair of an older
+message, and printed nothing in 4 of 6 runs here)."""
 import json
 import sys
 import time
@@ -14,14 +17,16 @@ from climber_msgs_py.codec import msg_class
 
 
 def main() -> None:
-    args, count = sys.argv[1:], None
+    args, count, depth, reliability = sys.argv[1:], None, 1000, ReliabilityPolicy.RELIABLE
     if args[0] == "--count":
         count, args = int(args[1]), args[2:]
+    if args[0] == "--latest":
+        depth, reliability, args = 1, ReliabilityPolicy.BEST_EFFORT, args[1:]
     idle = float(args[0])
     rclpy.init()
     node = Node("probe")
     last = [time.monotonic() + 60.0 - idle]
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+    qos = QoSProfile(depth=depth, reliability=reliability,
                      durability=DurabilityPolicy.VOLATILE)
     got = [0]
 
