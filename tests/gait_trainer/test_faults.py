@@ -447,8 +447,9 @@ def test_a_stalled_recorder_loses_no_step_of_a_q_run(tmp_path):
             last = [ln for ln in done.splitlines() if '"topic"' in ln][-1]
             head, _ = cdr.from_cdr(layouts.STATE, bytes.fromhex(json.loads(last)["data"]))
             return head["step"]
+        at = step()
         os.kill(trainer, signal.SIGSTOP)
-        stopped, at = time.time_ns(), step()
+        stopped = time.time_ns()
         try:
             wait_until(lambda: step() >= at + held, 60, f"{held} steps while stopped", probe)
         finally:
