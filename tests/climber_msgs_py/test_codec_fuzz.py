@@ -1,6 +1,8 @@
 """Property tests of every codec of the contract: whatever arrives, ``decode`` gives a valid value
 or a CodecError naming the problem (never another exception), and valid values round-trip, also
 through the wire format."""
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given, strategies as st
@@ -115,6 +117,16 @@ def test_encode_refuses_what_it_cannot_carry_exactly(name, data):
     assert head == {k: int(header[k]) if k in header else np.asarray(body).shape[-1]
                     for k in lay.header}
     np.testing.assert_array_equal(got, np.asarray(body).astype(lay.dtype))
+
+
+def test_a_narrow_float_is_held_to_an_integer_range_without_overflow():
+    """A float16 value is compared with int32's range as a number (numpy would cast the bound to
+    float16: infinity, and an overflow warning), then refused by the layout's own bound."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(CodecError, match=r"values must be in \[0, 4095\], got 60000"):
+            codec.encode(layouts.STATE, {"episode": 0, "step": 0, "final": 0, "run": 0},
+                         np.array([[6e4]], np.float16))
 
 
 JSON_VALUES = st.recursive(st.none() | st.booleans() | st.integers() | st.floats()

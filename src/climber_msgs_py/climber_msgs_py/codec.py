@@ -128,9 +128,11 @@ def _body(layout: Layout, data: Any) -> np.ndarray:
         if a.dtype.kind == "f" and np.any(a != np.round(a)):
             raise CodecError(f"{name}: values must be integers", OUT_OF_RANGE)
         info = np.iinfo(layout.dtype)
-        if a.size and (a.min() < info.min or a.max() > info.max):
+        # compared as Python numbers: numpy would cast the bound to a narrow float's type
+        lo, hi = (a.min().item(), a.max().item()) if a.size else (0, 0)
+        if lo < info.min or hi > info.max:
             raise CodecError(f"{name}: values must fit {info.dtype} ({info.min}..{info.max}), "
-                             f"got {a.min()}..{a.max()}", OUT_OF_RANGE)
+                             f"got {lo}..{hi}", OUT_OF_RANGE)
         out = a.astype(layout.dtype)
     _check_bounds(layout, out)
     return out
