@@ -18,7 +18,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from . import params_file, ros_params
+from . import params_file, ros_params, shm
 from .config import ConfigError
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
@@ -62,8 +62,11 @@ def exit_process(code: int) -> None:
     Skips the interpreter's teardown of the rclpy/Fast DDS extension objects (garbage
     collection of the executor and node, in no chosen order), which was seen to crash (SIGSEGV)
     after a peer process had been SIGKILLed; what matters (the node's own state closed, the
-    middleware left as :func:`leave` says) is done before this is called.
+    middleware left as :func:`leave` says) is done before this is called. Fast DDS would have
+    removed the participant's shared-memory segment in that teardown, so this removes it
+    (:mod:`.shm`).
     """
+    shm.remove_own()
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from climber_msgs_py import topics
+from climber_msgs_py import shm, topics
 from climber_msgs_py.config import (ConfigError, ExecutorOption, add_arguments,
                                     check_output_file, check_writable_dir, from_args, group_of,
                                     to_dict)
@@ -237,6 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         commands = plan(run, parts, env, files)
     except ConfigError as exc:
         parser.error(str(exc))
+    shm.sweep()  # what killed nodes of earlier runs left in shared memory
     with supervisor.starting(lc.spawn, commands) as how:
         children = supervisor.start(commands, interrupt, how)
     if interrupt.signum is None:
@@ -252,6 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         supervisor.stop_all([c for c in children if c.name == "trainer"], lc.sigint_grace,
                             lc.sigterm_grace, interrupt.hurry)
     supervisor.stop_all(children, lc.sigint_grace, lc.sigterm_grace, interrupt.hurry)
+    shm.sweep()
     codes = {c.name: c.proc.returncode for c in children}
     return report(codes, with_trainer, interrupt, rec, json_path, ns.plot)
 

@@ -28,6 +28,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from climber_msgs_py import shm
+
 from ..graph import supervisor
 from ..graph.domains import ros_domain, ros_env
 from ..graph.plan import SPAWN
@@ -211,7 +213,9 @@ def churn(exits: int, executor: str, groups: int = 2,
             t.start()
         for t in threads:
             t.join()
+    swept = shm.sweep()  # the shared memory of the nodes it killed
     return {"executor": executor, "spawn": spawn, "exits": tally.exits(), "groups": groups,
+            "shm_swept": swept,
             "scenarios": {s: tally.counts.get(s, {}) for s in scenarios},
             "slowest_exit_s": tally.slowest, "wall_s": round(time.monotonic() - t0, 1),
             "not_clean": [vars(e) for e in tally.bad], "ok": not tally.bad,
