@@ -163,7 +163,7 @@ class TrainerNode(runtime.ContractNode):
         try:
             head, data = codec.decode(layouts.FITNESS, msg)
             if self.inboxes[shard].on_fitness(head, data):
-                self.progress_at = time.monotonic()
+                self.progressed()
         except codec.CodecError as exc:
             self.reject(topics.in_shard(topics.FITNESS, shard, self.shards), exc)
 
@@ -176,7 +176,7 @@ class TrainerNode(runtime.ContractNode):
             return
         if t is None:
             return
-        self.progress_at = time.monotonic()
+        self.progressed()
         if self.trace is not None and t >= 1 and t - 1 < self.trace.steps:
             f = unpack_state_words(words)
             self.trace.record(t - 1, bool(f["moved"][0] > 0), f["contact"][0],
@@ -198,7 +198,7 @@ class TrainerNode(runtime.ContractNode):
         if ev is not None:
             # a simulator that reports an event is alive and stepping: two legs lost on
             # successive steps take two leg timeouts, which may add up to more than sim_timeout
-            self.progress_at = time.monotonic()
+            self.progressed()
             if self.shards > 1:
                 ev["shard"] = shard
             self.events.append(ev)
@@ -248,10 +248,14 @@ class TrainerNode(runtime.ContractNode):
             self.diagnostic_values()))
 
     # --- the run
+    def progressed(self) -> None:
+        """The simulator did something the run waits for: a fitness, a state, an event."""
+        self.progress_at = time.monotonic()
+
     def spin_until(self, done: Any, what: str, timeout: float | None = None) -> None:
         """Spin until ``done()``; fail if the simulator makes no progress for ``sim_timeout``."""
         limit = self.node_cfg.sim_timeout if timeout is None else timeout
-        self.progress_at = time.monotonic()
+        self.progressed()
         while not done():
             if self._stopping():  # SIGINT, or SIGTERM shut rclpy down: stop, closing the bag
                 raise ExternalShutdownException()
