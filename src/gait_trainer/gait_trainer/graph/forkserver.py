@@ -159,11 +159,12 @@ def _run(module: str) -> int:
     return code
 
 
-def _become(request: dict, out: int) -> None:
+def _become(request: dict, out: int, server: socket.socket) -> None:
     """In the forked child: take on the node's session, output, directory, environment, signal
     state and command line, run it, and leave with its exit code."""
     code = 1
     try:
+        server.close()  # the server's end of the launcher's socket is not the node's
         os.setsid()
         null = os.open(os.devnull, os.O_RDONLY)
         os.dup2(null, 0)
@@ -196,18 +197,21 @@ def _become(request: dict, out: int) -> None:
         os._exit(code)
 
 
-def _fork_node(request: dict, out: int) -> int:
+def _fork_node(request: dict, out: int, server: socket.socket) -> int:
     """Fork the node through a helper that exits at once (re-parenting the node to the
     launcher); the node's pid."""
     r, w = os.pipe()
     helper = os.fork()
     if helper == 0:
         try:
+            helper_pid = os.getpid()
             os.close(r)
             pid = os.fork()
             if pid == 0:
                 os.close(w)
-                _become(request, out)
+                while os.getppid() == helper_pid:  # until re-parented: the node starts as the
+                    time.sleep(0.0005)            # launcher's child, whatever it asks first
+                _become(request, out, server)
             os.write(w, str(pid).encode())
         finally:
             os._exit(0)
@@ -230,7 +234,7 @@ def serve(sock: socket.socket) -> None:
         if not data:
             return
         try:
-            reply = {"pid": _fork_node(json.loads(data), fds[0])}
+            reply = {"pid": _fork_node(json.loads(data), fds[0], sock)}
         except OSError as exc:
             reply = {"error": str(exc)}
         finally:
