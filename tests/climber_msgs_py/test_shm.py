@@ -63,7 +63,7 @@ def test_a_process_removes_the_segments_it_holds_and_no_other(tmp_path):
 
 
 @pytest.mark.graph
-def test_the_nodes_of_a_run_leave_no_segment_behind():
+def test_the_nodes_of_a_run_leave_no_segment_behind(tmp_path):
     """Every node process of a launch (simulator, legs, trainer) has its segment while it runs
     and none once it has left: the segments of the launch's processes, read from /proc/locks
     during the run, are gone after it."""
@@ -76,11 +76,11 @@ def test_the_nodes_of_a_run_leave_no_segment_behind():
         return {lock for _seg, lock in shm._segments(shm.SHM_DIR)
                 if lock.exists() and lock.stat().st_ino in inodes}
 
+    log = open(tmp_path / "launch.log", "w")
     with ros_domain() as dom:
         launch = subprocess.Popen([sys.executable, "-m", "gait_trainer.launch", "--generations",
                                    "200", "--population", "50", "--stop-at", "0", "--no-record"],
-                                  env=ros_env(dom), stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.PIPE, text=True)
+                                  env=ros_env(dom), stdout=subprocess.DEVNULL, stderr=log)
         seen, end = set(), time.monotonic() + 60
         while len(seen) < 6 and time.monotonic() < end and launch.poll() is None:
             kids = {int(p) for p in os.listdir("/proc") if p.isdigit()
@@ -88,9 +88,12 @@ def test_the_nodes_of_a_run_leave_no_segment_behind():
             seen |= held_by(kids)
             time.sleep(0.2)
         launch.send_signal(2)
-        assert launch.wait(60) == 130, launch.stderr.read()[-2000:]
+        code, out = launch.wait(60), (tmp_path / "launch.log").read_text()
+        assert code == 130, out[-2000:]
     assert len(seen) == 6, seen  # one segment per node: simulator, 4 legs, trainer
     assert not [lock for lock in seen if lock.exists()]
+    # a forked node runs its module once, as __main__ (runpy warns of a second copy)
+    assert "Warning" not in out, out[-2000:]
 
 
 def _parent(pid):

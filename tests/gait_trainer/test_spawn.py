@@ -42,11 +42,12 @@ def test_a_forked_process_runs_with_what_it_was_given(runs):
 
 
 def test_forked_and_execd_processes_end_alike(runs):
-    def ends(got):  # the exit code and the last line (a traceback's frames differ)
-        return {m: (k["code"], k["lines"][-1:]) for m, k in got["kids"].items() if m != "report"}
+    def ends(got):  # the exit code and what it printed (of a traceback, its last line only)
+        return {m: (k["code"], k["lines"][-1:] if m in ("error", "interrupt") else k["lines"])
+                for m, k in got["kids"].items() if m != "report"}
     fork, exe = ends(runs["fork"]), ends(runs["exec"])
     assert fork == exe
     assert fork == {"message": (1, ["a message\n"]), "error": (1, ["ValueError: boom\n"]),
                     # 128 + SIGINT: the interpreter kills itself with SIGINT, which is blocked
                     "interrupt": (128 + signal.SIGINT, ["KeyboardInterrupt\n"]),
-                    "wait": (-signal.SIGTERM, ["waiting\n"])}
+                    "wait": (-signal.SIGTERM, ["waiting\n"]), "early": (-signal.SIGTERM, [])}

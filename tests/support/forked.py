@@ -7,7 +7,8 @@ the exit code and the lines the process printed. The modes:
   parent, session, blocked signals, /proc/self/cmdline), then exits 3;
 * ``message``: ``sys.exit("a message")``; ``error``: an uncaught ValueError;
 * ``interrupt``: an uncaught KeyboardInterrupt; ``wait``: prints ``waiting`` and sleeps until
-  the launcher sends it SIGTERM.
+  the launcher sends it SIGTERM; ``early``: sleeps, and the launcher sends it SIGTERM as soon
+  as it has started it (a signal that comes while a process starts is not lost).
 """
 import json
 import os
@@ -15,7 +16,7 @@ import signal
 import sys
 import time
 
-MODES = ("report", "message", "error", "interrupt", "wait")
+MODES = ("report", "message", "error", "interrupt", "wait", "early")
 MARK = "CLIMBER_FORK_TEST_MARK"
 
 
@@ -34,7 +35,8 @@ def child(mode: str) -> None:
         raise ValueError("boom")
     if mode == "interrupt":
         raise KeyboardInterrupt
-    print("waiting", flush=True)
+    if mode == "wait":
+        print("waiting", flush=True)
     time.sleep(60)
 
 
@@ -44,9 +46,10 @@ def launch(how: str) -> None:
     env = {**os.environ, MARK: "given", "PYTHONUNBUFFERED": "1"}
     cmds = [Command(m, [sys.executable, "-m", "forked", m], env) for m in MODES]
     lines = {m: [] for m in MODES}
-    with supervisor.starting(how, cmds) as start:
+    with supervisor.starting(how, cmds, env) as start:
         kids = {c.name: supervisor.Child(c.name, c.argv, c.env, out=lines[c.name].append,
                                          start=start) for c in cmds}
+        kids["early"].signal(signal.SIGTERM)
     end = time.monotonic() + 60
     while "waiting\n" not in lines["wait"] and time.monotonic() < end:
         time.sleep(0.05)

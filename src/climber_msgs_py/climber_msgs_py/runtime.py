@@ -66,7 +66,10 @@ def exit_process(code: int) -> None:
     removed the participant's shared-memory segment in that teardown, so this removes it
     (:mod:`.shm`).
     """
-    shm.remove_own()
+    try:
+        shm.remove_own()
+    except Exception as exc:  # never in place of os._exit: that teardown is the one that crashes
+        print(f"[runtime] shared memory left behind: {exc}", file=sys.stderr)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)

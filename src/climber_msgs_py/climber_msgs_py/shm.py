@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import stat
 import time
 from pathlib import Path
 from typing import Iterator
@@ -80,10 +81,12 @@ def sweep(where: Path = SHM_DIR, min_age_s: float = SWEEP_MIN_AGE_S) -> int:
     n, now = 0, time.time()
     for seg, lock in _segments(where):
         try:
-            if now - lock.stat().st_mtime < min_age_s:
+            st = lock.lstat()
+            if not stat.S_ISREG(st.st_mode) or now - st.st_mtime < min_age_s:
                 continue
-            fd = os.open(lock, os.O_RDONLY)
-        except FileNotFoundError:
+            # not through a link, and never waiting on a pipe someone put there
+            fd = os.open(lock, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        except OSError:  # gone, or a link
             continue
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -238,7 +238,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         parser.error(str(exc))
     shm.sweep()  # what killed nodes of earlier runs left in shared memory
-    with supervisor.starting(lc.spawn, commands) as how:
+    with supervisor.starting(lc.spawn, commands, env) as how:
         children = supervisor.start(commands, interrupt, how)
     if interrupt.signum is None:
         announce(len(children), lc, env)

@@ -31,7 +31,7 @@ from typing import Any
 from climber_msgs_py import shm
 
 from ..graph import supervisor
-from ..graph.domains import ros_domain, ros_env
+from ..graph.domains import node_env, ros_domain, ros_env
 from ..graph.plan import SPAWN
 
 SCENARIOS = ("normal_end", "sigint", "sigterm", "peer_killed", "lost_leg")
@@ -207,7 +207,8 @@ def churn(exits: int, executor: str, groups: int = 2,
                 if progress:
                     print(f"[churn] {executor}: {tally.exits()} exits, {len(tally.bad)} not "
                           f"clean, {time.monotonic() - t0:.0f} s", flush=True)
-    with supervisor.starting(spawn, list(plan_commands(executor, RUN).values())) as how:
+    cmds = list(plan_commands(executor, RUN).values())
+    with supervisor.starting(spawn, cmds, node_env(dict(os.environ))) as how:
         threads = [threading.Thread(target=group, args=(how,)) for _ in range(groups)]
         for t in threads:
             t.start()
@@ -258,7 +259,7 @@ def leave_latency(executor: str, timeout: float = 60.0, spawn: str = SPAWN[0]
         peer = rclpy.create_node("churn_peer", context=ctx)
         action = f"{topics.NAMESPACE}/{topics.leg_action(0).lstrip('/')}"
         try:
-            with supervisor.starting(spawn, [leg]) as how:
+            with supervisor.starting(spawn, [leg], ros_env(dom)) as how:
                 node = start(leg, ros_env(dom), how)
             listed = lambda: "leg_0" in peer.get_node_names()  # noqa: E731
             seen = wait_until(lambda: node.said(" ready") and listed(), START_S)

@@ -54,12 +54,14 @@ class ForkedProcess:
         self.pid = pid
         self.stdout = stdout
         self.returncode: int | None = None
+        self._lock = threading.Lock()  # one waitpid at a time, whichever thread polls
 
     def poll(self) -> int | None:
-        if self.returncode is None:
-            pid, status = os.waitpid(self.pid, os.WNOHANG)
-            if pid:
-                self.returncode = os.waitstatus_to_exitcode(status)
+        with self._lock:
+            if self.returncode is None:
+                pid, status = os.waitpid(self.pid, os.WNOHANG)
+                if pid:
+                    self.returncode = os.waitstatus_to_exitcode(status)
         return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
@@ -188,6 +190,7 @@ def _become(request: dict, out: int, server: socket.socket) -> None:
         if "numpy.random" in sys.modules:  # the legacy global generator is not reseeded
             sys.modules["numpy.random"].seed()
         sys.argv = [argv[0], *argv[3:]]
+        sys.modules.pop(argv[2], None)  # runs as __main__ only, as with python -m
         code = _run(argv[2])
     except BaseException:
         traceback.print_exc()
@@ -245,8 +248,9 @@ def serve(sock: socket.socket) -> None:
 
 def main(argv: Sequence[str]) -> None:
     sock = socket.socket(fileno=int(argv[0]))
-    for sig in (signal.SIGINT, signal.SIGTERM):  # the launcher stops the nodes, not this
-        signal.signal(sig, signal.SIG_IGN)
+    # blocked, not ignored: the launcher stops the nodes, not this, and a node keeps a signal
+    # that comes while it starts pending (an ignored one would be dropped)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     for module in json.loads(sock.recv(1 << 16) or b"[]"):
         try:
             importlib.import_module(module)

@@ -40,15 +40,16 @@ def exec_start(cmd: list[str], env: dict[str, str], ours: bool) -> subprocess.Po
 
 
 @contextlib.contextmanager
-def starting(how: str, commands: list[Command]) -> Iterator[Start]:
+def starting(how: str, commands: list[Command], env: dict[str, str]) -> Iterator[Start]:
     """The :data:`Start` of ``how``: ``exec``, or ``fork`` (our nodes forked from a server that
-    has imported them once, :mod:`.forkserver`; anything else, or a machine without child
-    subreapers, is exec'd). The server lives as long as the block."""
+    has imported them once, started with ``env``, the nodes' environment as their imports read
+    it, :mod:`.forkserver`; anything else, or a machine without child subreapers, is exec'd).
+    The server lives as long as the block."""
     nodes = [c for c in commands if c.ours and forkserver.forkable(c.argv)]
     if how != "fork" or not nodes or not forkserver.become_subreaper():
         yield exec_start
         return
-    server = forkserver.ForkServer(nodes[0].env, sorted({c.argv[2] for c in nodes}))
+    server = forkserver.ForkServer(env, sorted({c.argv[2] for c in nodes}))
 
     def start(cmd: list[str], env: dict[str, str], ours: bool) -> Any:
         if ours and forkserver.forkable(cmd):
