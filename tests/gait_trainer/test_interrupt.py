@@ -29,6 +29,13 @@ ARGS = ["--seed", "5", "--population", "30", "--generations", str(GENERATIONS),
 SIGINT_GRACE, SIGTERM_GRACE = scaled(5.0), scaled(3.0)
 
 
+def command_line(pid):
+    try:
+        return open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="replace").split("\0")
+    except (FileNotFoundError, ProcessLookupError):
+        return []
+
+
 def alive(pid, start):
     try:
         rest = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
@@ -58,12 +65,15 @@ def test_ctrl_c_on_the_launcher(tmp_path, moment, sig):
                       ros_env(dom), tmp_path, new_session=True)
         seen = {}
 
-        def reached(text=None, children=0):
+        def reached(text=None, node=None):
             seen.update(process_tree(launch.p.pid))
             assert launch.p.poll() is None, launch.output()[-3000:]
-            return (text is None or text in launch.output()) and len(seen) >= children
-        if moment == "spawning":  # while the launcher is still starting the nodes
-            wait_until(lambda: reached(children=1), 30, "the first node", poll=0.005)
+            return (text is None or text in launch.output()) and (node is None or any(
+                node in command_line(pid) for pid in seen))
+        if moment == "spawning":  # while the launcher is still starting the nodes: the first
+            # planned node is there (not only the process the nodes are forked from)
+            wait_until(lambda: reached(node="climber_sim.sim_node"), 30, "the first node",
+                       poll=0.005)
         elif moment == "startup":  # the trainer waits for the graph, has made a bag
             wait_until(lambda: reached("recording to"), 60, "the trainer's start")
         elif moment == "mid-generation":
