@@ -227,7 +227,9 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
         assert not any(np.any(w[:, k] & (DISABLED | LOST)) for w in later)
         acts = contract[f"/f/leg_{k}/action"]
         for e in range(back[k], last_done + 1):
-            steps = sorted(h["step"] for h, _ in acts if h["episode"] == e)
+            # its actions, not the notices it sends while it waits for a neighbour (a loaded
+            # machine makes those)
+            steps = sorted(h["step"] for h, _ in acts if h["episode"] == e and not h["waiting"])
             assert steps == list(range(20)), (k, e, steps)
     # the restarted leg is a new sender, and it acted on the rule sets of its first episode back
     acts2 = contract["/f/leg_2/action"]
