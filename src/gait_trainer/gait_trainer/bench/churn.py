@@ -259,8 +259,9 @@ def leave_latency(executor: str, timeout: float = 60.0, spawn: str = SPAWN[0]
         peer = rclpy.create_node("churn_peer", context=ctx)
         action = f"{topics.NAMESPACE}/{topics.leg_action(0).lstrip('/')}"
         try:
-            with supervisor.starting(spawn, [leg], ros_env(dom)) as how:
-                node = start(leg, ros_env(dom), how)
+            env = ros_env(dom)
+            with supervisor.starting(spawn, [leg], env) as how:
+                node = start(leg, env, how)
             listed = lambda: "leg_0" in peer.get_node_names()  # noqa: E731
             seen = wait_until(lambda: node.said(" ready") and listed(), START_S)
             exit_ = stop("leave", [node], signal.SIGINT)[0]

@@ -305,8 +305,7 @@ def serve(argv: Sequence[str] | None = None) -> int:
     """The entry of one floor process (see :func:`run_floor`)."""
     ns = child_parser().parse_args(argv)
     import rclpy
-    from climber_msgs_py import shm
-    from climber_msgs_py.runtime import make_executor
+    from climber_msgs_py.runtime import exit_process, make_executor
     topo = Topology(ns.topology, ns.legs, ns.population)
     rclpy.init(args=[])
     ex = make_executor(ns.executor)
@@ -322,10 +321,8 @@ def serve(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # rclpy's shutdown on SIGINT comes out of spin_once
         if rclpy.ok():
             print(f"ERROR {type(exc).__name__}: {exc}", flush=True)
-            shm.remove_own()
-            os._exit(1)
-    shm.remove_own()  # the shared memory the skipped teardown would have removed
-    os._exit(0)  # skips the native teardown, as the nodes do (climber_msgs_py.runtime)
+            exit_process(1)
+    exit_process(0)  # skips the native teardown, as the nodes do
 
 
 def child_parser() -> argparse.ArgumentParser:
