@@ -243,17 +243,17 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
         np.testing.assert_array_equal(mine[t], got[t])
 
 
-def last_copy_settles(probe, quiet=0.3, timeout=10.0):
-    """Wait until the probe has printed no new ``copied action`` line for ``quiet`` s (both
-    scaled): the step it copied last is the one the graph is held in."""
-    quiet, seen = scaled(quiet), {"last": None, "since": time.monotonic()}
-
-    def settled():
-        copies = [line for line in probe.output().splitlines() if line.startswith("copied action")]
-        if copies and copies[-1] != seen["last"]:
-            seen.update(last=copies[-1], since=time.monotonic())
-        return seen["last"] is not None and time.monotonic() - seen["since"] >= quiet
-    wait_until(settled, timeout, "the probe's copies settling", probe)
+def caught_up(probe, after, within):
+    """Wait up to ``within`` s (as given, not scaled) for the probe's first ``caught up`` line
+    after ``after`` lines of its output: it has copied the action of the newest step it heard
+    and nothing has come since, so the graph is held in that step."""
+    end = time.monotonic() + within
+    while time.monotonic() < end:
+        if any(line.startswith("caught up") for line in probe.output().splitlines()[after:]):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the probe did not catch up with the held graph in {within:.1f}s:\n"
+                         + probe.output()[-3000:])
 
 
 def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):
@@ -273,10 +273,11 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     probe_py = Path(__file__).resolve().parents[1] / "support" / "action_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
-        # a leg timeout that outlasts the holds below on a loaded machine
+        # a leg timeout that outlasts the holds below (each at most 60 % of it)
+        leg_timeout = scaled_leg_timeout(10.0)
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
                                  "--population", "30", "--generations", "50",
-                                 "--leg-timeout", f"{scaled_leg_timeout(5.0):.2f}",
+                                 "--leg-timeout", f"{leg_timeout:.2f}",
                                  "--seal-failure", "0.05", "--message", "action",
                                  "--bag", tmp_path / "bag", "--json", tmp_path / "s.json"],
                       env, tmp_path)
@@ -292,11 +293,12 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
         pid = descendant_with(launch.p.pid, "leg_agent.leg_node", f"leg:={held}")
         for _ in range(3):
             assert launch.p.poll() is None, f"the run ended before leg {held} was stopped"
+            lines = len(probe.output().splitlines())
             os.kill(pid, signal.SIGSTOP)
             try:
-                # leg 2 acts once more, in the step held open, then waits: the probe has
-                # caught up once its copies stop, however far behind it ran
-                last_copy_settles(probe)
+                # leg 2 acts once more, in the step held open, then waits; the probe, however
+                # far behind it ran, copies that action and then hears nothing more
+                caught_up(probe, lines, 0.6 * leg_timeout)
                 time.sleep(scaled(0.2))  # for that copy to reach the simulator
             finally:
                 os.kill(pid, signal.SIGCONT)

@@ -7,21 +7,28 @@ with another run's token, and one whose header names another leg; for every real
 message of the leg it hears, an exact copy (a duplicate) and ones of the same sender for old steps
 with other values (stale); it prints ``probe copying`` with the first copy. A copy is a duplicate
 to the simulator only while it still waits for another leg's answer to that step (else it is
-stale), so the test holds another leg up now and then; it prints ``copied action E T`` with each
-copy of an action, so the test can tell when it has copied the step held open. On SIGINT it
-prints one JSON line: how many of each it sent.
+stale), so the test holds another leg up now and then. The probe may run seconds behind the graph
+on a busy machine, so it says when it has caught up with a held graph: ``caught up E T`` once
+nothing has come for ``QUIET`` s and it has copied the leg's action of (E, T), the newest state
+it heard. A leg's notice that it waits (``waiting`` set) and its action of the same step are
+copied each. It takes and sends serialized bytes (``climber_msgs_py.cdr``), as the graph's nodes
+do, so that it keeps up as well as it can. On SIGINT it prints one JSON line: how many of each
+it sent.
 """
 import json
 import sys
+import time
 
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from climber_msgs_py import codec, layouts, qos, topics
+from climber_msgs_py import cdr, codec, layouts, qos, runtime, topics
 
 PROBE_SENDER = 777
+#: seconds without a message after which a probe that has copied the newest step says so
+QUIET = 0.2
 
 
 def main() -> None:
@@ -36,19 +43,22 @@ def main() -> None:
             for k, (lay, topic, _) in kinds.items()}
     rng = np.random.default_rng(0)
     sent = {"foreign_sender": 0, "foreign_run": 0, "foreign_leg": 0, "duplicate": 0, "stale": 0}
-    newest = {k: (0, 0) for k in kinds}  # the newest step of the leg's own it has copied
-    token = [None]
+    #: per kind, the newest (episode, step, 1 for an action or 0 for a notice) it has copied
+    newest = {k: (0, 0, 0) for k in kinds}
+    seen = {"token": None, "state": None, "at": time.monotonic(), "told": None}
 
     def send(what, kind, head, data):
-        pubs[kind].publish(codec.encode(kinds[kind][0], head, data))
+        pubs[kind].publish(cdr.to_cdr(kinds[kind][0], head, data))
         sent[what] += 1
 
-    def on_state(msg):
-        head, words = codec.decode(layouts.STATE, msg)
-        token[0] = head["run"]
+    def on_state(raw):
+        seen["at"] = time.monotonic()
+        head, words = cdr.from_cdr(layouts.STATE, raw)
+        seen["token"] = head["run"]
         e, t = head["episode"], head["step"]
         if e < 2 or head["final"]:
             return
+        seen["state"] = (e, t)
         p, legs = words.shape
         for kind, (_, _, high) in kinds.items():
             h = {"episode": e, "step": t, "leg": leg, "run": head["run"], "sender": PROBE_SENDER,
@@ -58,37 +68,46 @@ def main() -> None:
                  rng.integers(0, high, p))
             send("foreign_leg", kind, {**h, "leg": (leg + 1) % legs}, rng.integers(0, high, p))
 
-    def on_own(msg, kind):
-        head, a = codec.decode(kinds[kind][0], msg)
+    def on_own(raw, kind):
+        seen["at"] = time.monotonic()
+        head, a = cdr.from_cdr(kinds[kind][0], raw)
         e, t = head["episode"], head["step"]
-        if (head["sender"] == PROBE_SENDER or head["run"] != token[0] or e < 2
-                or (e, t) <= newest[kind]):
+        key = (e, t, int(not head.get("waiting", 0)))
+        if (head["sender"] == PROBE_SENDER or head["run"] != seen["token"] or e < 2
+                or key <= newest[kind]):
             return  # its own messages (its copies are never newer than what it copied)
-        newest[kind] = (e, t)
+        newest[kind] = key
         if not sent["duplicate"]:
             print("probe copying", flush=True)
         send("duplicate", kind, head, a)
-        if kind == "action":
-            print(f"copied action {e} {t}", flush=True)
         high = kinds[kind][2]
         if t >= 2:
             send("stale", kind, {**head, "step": t - 2}, rng.integers(0, high, a.shape))
         if e > 2:
             send("stale", kind, {**head, "episode": e - 1}, rng.integers(0, high, a.shape))
 
+    def tell_caught_up():
+        s = seen["state"]
+        if (s is not None and s != seen["told"] and newest["action"] == (*s, 1)
+                and time.monotonic() - seen["at"] >= QUIET):
+            seen["told"] = s
+            print(f"caught up {s[0]} {s[1]}", flush=True)
+
     node.create_subscription(S(layouts.STATE.msg_type), topics.STATE, on_state,
-                             qos.inbox(qos.LOCKSTEP))
+                             qos.inbox(qos.LOCKSTEP), raw=True)
     for kind, (lay, topic, _) in kinds.items():
         node.create_subscription(S(lay.msg_type), topic, lambda m, k=kind: on_own(m, k),
-                                 qos.inbox(qos.LOCKSTEP))
+                                 qos.inbox(qos.LOCKSTEP), raw=True)
+    node.create_timer(QUIET / 4, tell_caught_up)
     print("probe ready", flush=True)
     try:
-        rclpy.spin(node)
+        executor = runtime.hold_executor(node, "events")
+        while rclpy.ok():  # spin_once: see runtime.spin
+            executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     print(json.dumps(sent), flush=True)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    runtime.exit_process(0)  # no teardown of the native objects (docs/reliability.md, "Exits")
 
 
 if __name__ == "__main__":
