@@ -8,9 +8,9 @@ message of the leg it hears, an exact copy (a duplicate) and ones of the same se
 with other values (stale); it prints ``probe copying`` with the first copy. A copy is a duplicate
 to the simulator only while it still waits for another leg's answer to that step (else it is
 stale), so the test holds another leg up now and then. The probe may run seconds behind the graph
-on a busy machine, so it says when it has caught up with a held graph: ``caught up E T`` once
-nothing has come for ``QUIET`` s and it has copied the leg's action of (E, T), the newest state
-it heard. A leg's notice that it waits (``waiting`` set) and its action of the same step are
+on a busy machine, so it says when it has caught up with a held graph: ``caught up E T``, every
+``QUIET`` s while nothing has come for ``QUIET`` s and it has copied the leg's action of (E, T),
+the newest state it heard. A leg's notice that it waits (``waiting`` set) and its action of the same step are
 copied each. It takes and sends serialized bytes (``climber_msgs_py.cdr``), as the graph's nodes
 do, so that it keeps up as well as it can. On SIGINT it prints one JSON line: how many of each
 it sent.
@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -45,7 +46,7 @@ def main() -> None:
     sent = {"foreign_sender": 0, "foreign_run": 0, "foreign_leg": 0, "duplicate": 0, "stale": 0}
     #: per kind, the newest (episode, step, 1 for an action or 0 for a notice) it has copied
     newest = {k: (0, 0, 0) for k in kinds}
-    seen = {"token": None, "state": None, "at": time.monotonic(), "told": None}
+    seen = {"token": None, "state": None, "at": time.monotonic(), "told": 0.0}
 
     def send(what, kind, head, data):
         pubs[kind].publish(cdr.to_cdr(kinds[kind][0], head, data))
@@ -87,10 +88,10 @@ def main() -> None:
             send("stale", kind, {**head, "episode": e - 1}, rng.integers(0, high, a.shape))
 
     def tell_caught_up():
-        s = seen["state"]
-        if (s is not None and s != seen["told"] and newest["action"] == (*s, 1)
-                and time.monotonic() - seen["at"] >= QUIET):
-            seen["told"] = s
+        s, now = seen["state"], time.monotonic()
+        if (s is not None and newest["action"] == (*s, 1) and now - seen["at"] >= QUIET
+                and now - seen["told"] >= QUIET):
+            seen["told"] = now
             print(f"caught up {s[0]} {s[1]}", flush=True)
 
     node.create_subscription(S(layouts.STATE.msg_type), topics.STATE, on_state,
@@ -106,6 +107,9 @@ def main() -> None:
             executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:  # a publish in a callback as SIGINT shut the context down
+        if rclpy.ok():
+            raise
     print(json.dumps(sent), flush=True)
     runtime.exit_process(0)  # no teardown of the native objects (docs/reliability.md, "Exits")
 
