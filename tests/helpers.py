@@ -225,10 +225,10 @@ def read_contract(path, suffixes=None):
     return out
 
 
-def wait_until(cond, timeout, what, proc=None, poll=0.05):
+def wait_until(cond, timeout, what, proc=None, poll=0.05, scale=True):
     """Wait for ``cond()``; fail naming ``what`` (and showing ``proc``'s output) on timeout
-    (an idle machine's, scaled)."""
-    timeout = scaled(timeout)
+    (an idle machine's, scaled; with ``scale=False`` one already sized for this machine)."""
+    timeout = scaled(timeout) if scale else timeout
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if cond():

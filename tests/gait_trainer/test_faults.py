@@ -244,16 +244,12 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
 
 
 def caught_up(probe, after, within):
-    """Wait up to ``within`` s (as given, not scaled) for the probe's first ``caught up`` line
+    """Wait up to ``within`` s (as given, not scaled) for a ``caught up`` line of the probe
     after ``after`` lines of its output: it has copied the action of the newest step it heard
     and nothing has come since, so the graph is held in that step."""
-    end = time.monotonic() + within
-    while time.monotonic() < end:
-        if any(line.startswith("caught up") for line in probe.output().splitlines()[after:]):
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"the probe did not catch up with the held graph in {within:.1f}s:\n"
-                         + probe.output()[-3000:])
+    def told():
+        return any(line.startswith("caught up") for line in probe.output().splitlines()[after:])
+    wait_until(told, within, "the probe catching up with the held graph", probe, scale=False)
 
 
 def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):

@@ -10,10 +10,10 @@ to the simulator only while it still waits for another leg's answer to that step
 stale), so the test holds another leg up now and then. The probe may run seconds behind the graph
 on a busy machine, so it says when it has caught up with a held graph: ``caught up E T``, every
 ``QUIET`` s while nothing has come for ``QUIET`` s and it has copied the leg's action of (E, T),
-the newest state it heard. A leg's notice that it waits (``waiting`` set) and its action of the same step are
-copied each. It takes and sends serialized bytes (``climber_msgs_py.cdr``), as the graph's nodes
-do, so that it keeps up as well as it can. On SIGINT it prints one JSON line: how many of each
-it sent.
+the newest state it heard. A leg's notice that it waits (``waiting`` set) and its action of the
+same step are copied each. It takes and sends serialized bytes (``climber_msgs_py.cdr``), as
+the graph's nodes do, so that it keeps up as well as it can. On SIGINT it prints one JSON line:
+how many of each it sent.
 """
 import json
 import sys
@@ -21,7 +21,6 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -107,7 +106,7 @@ def main() -> None:
             executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RCLError:  # a publish in a callback as SIGINT shut the context down
+    except Exception:  # a publish in a callback as SIGINT shut the context down (runtime.run)
         if rclpy.ok():
             raise
     print(json.dumps(sent), flush=True)
