@@ -25,10 +25,10 @@ BITS = default_genome_bits()  # one leg's rule sets, default observation
 
 
 
-def make(cfg, run_id=None, senders=None):
+def make(cfg, run_id=None, senders=None, resend_after=0.0):
     run = {**dataclasses.asdict(cfg), **({"run_id": run_id} if run_id else {})}
     server = LockstepServer(cfg.legs, ModelPlant(cfg.sim_params(), cfg.seed), run, Clock(),
-                            leg_timeout=5.0, startup_timeout=30.0)
+                            leg_timeout=5.0, startup_timeout=30.0, resend_after=resend_after)
     agents = [LegAgent(i, cfg.legs, sender=None if senders is None else senders[i])
               for i in range(cfg.legs)]
     for a in agents:
@@ -112,6 +112,66 @@ def test_a_leg_silent_for_one_step_is_lost_its_late_answer_is_dropped_and_it_rej
     answer(server, agents, outs)
     assert server.ep is None and server.counters.rejoined == 1
     assert server.counters.steps == 40
+
+
+def run_with_misses(missed, resend_after=1.0):
+    """One GA episode (5 robots, 20 steps) in which the outputs ``missed(kind, head)`` names
+    reach no reader the first time they are sent; the clock moves on whenever a step stalls.
+    The fitness, the server and the agents."""
+    cfg = TrainConfig(legs=4, seed=3, population=5, generations=1)
+    server, agents = make(cfg, resend_after=resend_after)
+    genomes(agents, 1, 5, np.random.default_rng(1))
+    seen = set()
+
+    def miss(kind, head):
+        key = (kind, head["leg"], head["step"])
+        if key in seen or not missed(kind, head):
+            return False
+        seen.add(key)
+        return True
+    sent = answer(server, agents, server.start_episode(1, 0, 5, 20, np.zeros(4, bool)), miss)
+    while server.ep is not None:
+        server.clock.now += 0.25
+        sent += answer(server, agents, server.poll(), miss)
+    return [o for o in sent if o.kind == "fitness"][0].data, server, agents
+
+
+def test_a_sample_some_readers_missed_is_sent_again_and_the_step_goes_on():
+    """An action the simulator missed, a message a neighbour missed: the simulator sends the
+    step's states again after ``resend_after`` s, the leg that had answered sends the same
+    message and action again, and the episode ends as if nothing had been missed."""
+    ref, _, _ = run_with_misses(lambda kind, head: False)
+    fit, server, agents = run_with_misses(
+        lambda kind, head: (kind, head["leg"], head["step"]) in {("action", 1, 3),
+                                                                 ("message", 2, 7)})
+    np.testing.assert_array_equal(fit, ref)
+    c = server.counters
+    assert (c.resent, c.legs_lost, c.steps) == (2, 0, 20)
+    assert [a.counters.resent for a in agents] == [2, 2, 2, 2]
+    assert agents[3].counters.duplicate >= 1  # leg 2's message, which it had, came again
+    # with resend_after 0 the same misses cost the silent legs: lost at leg_timeout
+    fit, server, _ = run_with_misses(
+        lambda kind, head: (kind, head["leg"], head["step"]) == ("action", 1, 3), 0.0)
+    assert (server.counters.resent, server.counters.legs_lost) == (0, 1)
+
+
+def test_the_states_go_again_each_resend_after_while_a_step_waits():
+    cfg = TrainConfig(legs=4, seed=1, population=5, generations=1)
+    server, agents = make(cfg, resend_after=1.0)
+    genomes(agents, 1, 5, np.random.default_rng(0))
+    first = server.start_episode(1, 0, 5, 20, np.zeros(4, bool))
+    answer(server, agents, first, skip=(2,))  # leg 2 never answers step 0
+    for now, sends in [(0.9, 0), (1.0, 1), (1.9, 0), (2.0, 1), (4.9, 1)]:
+        server.clock.now = now
+        again = [o for o in server.poll() if o.kind == "leg_state"]
+        assert len(again) == 4 * sends, now  # every live leg's, once, each resend_after at most
+        for o in again:  # exact copies of what went out first
+            orig = next(f for f in first if f.kind == "leg_state"
+                        and f.header["leg"] == o.header["leg"])
+            assert o.header == orig.header and np.array_equal(o.data, orig.data)
+    assert server.counters.resent == 3
+    server.clock.now = 30.0  # a leg not heard yet in the run is lost at startup_timeout
+    assert [o.data["event"] for o in server.poll() if o.kind == "event"] == ["leg_lost"]
 
 
 def test_every_state_after_the_loss_marks_the_leg_lost_and_the_lost_leg_answers_empty():

@@ -145,11 +145,15 @@ def test_a_leg_refuses_states_that_do_not_fit_and_keeps_the_first_of_duplicates(
             a.on_state(1, 0, final, words, None, lost)
         assert err.value.kind == kind and text in str(err.value), str(err.value)
     assert a.states == {}
-    # step 0 needs no message list (and nobody reads one): the leg acts; a second state for it
-    # is stale now
-    assert [k for k, *_ in a.on_state(1, 0, 0, np.full(3, 4, np.int32))] == ["action"]
+    # step 0 needs no message list (and nobody reads one): the leg acts; the state of that step
+    # again (the simulator still waits for it) gets the same action again, not a new decision
+    first = a.on_state(1, 0, 0, np.full(3, 4, np.int32))
+    assert [k for k, *_ in first] == ["action"]
     assert a.last == (1, 0) and a.counters.acted == 1
-    assert a.on_state(1, 0, 0, np.zeros(3, np.int32)) == [] and a.counters.stale == 1
+    again = a.on_state(1, 0, 0, np.zeros(3, np.int32))
+    assert [(k, h) for k, h, _ in again] == [(k, h) for k, h, _ in first]
+    assert np.array_equal(again[0][2], first[0][2])
+    assert (a.counters.acted, a.counters.resent, a.counters.stale) == (1, 1, 0)
 
 
 def test_a_state_held_comes_again_only_with_more_legs_lost():
@@ -159,9 +163,12 @@ def test_a_state_held_comes_again_only_with_more_legs_lost():
     assert [k for k, *_ in a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, 1 << 2)] == [
         "message"]                                               # waits for legs 0 and 3
     assert a.waiting() == ((1, 1, 4), [0, 3])
-    assert a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, 1 << 2) == []   # duplicate
-    assert a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, 1 << 3) == []   # not a superset
-    assert a.counters.duplicate == 2
+    # the same state again, or one that marks no more legs lost: the message again, nothing new
+    for lost in (1 << 2, 1 << 3):
+        assert [k for k, *_ in a.on_state(1, 1, 0, np.full(3, 4, np.int32), None, lost)] == [
+            "message"]
+    assert (a.counters.resent, a.counters.duplicate) == (2, 0)
+    assert a.waiting() == ((1, 1, 4), [0, 3])
     assert a.on_message(1, 1, 0, np.zeros(3)) == []
     notice = a.notice()
     assert [(k, h["waiting"]) for k, h, _ in notice] == [("action", 1 << 3)]

@@ -244,12 +244,18 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
 
 
 def caught_up(probe, after, within):
-    """Wait up to ``within`` s (as given, not scaled) for a ``caught up`` line of the probe
-    after ``after`` lines of its output: it has copied the action of the newest step it heard
-    and nothing has come since, so the graph is held in that step."""
-    def told():
-        return any(line.startswith("caught up") for line in probe.output().splitlines()[after:])
-    wait_until(told, within, "the probe catching up with the held graph", probe, scale=False)
+    """Whether the probe said ``caught up`` within ``within`` s (as given, not scaled), after
+    ``after`` lines of its output: it has copied the action of the newest step it heard and
+    nothing has come since, so the graph is held in that step. It may not, if it is a reader
+    that missed leg 2's action of that step (docs/reliability.md, "A sample some readers
+    miss"): nothing repairs that while the step is held."""
+    try:
+        wait_until(lambda: any(line.startswith("caught up")
+                               for line in probe.output().splitlines()[after:]),
+                   within, "the probe catching up with the held graph", scale=False)
+        return True
+    except AssertionError:
+        return False
 
 
 def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_nothing(tmp_path):
@@ -269,11 +275,14 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     probe_py = Path(__file__).resolve().parents[1] / "support" / "action_probe.py"
     with ros_domain() as dom:
         env = ros_env(dom)
-        # a leg timeout that outlasts the holds below (each at most 60 % of it)
+        # a leg timeout that outlasts the holds below (each at most 60 % of it), and states sent
+        # again only in a step that waits longer than any hold: a copy of leg 2's answer would
+        # be a duplicate like the probe's
         leg_timeout = scaled_leg_timeout(10.0)
         launch = Proc("launch", ["-m", "gait_trainer.launch", "--namespace", "/p", "--seed", "9",
                                  "--population", "30", "--generations", "50",
                                  "--leg-timeout", f"{leg_timeout:.2f}",
+                                 "--resend-after", f"{0.7 * leg_timeout:.2f}",
                                  "--seal-failure", "0.05", "--message", "action",
                                  "--bag", tmp_path / "bag", "--json", tmp_path / "s.json"],
                       env, tmp_path)
@@ -287,6 +296,7 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
         probe.wait_for("probe copying", timeout=120)
         held = next(k for k in range(4) if k != 2 and k not in neighbours(4)[2])
         pid = descendant_with(launch.p.pid, "leg_agent.leg_node", f"leg:={held}")
+        caught = 0
         for _ in range(3):
             assert launch.p.poll() is None, f"the run ended before leg {held} was stopped"
             lines = len(probe.output().splitlines())
@@ -294,11 +304,13 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
             try:
                 # leg 2 acts once more, in the step held open, then waits; the probe, however
                 # far behind it ran, copies that action and then hears nothing more
-                caught_up(probe, lines, 0.6 * leg_timeout)
-                time.sleep(scaled(0.2))  # for that copy to reach the simulator
+                if caught_up(probe, lines, 0.6 * leg_timeout):
+                    caught += 1
+                    time.sleep(scaled(0.2))  # for that copy to reach the simulator
             finally:
                 os.kill(pid, signal.SIGCONT)
             time.sleep(0.3)
+        assert caught, "the probe caught up with none of the three held steps"
         code = launch.p.wait(300)
         launch.stop()
         probe.stop()
@@ -319,9 +331,10 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     sim = [s for m in bag["/diagnostics"] for s in m.status if s.name == "/p/climber_sim"]
     counts = {kv.key: kv.value for kv in sim[-1].values}
     print("\nprobe sent", sent, "; simulator counted", {k: counts[k] for k in (
-        "foreign_sender", "other_run", "duplicate", "stale", "rejected", "legs_lost")})
+        "foreign_sender", "other_run", "duplicate", "stale", "rejected", "legs_lost", "resent")})
     assert int(counts["foreign_sender"]) > 0 and int(counts["other_run"]) > 0
-    assert int(counts["duplicate"]) > 0 and int(counts["stale"]) > 0
+    # each time the states went again, each of the other three legs' answers at most once more
+    assert int(counts["duplicate"]) > 3 * int(counts["resent"]) and int(counts["stale"]) > 0
     assert int(counts["rejected"]) > 0 and int(counts["legs_lost"]) == 0
     # the legs that listen to leg 2 dropped the second sender's messages
     legs = [s for m in bag["/diagnostics"] for s in m.status if s.name in ("/p/leg_0", "/p/leg_3")]

@@ -90,6 +90,8 @@ class Counters:
     foreign_sender: int = 0
     legs_lost: int = 0
     rejoined: int = 0
+    #: times a step's states were sent again because its answers were late (resend_after)
+    resent: int = 0
 
 
 @dataclass
@@ -110,6 +112,8 @@ class _Episode:
     forward: np.ndarray | None = None
     #: the outcome of the step before the current one (None at step 0)
     outcome: StepOutcome | None = None
+    #: the states of this step were last sent again ``resends`` x resend_after s after sent_at
+    resends: int = 0
 
 
 def state_words(state: RobotState, out: StepOutcome | None,
@@ -126,9 +130,10 @@ def state_words(state: RobotState, out: StepOutcome | None,
 class LockstepServer:
     def __init__(self, legs: int, plant: Plant, run: Mapping[str, Any] | SimRun,
                  clock: Callable[[], float], leg_timeout: float = 5.0,
-                 startup_timeout: float = 30.0) -> None:
+                 startup_timeout: float = 30.0, resend_after: float = 0.0) -> None:
         self.legs, self.plant, self.clock = legs, plant, clock
         self.leg_timeout, self.startup_timeout = leg_timeout, startup_timeout
+        self.resend_after = resend_after
         spec = parse_run(run, legs)
         self.spec, self.reward = spec, STEP_REWARDS[spec.algo]
         self.scheduled_leg = spec.disable_leg if spec.online else None
@@ -264,7 +269,7 @@ class LockstepServer:
         limit = np.where(self.heard, self.leg_timeout, self.startup_timeout)
         missing = self._live() & ~ep.received & (waited >= limit)
         if not missing.any():
-            return []
+            return self._resend(waited)
         said = ep.waiting > 0
         if (missing & ~said).any():  # the silent ones, not those waiting for them
             missing &= ~said
@@ -281,7 +286,7 @@ class LockstepServer:
         if np.all(ep.received | ~self._live()):
             return out + self._step()
         # the legs still to answer hear of the loss in this step, with a new deadline
-        ep.sent_at = self.clock()
+        ep.sent_at, ep.resends = self.clock(), 0
         ep.waiting[:] = 0
         again = np.flatnonzero(self._live() & ~ep.received)
         return out + self._states(state_words(ep.state, ep.outcome, self.dead), 0, again)
@@ -313,5 +318,20 @@ class LockstepServer:
             ep.received[:] = False
             ep.waiting[:] = 0
             ep.actions[:] = 0
-            ep.sent_at = self.clock()
+            ep.sent_at, ep.resends = self.clock(), 0
         return out
+
+    def _resend(self, waited: float) -> list[Out]:
+        """The current step's states again, to every live leg, each ``resend_after`` s the step
+        waits: one that has not answered gets its state again; one that has answered sends its
+        message and action again (LegAgent.on_state). Both are exact copies, so each reader takes
+        one and drops the rest as duplicates; what they are for is a sample that some readers
+        missed (docs/reliability.md, "A sample some readers miss")."""
+        ep = self.ep
+        due = int(waited // self.resend_after) if self.resend_after > 0 else 0
+        if due <= ep.resends:
+            return []
+        ep.resends = due
+        self.counters.resent += 1
+        return self._states(state_words(ep.state, ep.outcome, self.dead), 0,
+                            np.flatnonzero(self._live()))

@@ -111,6 +111,11 @@ class LegTimeouts:
                                 "treated as lost (disabled)", low=0.01, high=3600.0)
     startup_timeout: float = option(30.0, "the same for a leg not heard from yet in this run "
                                     "(still starting up)", low=0.01, high=3600.0)
+    resend_after: float = option(1.0, "seconds a step may wait for its answers before the "
+                                 "simulator sends its states again, and again after as long "
+                                 "(a leg that has answered then sends its message and action "
+                                 "again: a sample some readers miss is not repaired for seconds "
+                                 "under load); 0 = never", low=0.0, high=3600.0)
 
 
 @dataclass

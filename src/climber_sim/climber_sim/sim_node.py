@@ -174,7 +174,8 @@ class SimNode(runtime.ContractNode):
             return
         self.run_id = run.run_id
         self.server = LockstepServer(self.cfg.legs, plant, run, time.monotonic,
-                                     self.cfg.leg_timeout, self.cfg.startup_timeout)
+                                     self.cfg.leg_timeout, self.cfg.startup_timeout,
+                                     self.cfg.resend_after)
         self.get_logger().info(f"run {self.run_id}: {run.algo} seed {run.seed}")
         if self.pending_episode is not None and \
                 self.pending_episode[0]["run"] == layouts.run_token(self.run_id):

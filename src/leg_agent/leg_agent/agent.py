@@ -44,6 +44,9 @@ class LegCounters:
     present: int = 0
     #: notices sent to the simulator that this leg waits for neighbours' messages
     waiting: int = 0
+    #: states of a step this leg had already posted or acted in, sent again by the simulator:
+    #: each answered by sending that step's message and action again
+    resent: int = 0
 
 
 def new_sender() -> int:
@@ -106,6 +109,8 @@ class LegAgent:
         self.last: tuple[int, int] = (-1, -1)
         #: the step whose message this leg has posted
         self.posted: tuple[int, int] = (-1, -1)
+        #: this leg's last message and last action, as sent: kind -> ((episode, step), output)
+        self.sent: dict[str, tuple[tuple[int, int], tuple]] = {}
         self.counters = LegCounters()
         self.events: list[str] = []
         #: (topic, error) of held messages found malformed only once the robot count was known
@@ -213,13 +218,13 @@ class LegAgent:
             return []
         self._robots("state", episode, w.size)
         key = (episode, step)
-        if key <= self.last:
+        if key < self.last:
             self.counters.stale += 1
             return []
         held = self.states.get(key)
-        if held is not None and (lost == held.lost or lost & held.lost != held.lost):
-            self.counters.duplicate += 1
-            return []
+        if key == self.last or (held is not None and (lost == held.lost
+                                                      or lost & held.lost != held.lost)):
+            return self._again(key)
         for k in mask_legs(lost):  # it may come back as a new process: new sender
             if k != self.leg:
                 self.owner.pop(k, None)
@@ -335,12 +340,26 @@ class LegAgent:
             return []
         key, held, f = newest
         out = self._post(key, held.final, f)
-        if not self._ready(key, held, f):
-            return out
-        self._learn(*key, f)
-        self.last = key
-        self._prune()
-        return out + self._act(key, held, f)
+        if self._ready(key, held, f):
+            self._learn(*key, f)
+            self.last = key
+            self._prune()
+            out += self._act(key, held, f)
+        for o in out:
+            if o[0] in ("message", "action"):
+                self.sent[o[0]] = (key, o)
+        return out
+
+    def _again(self, key: tuple[int, int]) -> list[tuple]:
+        """A state held or answered already, sent again: the simulator still waits for the step
+        (LockstepServer._resend). This leg's message and action of that step go out again, as
+        they were, for a reader that missed them; a state of an older step is stale."""
+        again = [o for k, o in self.sent.values() if k == key]
+        if again:
+            self.counters.resent += 1
+        else:
+            self.counters.duplicate += 1
+        return again
 
     def _post(self, key: tuple[int, int], final: int, f: dict[str, np.ndarray]) -> list[tuple]:
         """This leg's message for ``key``, once; none where nobody reads it: in a final state,

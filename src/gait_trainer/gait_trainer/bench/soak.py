@@ -6,10 +6,12 @@ posting actions on their neighbours' message lists and the full observation (``S
 the most messages a step, whatever the defaults are). It checks what a
 long run must not do and measures what it costs over time:
 
-* no lost or misapplied command: the simulator's and every leg's final counters (stale,
-  duplicate, rejected, other run, foreign sender, lost legs: all 0; steps and actions: exactly ``STEPS``), the bag's
-  message counts, and the whole run equal to the in-process one (learning curve and every leg's
-  Q-table), which any action applied to the wrong step or lost would change;
+* no lost or misapplied command: the simulator's and every leg's final counters (rejected,
+  other run, foreign sender, lost legs: all 0; steps and actions: exactly ``STEPS``; stale and
+  duplicate: no more than the steps' states sent again, ``resend_after``, explain), the bag's
+  message counts (with what was sent again), and the whole run equal to the in-process one
+  (learning curve and every leg's Q-table), which any action applied to the wrong step or lost
+  would change;
 * no deadlock or stall: the run finishes (the trainer gives up after ``sim_timeout`` s without
   progress), and from the bag's source times the step intervals (median, p99, max, how many over
   1 s);
@@ -32,9 +34,10 @@ from ..q_run import QRun
 
 COUNTER_LINE = re.compile(r"^\[(\w+)\] \[(climber_sim|leg_\d+)\] final counters (\{.*\})$", re.M)
 #: which counters must stay 0 in a healthy run
-SIM_ZERO = ("stale", "duplicate", "other_run", "foreign_sender", "legs_lost", "rejoined",
-            "rejected")
-LEG_ZERO = ("stale", "duplicate", "other_run", "foreign_sender", "present", "rejected")
+SIM_ZERO = ("other_run", "foreign_sender", "legs_lost", "rejoined", "rejected")
+LEG_ZERO = ("other_run", "foreign_sender", "present", "rejected")
+#: counters that only copies sent again (a step's states, a leg's answer to them) may raise
+RESENT_ONLY = ("stale", "duplicate")
 #: pinned, so that soaks stay comparable when the defaults change
 SOAK_SETTINGS = {"message": "action", "observe": "full"}
 
@@ -123,6 +126,9 @@ def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
         if sim["steps"] != steps:
             bad.append(f"simulator stepped {sim['steps']} times, not {steps}")
         bad += [f"simulator {k} = {sim[k]}" for k in SIM_ZERO if sim.get(k)]
+    resent = {i: c.get(f"leg_{i}", {}).get("resent", 0) for i in range(legs)}
+    sim_resent = (sim or {}).get("resent", 0)
+    bad += _beyond_resent("simulator", sim or {}, sum(resent.values()))
     for i in range(legs):
         leg = c.get(f"leg_{i}")
         if leg is None:
@@ -131,17 +137,41 @@ def check(rep: dict[str, Any], steps: int, legs: int) -> list[str]:
         if leg["acted"] != steps:
             bad.append(f"leg {i} acted {leg['acted']} times, not {steps}")
         bad += [f"leg {i} {k} = {leg[k]}" for k in LEG_ZERO if leg.get(k)]
-    counts = rep.get("bag_counts", {})
-    ns = rep["namespace"]
-    expect = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
-    for i in range(legs):  # and each notice a leg sent (it waited long for a neighbour's message)
-        expect[f"{ns}/{topics.leg_action(i)}"] += c.get(f"leg_{i}", {}).get("waiting", 0)
-    bad += [f"bag has {counts.get(t)} messages on {t}, expected {n}"
-            for t, n in expect.items() if counts.get(t) != n]
+        bad += _beyond_resent(f"leg {i}", leg,
+                              sim_resent + sum(n for j, n in resent.items() if j != i))
+    bad += _bag_problems(rep, steps, legs, sim_resent, resent)
     for k in ("curve_matches_in_process", "qtables_match_in_process"):
         if not rep.get(k):
             bad.append(f"{k}: {rep.get(k)}")
     return bad
+
+
+def _beyond_resent(who: str, counts: dict[str, Any], copies: int) -> list[str]:
+    """Stale and duplicate messages a node took beyond the ``copies`` sent again to it."""
+    n = sum(counts.get(k, 0) for k in RESENT_ONLY)
+    return [f"{who} stale + duplicate = {n}, only {copies} copies were sent again"] \
+        if n > copies else []
+
+
+def _bag_problems(rep: dict[str, Any], steps: int, legs: int, sim_resent: int,
+                  resent: dict[int, int]) -> list[str]:
+    """The bag's count per topic against the run's: each leg's notices (it waited long for a
+    neighbour's message) are among its actions; each time the states went again, every leg's
+    state is in the bag once more, and a leg's answer to it (``resent``) put at most one more
+    message and one more action there."""
+    c, counts, ns = rep.get("counters", {}), rep.get("bag_counts", {}), rep["namespace"]
+    low = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
+    high = dict(low)
+    for i in range(legs):
+        action, state = f"{ns}/{topics.leg_action(i)}", f"{ns}/{topics.leg_state(i)}"
+        for d in (low, high):
+            d[action] += c.get(f"leg_{i}", {}).get("waiting", 0)
+            d[state] += sim_resent
+        for t in (action, f"{ns}/{topics.leg_message(i)}"):
+            high[t] += resent[i]
+    return [f"bag has {counts.get(t)} messages on {t}, expected {n}"
+            + (f" to {high[t]}" if high[t] != n else "")
+            for t, n in low.items() if not n <= counts.get(t, -1) <= high[t]]
 
 
 def bench_soak(steps: int, legs: int, domain_id: int, keep: str | None,
