@@ -225,6 +225,21 @@ def read_contract(path, suffixes=None):
     return out
 
 
+def once_each(answers):
+    """{(episode, step): data} of a leg's messages or actions as ``read_contract`` gives them,
+    without its notices (``waiting`` set), each step once: a step that waited ``resend_after``
+    has copies in the bag, which must equal the first."""
+    import numpy as np
+    out = {}
+    for h, a in answers:
+        if h.get("waiting"):
+            continue
+        key = (h["episode"], h["step"])
+        assert key not in out or np.array_equal(out[key], a), f"two answers for step {key}"
+        out.setdefault(key, a)
+    return out
+
+
 def wait_until(cond, timeout, what, proc=None, poll=0.05, scale=True):
     """Wait for ``cond()``; fail naming ``what`` (and showing ``proc``'s output) on timeout
     (an idle machine's, scaled; with ``scale=False`` one already sized for this machine)."""

@@ -14,8 +14,8 @@ from climber_sim.geometry import neighbours
 from gait_trainer import checkpoint
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
-from helpers import Proc, assert_q_run_matches, descendant_with, messages_on_disk, read_bag, \
-    read_contract, ros_domain, ros_env, run_cli, scaled, scaled_leg_timeout, start_sim_and_legs, \
+from helpers import Proc, assert_q_run_matches, descendant_with, messages_on_disk, once_each, \
+    read_bag, read_contract, ros_domain, ros_env, run_cli, scaled, scaled_leg_timeout, start_sim_and_legs, \
     wait_until
 
 pytestmark = pytest.mark.graph
@@ -227,9 +227,10 @@ def test_a_late_leg_and_a_restarted_leg_rejoin_at_the_next_episode(tmp_path):
         assert not any(np.any(w[:, k] & (DISABLED | LOST)) for w in later)
         acts = contract[f"/f/leg_{k}/action"]
         for e in range(back[k], last_done + 1):
-            # its actions, not the notices it sends while it waits for a neighbour (a loaded
-            # machine makes those)
-            steps = sorted(h["step"] for h, _ in acts if h["episode"] == e and not h["waiting"])
+            # its actions, not the notices it sends while it waits for a neighbour, and each
+            # once: a step that waited resend_after has copies of the same action (a loaded
+            # machine makes both)
+            steps = sorted(t for ep, t in once_each(acts) if ep == e)
             assert steps == list(range(20)), (k, e, steps)
     # the restarted leg is a new sender, and it acted on the rule sets of its first episode back
     acts2 = contract["/f/leg_2/action"]

@@ -9,8 +9,8 @@ from climber_msgs_py import topics
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from gait_trainer.q_run import QRun
-from helpers import (Proc, assert_q_run_matches, read_bag, ros_domain, ros_env, run_cli,
-                     scaled, start_sim_and_legs)
+from helpers import (Proc, assert_q_run_matches, once_each, read_bag, read_contract, ros_domain,
+                     ros_env, run_cli, scaled, start_sim_and_legs)
 
 pytestmark = pytest.mark.graph
 
@@ -42,9 +42,10 @@ def test_ga_through_the_graph_equals_in_process(tmp_path, legs):
     ns = "/climber"
     assert len(bag[f"{ns}/state"]) == 3 * (20 + 1)          # steps 0..20 of three episodes
     assert len(bag[f"{ns}/reward"]) == 3 * 20
-    for i in range(legs):
-        assert len(bag[f"{ns}/leg_{i}/action"]) == 3 * 20
-        assert len(bag[f"{ns}/leg_{i}/message"]) == 3 * 19  # steps 1..19: read from step 1
+    answers = read_contract(tmp_path / "bag", {"message", "action"})
+    for i in range(legs):  # each step once (a step that waited resend_after has copies too)
+        assert len(once_each(answers[f"{ns}/leg_{i}/action"])) == 3 * 20
+        assert len(once_each(answers[f"{ns}/leg_{i}/message"])) == 3 * 19  # read from step 1
     assert_legs_hear_only_their_own_state(tmp_path / "bag", ns, legs)
     stats = bag[f"{ns}/ga_stats"]
     assert len(stats) == 3

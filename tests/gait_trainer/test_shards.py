@@ -13,8 +13,8 @@ from gait_trainer.ga_run import GARun
 from gait_trainer.graph.plan import select_parts
 from gait_trainer.graph.shards import LegHealth, plan, robot_order
 from climber_sim import seeding
-from helpers import (Proc, assert_ga_run_matches, in_process_ga_robots,
-                     read_bag, ros_domain, ros_env, run_cli, start_sim_and_legs)
+from helpers import (Proc, assert_ga_run_matches, in_process_ga_robots, once_each,
+                     read_bag, read_contract, ros_domain, ros_env, run_cli, start_sim_and_legs)
 
 #: a configuration whose vacuum-seal draws change the run's history when a shard gets the wrong
 #: robot indices (checked below), so equality really tests the split: the paper's settings, under
@@ -129,11 +129,12 @@ def test_two_shards_equal_the_in_process_run_bit_for_bit(tmp_path):
     assert summary["shards"] == 2
     assert_ga_run_matches(summary, tmp_path / "bag", ref, robots)
     bag = read_bag(tmp_path / "bag")
+    actions = read_contract(tmp_path / "bag", {"action"})
     for k in range(2):   # both shards' topics are recorded; each ran two episodes a generation
         ns = f"/climber/shard_{k}"
         assert len(bag[f"{ns}/episode"]) == 2 * 3
         assert len(bag[f"{ns}/state"]) == 2 * 3 * 21
-        assert len(bag[f"{ns}/leg_3/action"]) == 2 * 3 * 20
+        assert len(once_each(actions[f"{ns}/leg_3/action"])) == 2 * 3 * 20
         firsts = sorted({int(m.data[4]) for m in bag[f"{ns}/episode"]})
         assert firsts == ([0, 7] if k == 0 else [12, 19])
     assert len(bag["/climber/ga_stats"]) == 3
