@@ -1,5 +1,7 @@
 """Shared test fixtures, and the order and grouping of the tests for parallel workers."""
+import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,14 +17,21 @@ DURATIONS_KEY = "climber/durations"
 #: a test's expected seconds when the last run did not time it: by marker, else this
 GUESS = {"graph": 20.0, "netns": 20.0, "slow": 5.0}
 UNKNOWN = 0.1
+#: each module's seconds in one full run on the idle 2-core machine (setup, call and teardown of
+#: its tests, from ``./dev test --durations=0``): the order the modules go out in, longest first.
+#: A module not in it weighs the sum of its tests' guesses. Only the order depends on it.
+MODULE_SECONDS = Path(__file__).with_name("module_seconds.json")
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (``./dev test`` runs one worker per core, ``--dist loadfile``: the
     tests of a module stay on one worker, so a module-scoped fixture such as the launched graph
-    whose bags test_bags.py reads runs once), each worker runs the longest tests of its modules
-    first (their time in the last run, else a guess by marker).
+    whose bags test_bags.py reads runs once), the modules go out longest first (the sum of their
+    tests' times in the last run, else of guesses by marker; ``./dev test`` passes
+    ``--no-loadscope-reorder``, so xdist keeps this order rather than ordering modules by their
+    count of tests), and each worker runs the longest tests of a module first: the short
+    modules come last and fill the cores while the long ones end.
 
     Every test starts its graph on a ROS domain of its own (helpers.ros_domain), so tests on
     different workers never hear each other. A serial run keeps the collection order."""
@@ -36,7 +45,16 @@ def pytest_collection_modifyitems(config, items):
             return last[item.nodeid]
         return max([GUESS[m.name] for m in item.iter_markers() if m.name in GUESS],
                    default=UNKNOWN)
-    items.sort(key=expected, reverse=True)   # stable: a module's tests keep their order
+    measured = json.loads(MODULE_SECONDS.read_text())
+    module = {}
+    for item in items:
+        module[item.path] = module.get(item.path, 0.0) + expected(item)
+    for path in module:
+        module[path] = measured.get(path.relative_to(MODULE_SECONDS.parent).as_posix(),
+                                    module[path])
+    # a module's tests together, longest module first; stable within equal expectations
+    items.sort(key=lambda item: (module[item.path], str(item.path), expected(item)),
+               reverse=True)
 
 
 _durations = {}
