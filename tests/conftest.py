@@ -49,9 +49,8 @@ def pytest_collection_modifyitems(config, items):
     module = {}
     for item in items:
         module[item.path] = module.get(item.path, 0.0) + expected(item)
-    for path in module:
-        module[path] = measured.get(path.relative_to(MODULE_SECONDS.parent).as_posix(),
-                                    module[path])
+    for path in module:  # (a module outside tests/ is not in the table: '../...')
+        module[path] = measured.get(os.path.relpath(path, MODULE_SECONDS.parent), module[path])
     # a module's tests together, longest module first; stable within equal expectations
     items.sort(key=lambda item: (module[item.path], str(item.path), expected(item)),
                reverse=True)

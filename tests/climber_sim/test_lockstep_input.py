@@ -178,6 +178,26 @@ def test_a_state_held_comes_again_only_with_more_legs_lost():
     assert a.waiting() == ((), []) and a.counters.waiting == 1
 
 
+def test_a_leg_answers_a_state_again_with_its_message_then_its_action_of_this_run_only():
+    a = configured_leg(leg=1, run={**RUN, "run_id": "A"})  # R1: listens to L1 (0) and R2 (3)
+    a.set_genomes(1, np.zeros((3, default_genome_bits()), np.uint8))
+    a.on_state(1, 0, 0, np.full(3, 4, np.int32))
+    a.on_message(1, 1, 0, np.zeros(3))
+    a.on_message(1, 1, 3, np.zeros(3))
+    first = a.on_state(1, 1, 0, np.full(3, 4, np.int32))
+    again = a.on_state(1, 1, 0, np.full(3, 4, np.int32))
+    assert [k for k, *_ in first] == [k for k, *_ in again] == ["message", "action"]
+    assert a.counters.resent == 1
+    # a new run, its rule sets not here yet: the same step's state is new to it (its message, no
+    # action), and the state again gets that message again, never the old run's action
+    a.configure({**RUN, "run_id": "B"})
+    b_token = a.token
+    for resent in (1, 2):
+        outs = a.on_state(1, 1, 0, np.full(3, 4, np.int32), b_token)
+        assert [(k, h["run"]) for k, h, _ in outs] == [("message", b_token)]
+        assert a.counters.resent == resent
+
+
 def test_a_leg_refuses_rule_sets_that_do_not_fit():
     a = configured_leg()
     bits = default_genome_bits()

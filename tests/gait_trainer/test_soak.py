@@ -46,8 +46,9 @@ def short_report(legs, sim, per_leg):
     counters = {"climber_sim": {"steps": steps, **sim},
                 **{f"leg_{i}": {"acted": steps, **per_leg(i)} for i in range(legs)}}
     bag = {f"{NS}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
+    once = {t: n for t, n in bag.items() if "/leg_" in t}  # every step of each leg's topics
     return {"returncode": 0, "timed_out": False, "counters": counters, "bag_counts": bag,
-            "namespace": NS, "curve_matches_in_process": True,
+            "bag_steps": once, "namespace": NS, "curve_matches_in_process": True,
             "qtables_match_in_process": True}, bag
 
 
@@ -87,3 +88,10 @@ def test_the_soak_lets_copies_sent_again_explain_stale_duplicates_and_extra_mess
     n = bag[f"{NS}/leg_2/message"]
     assert check(rep, steps, legs) == [
         f"bag has {n} messages on {NS}/leg_2/message, expected {n - 1}"]
+    bag[f"{NS}/leg_2/message"] -= 1
+    # a copy of leg 1's action in place of one of its actions the bag lost: the count fits, the
+    # steps do not
+    bag[f"{NS}/leg_1/action"] -= 1
+    rep["bag_steps"][f"{NS}/leg_1/action"] -= 1
+    assert check(rep, steps, legs) == [
+        f"bag has {steps - 1} steps on {NS}/leg_1/action, expected {steps}"]

@@ -322,11 +322,12 @@ class LockstepServer:
         return out
 
     def _resend(self, waited: float) -> list[Out]:
-        """The current step's states again, to every live leg, each ``resend_after`` s the step
-        waits: one that has not answered gets its state again; one that has answered sends its
-        message and action again (LegAgent.on_state). Both are exact copies, so each reader takes
-        one and drops the rest as duplicates; what they are for is a sample that some readers
-        missed (docs/reliability.md, "A sample some readers miss")."""
+        """The current step's states again, as they stand (after a loss in the step, with its
+        lost mask), to every live leg, each ``resend_after`` s the step waits: one that has not
+        answered gets its state again; one that has answered sends its message and action again,
+        exact copies (LegAgent.on_state), which each reader drops as duplicates but one that
+        missed them. They are for a sample some readers missed (docs/reliability.md, "A sample
+        some readers miss")."""
         ep = self.ep
         due = int(waited // self.resend_after) if self.resend_after > 0 else 0
         if due <= ep.resends:

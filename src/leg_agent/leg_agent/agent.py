@@ -136,6 +136,7 @@ class LegAgent:
         if self.run is not None:  # a new run replaces the old one: forget its messages
             self.rules.clear(), self.genomes.clear()
             self.states.clear(), self.messages.clear(), self.population.clear()
+            self.sent.clear()
             self.last = self.posted = (-1, -1)
         # messages that arrived before the first configuration: keep this run's
         self.run = spec
@@ -354,7 +355,8 @@ class LegAgent:
         """A state held or answered already, sent again: the simulator still waits for the step
         (LockstepServer._resend). This leg's message and action of that step go out again, as
         they were, for a reader that missed them; a state of an older step is stale."""
-        again = [o for k, o in self.sent.values() if k == key]
+        again = [self.sent[kind][1] for kind in ("message", "action")  # in the order sent
+                 if kind in self.sent and self.sent[kind][0] == key]
         if again:
             self.counters.resent += 1
         else:

@@ -94,6 +94,24 @@ def bag_counts(bag: str | Path) -> dict[str, int]:
     return {t.name: t.count for t in read_info(bag).topics}
 
 
+def bag_steps(bag: str | Path, ns: str, legs: int) -> dict[str, int]:
+    """Per leg's state, message and action topic, the steps the bag holds (episode and step,
+    without a leg's notices): copies sent again are not counted twice, so a message missing
+    from the bag shows even where a copy takes its place in :func:`bag_counts`."""
+    from climber_msgs_py import cdr, layouts
+
+    from ..bags.reader import iter_messages, read_info
+    want = {f"{ns}/{t(i)}" for i in range(legs)
+            for t in (topics.leg_state, topics.leg_message, topics.leg_action)}
+    keys: dict[str, set[tuple[int, int]]] = {t: set() for t in want}
+    for m in iter_messages(read_info(bag)):
+        if m.topic in want:
+            head, _ = cdr.from_cdr(layouts.BY_NAME[topics.layout_name(m.topic)], m.data)
+            if not head.get("waiting"):
+                keys[m.topic].add((head["episode"], head["step"]))
+    return {t: len(k) for t, k in keys.items()}
+
+
 def bag_qtables(bag: str | Path, ns: str, legs: int) -> dict[int, np.ndarray]:
     """Each leg's last recorded Q-table."""
     from mcap.reader import make_reader
@@ -169,9 +187,12 @@ def _bag_problems(rep: dict[str, Any], steps: int, legs: int, sim_resent: int,
             d[state] += sim_resent
         for t in (action, f"{ns}/{topics.leg_message(i)}"):
             high[t] += resent[i]
-    return [f"bag has {counts.get(t)} messages on {t}, expected {n}"
-            + (f" to {high[t]}" if high[t] != n else "")
-            for t, n in low.items() if not n <= counts.get(t, -1) <= high[t]]
+    bad = [f"bag has {counts.get(t)} messages on {t}, expected {n}"
+           + (f" to {high[t]}" if high[t] != n else "")
+           for t, n in low.items() if not n <= counts.get(t, -1) <= high[t]]
+    once = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
+    return bad + [f"bag has {n} steps on {t}, expected {once[t]}"
+                  for t, n in rep.get("bag_steps", {}).items() if n != once[t]]
 
 
 def bench_soak(steps: int, legs: int, domain_id: int, keep: str | None,
@@ -201,6 +222,7 @@ def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
                 "from the nodes' final lines, RSS sampled every second per process"}
     if run["bag"]:
         rep["bag_counts"] = bag_counts(run["bag"])
+        rep["bag_steps"] = bag_steps(run["bag"], ns, legs)
         rep["bag_bytes"] = sum(f.stat().st_size for f in Path(run["bag"]).glob("*.mcap"))
         rep["step_intervals"] = state_intervals(run["bag"], f"{ns}/state")
     iv = rep.get("step_intervals")
