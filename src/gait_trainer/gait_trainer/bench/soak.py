@@ -15,8 +15,9 @@ long run must not do and measures what it costs over time:
 * no deadlock or stall: the run finishes (the trainer gives up after ``sim_timeout`` s without
   progress), and from the bag's source times the step intervals (median, p99, max, how many over
   1 s);
-* memory: each node process's ``VmRSS`` sampled every second; a least-squares slope over the
-  second half of the run (after the start-up growth), in kB per minute and per 1000 steps.
+* memory: each node process's ``VmRSS`` sampled every second; a least-squares slope, in kB per
+  minute and per 1000 steps, from the state after which the publishers' histories are full
+  (:func:`state_intervals`; at the earliest a fifth into the run) to the last.
 """
 from __future__ import annotations
 
@@ -68,8 +69,11 @@ def rss_slope(trace: list[tuple[int, int]], window: tuple[int, int] | None = Non
     return out
 
 
-def state_intervals(bag: str | Path, topic: str) -> dict[str, Any] | None:
-    """Intervals between consecutive ``state`` messages (their source times) of the bag."""
+def state_intervals(bag: str | Path, topic: str, filled: int = 0) -> dict[str, Any] | None:
+    """Intervals between consecutive ``state`` messages (their source times) of the bag; and
+    ``fit_ns``, the part of the run a memory slope is fitted over: from the ``filled``-th state
+    (the publishers' histories are full by then: growth before it is not a leak, however long
+    the machine took to get there), at the earliest a fifth into the run, to the last."""
     from mcap.reader import make_reader
 
     from ..bags.reader import read_info
@@ -86,7 +90,9 @@ def state_intervals(bag: str | Path, topic: str) -> dict[str, Any] | None:
     return {"n": int(d.size), "median_ms": float(np.median(d) * 1e3),
             "p99_ms": float(np.percentile(d, 99) * 1e3), "max_ms": float(d.max() * 1e3),
             "over_1s": int((d > 1.0).sum()), "span_s": float((times[-1] - times[0]) / 1e9),
-            "window_ns": [int(times[0]), int(times[-1])]}
+            "window_ns": [int(times[0]), int(times[-1])],
+            "fit_ns": [max(int(times[min(filled, len(times) - 1)]),
+                           int(times[0] + 0.2 * (times[-1] - times[0]))), int(times[-1])]}
 
 
 def bag_counts(bag: str | Path) -> dict[str, int]:
@@ -224,18 +230,18 @@ def _bench_soak(steps: int, legs: int, domain_id: int, workdir: Path,
         rep["bag_counts"] = bag_counts(run["bag"])
         rep["bag_steps"] = bag_steps(run["bag"], ns, legs)
         rep["bag_bytes"] = sum(f.stat().st_size for f in Path(run["bag"]).glob("*.mcap"))
-        rep["step_intervals"] = state_intervals(run["bag"], f"{ns}/state")
+        rep["step_intervals"] = state_intervals(run["bag"], f"{ns}/state",
+                                                int(1.2 * cfg.lockstep_history()))
     iv = rep.get("step_intervals")
-    window = tuple(iv["window_ns"]) if iv else None
     # the publishers' histories fill for their first lockstep_history steps: growth, not a leak
-    warmup = min(0.8, max(0.2, 1.2 * cfg.lockstep_history() / steps))
-    rss = {name: rss_slope(r["rss_trace"], window, warmup)
+    window = tuple(iv["fit_ns"]) if iv else None
+    rss = {name: rss_slope(r["rss_trace"], window, 0.0 if iv else 0.2)
            for name, r in run["processes"].items() if name != "launch"}
     rep["rss"] = rss
     rep["rss_what"] = ("VmRSS of each node process, sampled every second; the slope is a least-"
-                       f"squares fit over the lock-step window (first to last state) after its "
-                       f"first {warmup:.0%} (20 %, or longer while the publishers' histories "
-                       "fill)")
+                       "squares fit from the state after which the publishers' histories are "
+                       "full (1.2 x lockstep_history steps), at the earliest a fifth into the "
+                       "lock-step, to the last state")
     if "summary" in run:
         s = run["summary"]
         rep["wall_s"] = s["wall_s"]
