@@ -184,8 +184,8 @@ def _bag_problems(rep: dict[str, Any], steps: int, legs: int, sim_resent: int,
     state is in the bag once more, and a leg's answer to it (``resent``) put at most one more
     message and one more action there."""
     c, counts, ns = rep.get("counters", {}), rep.get("bag_counts", {}), rep["namespace"]
-    low = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
-    high = dict(low)
+    once = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
+    low, high = dict(once), dict(once)
     for i in range(legs):
         action, state = f"{ns}/{topics.leg_action(i)}", f"{ns}/{topics.leg_state(i)}"
         for d in (low, high):
@@ -196,7 +196,6 @@ def _bag_problems(rep: dict[str, Any], steps: int, legs: int, sim_resent: int,
     bad = [f"bag has {counts.get(t)} messages on {t}, expected {n}"
            + (f" to {high[t]}" if high[t] != n else "")
            for t, n in low.items() if not n <= counts.get(t, -1) <= high[t]]
-    once = {f"{ns}/{t}": n for t, n in topics.q_run_counts(steps, legs).items()}
     return bad + [f"bag has {n} steps on {t}, expected {once[t]}"
                   for t, n in rep.get("bag_steps", {}).items() if n != once[t]]
 
