@@ -18,9 +18,10 @@ Two topologies (:data:`TOPOLOGIES`):
 * ``central``: the hub publishes ``state`` and ``reward``, every leg answers on ``leg_i/action``
   (20 + P bytes) when it has the state; no leg-to-leg messages.
 
-``python -m gait_trainer.bench.floor --roles ...`` runs some of a floor's nodes in one process (a
-child of :func:`run_floor`); the hub's process prints ``START`` and ``END {json}`` around the
-timed steps, and :func:`run_floor` reads every process's CPU time from /proc at those lines.
+``python -m gait_trainer.bench.floor --processes ...`` (started by :func:`run_floor`) imports
+rclpy once and forks the floor's processes from it, as the launcher forks the graph's nodes, each
+running some of the floor's nodes; the hub's process prints ``START`` and ``END {json}`` around
+the timed steps, and :func:`run_floor` reads every process's CPU time from /proc at those lines.
 """
 from __future__ import annotations
 
@@ -302,14 +303,36 @@ def drive(ex: Any, hub: Hub, steps: int, warmup: int, timeout: float) -> dict[st
 
 
 def serve(argv: Sequence[str] | None = None) -> int:
-    """The entry of one floor process (see :func:`run_floor`)."""
+    """The entry of a floor (see :func:`run_floor`): import rclpy once, fork one process per
+    ``;``-separated role list of ``--processes``, print ``PIDS [...]``, wait for them all."""
     ns = child_parser().parse_args(argv)
+    import importlib
+    for module in ("rclpy", "climber_msgs_py.runtime"):  # here once, not in each process
+        importlib.import_module(module)
+    groups = [parse_roles(roles, ns.legs) for roles in ns.processes.split(";")]
+    pids = []
+    for roles in groups:
+        pid = os.fork()
+        if pid == 0:
+            try:
+                _serve_roles(ns, roles)
+            finally:
+                os._exit(1)  # never back into the parent's loop
+        pids.append(pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the processes leave on it, this one after
+    print("PIDS " + json.dumps(pids), flush=True)
+    codes = [os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) for pid in pids]
+    return next((c for c in codes if c), 0)
+
+
+def _serve_roles(ns: argparse.Namespace, roles: list[tuple[str, int]]) -> None:
+    """One process of a floor: its nodes on one executor; the hub's drives the steps."""
     import rclpy
     from climber_msgs_py.runtime import exit_process, make_executor
     topo = Topology(ns.topology, ns.legs, ns.population)
     rclpy.init(args=[])
     ex = make_executor(ns.executor)
-    nodes, hub = build(parse_roles(ns.roles, ns.legs), topo)
+    nodes, hub = build(roles, topo)
     for node in nodes:
         ex.add_node(node)
     try:
@@ -318,8 +341,8 @@ def serve(argv: Sequence[str] | None = None) -> int:
                   flush=True)
         while rclpy.ok():  # until the benchmark stops this process
             ex.spin_once(timeout_sec=0.5)
-    except Exception as exc:  # rclpy's shutdown on SIGINT comes out of spin_once
-        if rclpy.ok():
+    except (Exception, KeyboardInterrupt) as exc:  # SIGINT comes out of spin_once
+        if rclpy.ok() and not isinstance(exc, KeyboardInterrupt):
             print(f"ERROR {type(exc).__name__}: {exc}", flush=True)
             exit_process(1)
     exit_process(0)  # skips the native teardown, as the nodes do
@@ -327,10 +350,10 @@ def serve(argv: Sequence[str] | None = None) -> int:
 
 def child_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m gait_trainer.bench.floor",
-                                description="One process of the bare rclpy lock-step floor "
+                                description="The processes of a bare rclpy lock-step floor "
                                 "(started by the benchmark).")
-    p.add_argument("--roles", required=True, help="hub, recorder, spokes, spoke:<leg>, comma-"
-                   "separated")
+    p.add_argument("--processes", required=True, help="the roles of each process (hub, "
+                   "recorder, spokes, spoke:<leg>, comma-separated), ';' between processes")
     p.add_argument("--topology", choices=TOPOLOGIES, default="decentralised")
     p.add_argument("--legs", type=int, choices=(4, 6, 8), default=4)
     p.add_argument("--population", type=int, default=1, help="robots per message")
@@ -369,54 +392,60 @@ def run_floor(topology: str, legs: int, executor: str = "events", compose: str =
     row: dict[str, Any] = {"topology": topology, "legs": legs, "executor": executor,
                            "compose": compose, "population": population}
     roles = processes(legs, compose)
-    procs = [subprocess.Popen([sys.executable, "-m", __name__, "--roles", r,
+    # a session of its own: the floor's processes are signalled as one group
+    parent = subprocess.Popen([sys.executable, "-m", __name__, "--processes", ";".join(roles),
                                *map(str, common)], env=env, stdin=subprocess.DEVNULL,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for r in roles]
-    row["processes"] = len(procs)
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              start_new_session=True)
+    row["processes"] = len(roles)
     try:
-        row.update(_timed(procs, roles, timeout))
+        row.update(_timed(parent, roles, timeout))
     finally:
-        _stop(procs)
+        _stop(parent)
     return row
 
 
-def _timed(procs: list[subprocess.Popen], roles: list[str], timeout: float) -> dict[str, Any]:
-    """Read the hub's lines; CPU of every process (named by its roles) at START and at END."""
-    hub, cpu0, tail = procs[-1], None, []
+def _timed(parent: subprocess.Popen, roles: list[str], timeout: float) -> dict[str, Any]:
+    """Read the floor's lines; CPU of every process (named by its roles) at START and at END."""
+    pids, cpu0, tail = [], None, []
     import selectors
     sel = selectors.DefaultSelector()
-    sel.register(hub.stdout, selectors.EVENT_READ)
+    sel.register(parent.stdout, selectors.EVENT_READ)
     end = time.monotonic() + timeout + 10.0
     while time.monotonic() < end:
         if not sel.select(timeout=1.0):
             continue
-        line = hub.stdout.readline()
+        line = parent.stdout.readline()
         if not line:
             break
         tail.append(line.rstrip())
-        if line.startswith("START"):
-            cpu0 = [_cpu_s(p.pid) for p in procs]
+        if line.startswith("PIDS "):
+            pids = json.loads(line[5:])
+        elif line.startswith("START"):
+            cpu0 = [_cpu_s(p) for p in pids]
         elif line.startswith("END ") and cpu0 is not None:
-            used = [_cpu_s(p.pid) - c for p, c in zip(procs, cpu0)]
+            used = [_cpu_s(p) - c for p, c in zip(pids, cpu0)]
             out = json.loads(line[4:])
             return {**out, "steps_per_s": out["steps"] / out["wall_s"],
                     "cpu_ms_per_step": 1e3 * sum(used) / out["steps"],
                     "cpu_ms_per_step_by_process": {r: 1e3 * u / out["steps"]
                                                    for r, u in zip(roles, used)}}
-    return {"error": "\n".join(tail[-5:]) or "no output from the hub"}
+    return {"error": "\n".join(tail[-5:]) or "no output from the floor"}
 
 
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for sig, grace in ((signal.SIGINT, 5.0), (signal.SIGKILL, 5.0)):
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(sig)
-        end = time.monotonic() + grace
-        while time.monotonic() < end and any(p.poll() is None for p in procs):
-            time.sleep(0.05)
-    for p in procs:
-        p.stdout.close()
+def _stop(parent: subprocess.Popen) -> None:
+    """SIGINT to the floor's process group; once the parent has waited for its processes, or
+    after 5 s, SIGKILL to whatever is left of the group."""
+    for sig, grace in ((signal.SIGINT, 5.0), (signal.SIGKILL, None)):
+        try:
+            os.killpg(parent.pid, sig)
+        except ProcessLookupError:  # every process of the group is gone
+            pass
+        try:
+            parent.wait(grace)
+        except subprocess.TimeoutExpired:
+            pass
+    parent.stdout.close()
 
 
 if __name__ == "__main__":

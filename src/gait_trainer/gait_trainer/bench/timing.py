@@ -56,11 +56,11 @@ FULL = Sizes()
 QUICK = Sizes(throughput_population=300, throughput_reps=2, scaling_populations=(100, 1000),
               scaling_legs=(4,), scaling_generations=2, walking_seeds=(1,),
               walking_generations=3, graph_ga_population=50, graph_ga_generations=2,
-              graph_q_steps=100, graph_timeout=120.0, graph_shards=(),
+              graph_q_steps=50, graph_timeout=120.0, graph_shards=(),
               graph_walking_seeds=(33,),  # seed 33 walks after 32 generations
               graph_scaling_populations=(100,), graph_scaling_legs=(4,),
-              graph_scaling_generations=2, graph_compose=("all",), floor_steps=200,
-              floor_warmup=50)
+              graph_scaling_generations=2, graph_compose=("all",), floor_steps=100,
+              floor_warmup=20)
 
 
 # --- measuring
