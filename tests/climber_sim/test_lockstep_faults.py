@@ -317,13 +317,19 @@ def test_a_neighbour_takes_messages_from_one_sender_one_step_one_run():
     assert leg.on_message(1, 1, k, m + 1, 70, run_token("x")) == []     # another run
     assert leg.on_message(1, 1, k, m + 1, 70, tok) == []                # duplicate
     assert leg.on_message(1, 0, k, m + 1, 70, tok) == []                # a step acted in
+    # another sender's copy is counted as such however late (as the simulator counts actions)
+    assert leg.on_message(1, 0, k, m + 1, 71, tok) == []
     assert leg.messages[(1, 1)][k][0].tolist() == [0x14, 0x14]
     c = leg.counters
-    assert (c.foreign_sender, c.other_run, c.duplicate, c.stale) == (1, 1, 1, 1)
+    assert (c.foreign_sender, c.other_run, c.duplicate, c.stale) == (2, 1, 1, 1)
     assert leg.on_state(1, 1, 0, *own(st0, 0)[:1], run_token("x")) == [] and c.other_run == 2
-    # a state that marks k lost frees k's topic for a restarted process
+    # a state that marks k lost frees k's topic for a restarted process; a late message of the
+    # old one does not bind it again, the new process's first current message does
     leg.on_state(1, 1, 0, *own(st0, 0)[:1], tok, legs_mask([k]))
     assert k not in leg.owner
+    assert leg.on_message(1, 0, k, m, 70, tok) == [] and c.stale == 2 and k not in leg.owner
+    leg.on_message(1, 2, k, m, 90, tok)
+    assert leg.owner[k] == 90 and c.foreign_sender == 2
 
 
 def test_messages_of_another_run_heard_before_the_configuration_are_dropped_with_it():

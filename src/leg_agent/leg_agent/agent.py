@@ -252,12 +252,15 @@ class LegAgent:
         if self._other_run(run):
             return []
         self._robots("message", episode, b.size)
+        # the sender before the step, as the simulator checks an action's: a second publisher's
+        # copy is counted as such however late it comes; only a current message claims a leg
+        if self.owner.get(leg, sender) != sender:
+            self.counters.foreign_sender += 1
+            return []
         if (episode, step) <= self.last:
             self.counters.stale += 1
             return []
-        if self.owner.setdefault(leg, sender) != sender:
-            self.counters.foreign_sender += 1
-            return []
+        self.owner.setdefault(leg, sender)
         held = self.messages.setdefault((episode, step), {})
         if leg in held:
             self.counters.duplicate += 1
