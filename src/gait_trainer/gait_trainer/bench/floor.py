@@ -374,9 +374,21 @@ def processes(legs: int, compose: str) -> list[str]:
 
 
 def _cpu_s(pid: int) -> float:
-    from .timing import proc_stat
-    st = proc_stat(pid)
-    return st[1] if st is not None else float("nan")
+    """CPU seconds a process's threads have run, in nanoseconds' precision (each thread's
+    ``schedstat``): a window of a few hundred fast steps is a few clock ticks of a spoke, and
+    ``/proc/PID/stat`` counts whole ticks (NaN if the process is gone)."""
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except (FileNotFoundError, ProcessLookupError, PermissionError):
+        return float("nan")
+    total = 0
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/schedstat") as fh:
+                total += int(fh.read().split()[0])
+        except (FileNotFoundError, ProcessLookupError):
+            pass  # a thread that ended just now
+    return total / 1e9
 
 
 def run_floor(topology: str, legs: int, executor: str = "events", compose: str = "none",
