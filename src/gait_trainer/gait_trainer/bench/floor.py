@@ -21,7 +21,8 @@ Two topologies (:data:`TOPOLOGIES`):
 ``python -m gait_trainer.bench.floor --processes ...`` (started by :func:`run_floor`) imports
 rclpy once and forks the floor's processes from it, as the launcher forks the graph's nodes, each
 running some of the floor's nodes; the hub's process prints ``START`` and ``END {json}`` around
-the timed steps, and :func:`run_floor` reads every process's CPU time from /proc at those lines.
+the timed steps, and :func:`run_floor` reads every process's CPU time (its threads' schedstat)
+at those lines.
 """
 from __future__ import annotations
 
