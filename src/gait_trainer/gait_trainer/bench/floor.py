@@ -34,6 +34,7 @@ import statistics
 import subprocess
 import sys
 import time
+import traceback
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -316,9 +317,10 @@ def serve(argv: Sequence[str] | None = None) -> int:
         pid = os.fork()
         if pid == 0:
             try:
-                _serve_roles(ns, roles)
-            finally:
-                os._exit(1)  # never back into the parent's loop
+                _serve_roles(ns, roles)  # leaves the process itself
+            except BaseException:
+                traceback.print_exc()
+            os._exit(1)  # never back into the parent's loop
         pids.append(pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the processes leave on it, this one after
     print("PIDS " + json.dumps(pids), flush=True)
@@ -342,8 +344,10 @@ def _serve_roles(ns: argparse.Namespace, roles: list[tuple[str, int]]) -> None:
                   flush=True)
         while rclpy.ok():  # until the benchmark stops this process
             ex.spin_once(timeout_sec=0.5)
-    except (Exception, KeyboardInterrupt) as exc:  # SIGINT comes out of spin_once
-        if rclpy.ok() and not isinstance(exc, KeyboardInterrupt):
+    except KeyboardInterrupt:  # SIGINT comes out of spin_once
+        pass
+    except Exception as exc:  # rclpy's shutdown on SIGINT too
+        if rclpy.ok():
             print(f"ERROR {type(exc).__name__}: {exc}", flush=True)
             exit_process(1)
     exit_process(0)  # skips the native teardown, as the nodes do
@@ -374,24 +378,6 @@ def processes(legs: int, compose: str) -> list[str]:
     return ["recorder", *spokes, "hub"]
 
 
-def _cpu_s(pid: int) -> float:
-    """CPU seconds a process's threads have run, in nanoseconds' precision (each thread's
-    ``schedstat``): a window of a few hundred fast steps is a few clock ticks of a spoke, and
-    ``/proc/PID/stat`` counts whole ticks (NaN if the process is gone)."""
-    try:
-        tids = os.listdir(f"/proc/{pid}/task")
-    except (FileNotFoundError, ProcessLookupError, PermissionError):
-        return float("nan")
-    total = 0
-    for tid in tids:
-        try:
-            with open(f"/proc/{pid}/task/{tid}/schedstat") as fh:
-                total += int(fh.read().split()[0])
-        except (FileNotFoundError, ProcessLookupError):
-            pass  # a thread that ended just now
-    return total / 1e9
-
-
 def run_floor(topology: str, legs: int, executor: str = "events", compose: str = "none",
               population: int = 1, steps: int = 1000, warmup: int = 100,
               domain_id: int = -1, timeout: float = 120.0) -> dict[str, Any]:
@@ -420,6 +406,7 @@ def run_floor(topology: str, legs: int, executor: str = "events", compose: str =
 
 def _timed(parent: subprocess.Popen, roles: list[str], timeout: float) -> dict[str, Any]:
     """Read the floor's lines; CPU of every process (named by its roles) at START and at END."""
+    from .timing import threads_cpu_s
     pids, cpu0, tail = [], None, []
     import selectors
     sel = selectors.DefaultSelector()
@@ -435,9 +422,9 @@ def _timed(parent: subprocess.Popen, roles: list[str], timeout: float) -> dict[s
         if line.startswith("PIDS "):
             pids = json.loads(line[5:])
         elif line.startswith("START"):
-            cpu0 = [_cpu_s(p) for p in pids]
+            cpu0 = [threads_cpu_s(p) for p in pids]
         elif line.startswith("END ") and cpu0 is not None:
-            used = [_cpu_s(p) - c for p, c in zip(pids, cpu0)]
+            used = [threads_cpu_s(p) - c for p, c in zip(pids, cpu0)]
             out = json.loads(line[4:])
             return {**out, "steps_per_s": out["steps"] / out["wall_s"],
                     "cpu_ms_per_step": 1e3 * sum(used) / out["steps"],

@@ -88,6 +88,24 @@ def proc_stat(pid: int) -> tuple[int, float] | None:
     return int(rest[1]), (int(rest[11]) + int(rest[12])) / CLK_TCK
 
 
+def threads_cpu_s(pid: int) -> float:
+    """CPU seconds a process's threads have run, in nanoseconds' precision (each thread's
+    ``schedstat``): a window of a few hundred fast steps is a few clock ticks of a spoke, and
+    ``/proc/PID/stat`` counts whole ticks (NaN if the process is gone)."""
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except (FileNotFoundError, ProcessLookupError, PermissionError):
+        return float("nan")
+    total = 0
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/schedstat") as fh:
+                total += int(fh.read().split()[0])
+        except (FileNotFoundError, ProcessLookupError):
+            pass  # a thread that ended just now
+    return total / 1e9
+
+
 @dataclass
 class Timing:
     wall: list[float] = field(default_factory=list)
