@@ -12,6 +12,7 @@ import pytest
 
 from climber_sim.geometry import neighbours
 from gait_trainer import checkpoint
+from gait_trainer.bench.soak import final_counters
 from gait_trainer.config import TrainConfig
 from gait_trainer.ga_run import GARun
 from helpers import Proc, assert_q_run_matches, descendant_with, messages_on_disk, once_each, \
@@ -334,8 +335,13 @@ def test_a_second_publisher_with_duplicate_stale_and_foreign_actions_changes_not
     print("\nprobe sent", sent, "; simulator counted", {k: counts[k] for k in (
         "foreign_sender", "other_run", "duplicate", "stale", "rejected", "legs_lost", "resent")})
     assert int(counts["foreign_sender"]) > 0 and int(counts["other_run"]) > 0
-    # each time the states went again, each of the other three legs' answers at most once more
-    assert int(counts["duplicate"]) > 3 * int(counts["resent"]) and int(counts["stale"]) > 0
+    # each time a leg sent its answer again (its ``resent``), one more duplicate at most: the
+    # probe's copies are the rest
+    final = final_counters(out)
+    again = sum(final[f"leg_{i}"]["resent"] for i in range(4))
+    print("legs sent their answers again", again, "times; the simulator's final duplicate count",
+          final["climber_sim"]["duplicate"])
+    assert final["climber_sim"]["duplicate"] > again and int(counts["stale"]) > 0
     assert int(counts["rejected"]) > 0 and int(counts["legs_lost"]) == 0
     # the legs that listen to leg 2 dropped the second sender's messages
     legs = [s for m in bag["/diagnostics"] for s in m.status if s.name in ("/p/leg_0", "/p/leg_3")]
