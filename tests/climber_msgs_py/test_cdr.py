@@ -93,3 +93,28 @@ def test_a_count_larger_than_the_message_is_refused_before_it_is_read():
     with pytest.raises(CodecError, match="announced") as exc:
         cdr.from_cdr(layouts.ACTION, bytes(raw))
     assert exc.value.kind == codec.LENGTH
+
+
+def test_a_message_shaped_like_one_read_before_still_has_its_values_checked():
+    """``from_cdr`` reads the dimensions of a message once per layout and length: the next with
+    the same bytes before its data has only its values read. Those are still checked, and bytes
+    before the data that differ are read and checked again."""
+    lay = layouts.LEG_STATE
+    head = {"episode": 3, "step": 7, "final": 0, "run": 11, "lost": 2}
+    good = cdr.to_cdr(lay, head, np.array([5, 4095, 0], np.int32))
+    assert cdr.from_cdr(lay, good)[1].tolist() == [5, 4095, 0]
+    data = len(good) - 4 * 8                       # where the header and the words start
+    for where, value, kind in ((data + 4, -1, codec.HEADER),          # a negative step
+                               (len(good) - 8, 4096, codec.OUT_OF_RANGE)):  # a word too large
+        bad = bytearray(good)
+        bad[where:where + 4] = struct.pack("<i", value)
+        assert bytes(bad[:data]) == good[:data]  # the same shape as the good one
+        with pytest.raises(CodecError) as exc:
+            cdr.from_cdr(lay, bytes(bad))
+        assert exc.value.kind == kind
+    stride = bytearray(good)
+    stride[data - 12:data - 8] = struct.pack("<I", 2)  # the robot dimension's stride
+    with pytest.raises(CodecError, match="stride") as exc:
+        cdr.from_cdr(lay, bytes(stride))
+    assert exc.value.kind == codec.LAYOUT
+    assert cdr.from_cdr(lay, good)[0] == head

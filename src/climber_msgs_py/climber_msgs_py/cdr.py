@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import functools
 import struct
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .codec import LAYOUT, LENGTH, CodecError, checked, payload
+from .codec import LAYOUT, LENGTH, CodecError, checked_shape, checked_values, payload
 from .layouts import Layout
 
 #: encapsulation headers: CDR little endian (what every machine here writes), CDR big endian
@@ -91,7 +92,13 @@ def _dims(layout: Layout, raw: bytes, order: str) -> tuple[list[tuple[str, int, 
 
 
 def from_cdr(layout: Layout, raw: bytes) -> tuple[dict[str, int], np.ndarray]:
-    """(header, array) of a serialized message that must follow ``layout``."""
+    """(header, array) of a serialized message that must follow ``layout``. A message whose
+    bytes before the data equal those of one already read with the same layout and length has
+    the same dimensions, data_offset and count: only its values are read and checked."""
+    known = _SHAPES.get((layout, len(raw)))
+    if known is not None and raw[:len(known.prefix)] == known.prefix:
+        data = np.frombuffer(raw, dtype=known.dtype, count=known.count, offset=len(known.prefix))
+        return checked_values(layout, known.sizes, data.astype(layout.dtype, copy=False))
     head = raw[:4]
     if head != CDR_LE and head != CDR_BE:
         raise CodecError(f"{layout.name}: not a CDR message (encapsulation "
@@ -109,5 +116,25 @@ def from_cdr(layout: Layout, raw: bytes) -> tuple[dict[str, int], np.ndarray]:
     if count > (len(raw) - pos) // dtype.itemsize:  # before reading: a count can be huge
         raise CodecError(f"{layout.name}: {count} data elements announced, "
                          f"{max(0, len(raw) - pos) // dtype.itemsize} sent", LENGTH)
+    sizes = checked_shape(layout, dims, off, count)
+    if len(_SHAPES) >= MAX_SHAPES:  # a stream of odd messages cannot grow it without bound
+        _SHAPES.clear()
+    _SHAPES[(layout, len(raw))] = _Shape(bytes(raw[:pos]), dtype, count, sizes)
     data = np.frombuffer(raw, dtype=dtype, count=count, offset=pos)
-    return checked(layout, dims, off, data.astype(layout.dtype, copy=False))
+    return checked_values(layout, sizes, data.astype(layout.dtype, copy=False))
+
+
+@dataclass(frozen=True)
+class _Shape:
+    """What a message's bytes before its data said, once checked: those bytes, the wire's
+    element type, the element count (header included) and the data's sizes."""
+
+    prefix: bytes
+    dtype: np.dtype
+    count: int
+    sizes: list[int]
+
+
+#: checked shapes by (layout, message length); at most MAX_SHAPES (a few per lock-step topic)
+_SHAPES: dict[tuple[Layout, int], _Shape] = {}
+MAX_SHAPES = 256

@@ -11,6 +11,7 @@ can log each kind of problem once per topic however many messages share it.
 from __future__ import annotations
 
 import array
+import functools
 import importlib
 import json
 import math
@@ -40,6 +41,8 @@ KINDS = (WRONG_TYPE, LAYOUT, LENGTH, HEADER, NOT_FINITE, OUT_OF_RANGE, LEG_INDEX
 
 #: header values are below 2**31 (int32 on the wire); in a float32 array below 2**24 (exact)
 HEADER_LIMIT, HEADER_LIMIT_F32 = 2 ** 31, 2 ** 24
+#: arrays up to this many values are checked as Python numbers, larger ones by numpy
+SMALL = 64
 
 
 class CodecError(ValueError):
@@ -71,7 +74,29 @@ _HEADER_FORMAT = {np.int32: "i", np.uint8: "i", np.float32: "f", np.float64: "d"
 def _header_bytes(layout: Layout, header: dict[str, int]) -> bytes:
     """The header as the message's leading bytes, in the layout's element type."""
     ints = _header_ints(layout, header)
-    return struct.pack(f"<{len(ints)}{_HEADER_FORMAT[layout.dtype]}", *ints)
+    return _struct(f"<{len(ints)}{_HEADER_FORMAT[layout.dtype]}").pack(*ints)
+
+
+@functools.lru_cache(maxsize=64)
+def _struct(fmt: str) -> struct.Struct:
+    return struct.Struct(fmt)
+
+
+@functools.lru_cache(maxsize=16)
+def _little(dtype: type) -> np.dtype:
+    """The wire's (little-endian) form of an element type."""
+    return np.dtype(dtype).newbyteorder("<")
+
+
+def _few(a: np.ndarray) -> list[Any] | None:
+    """The values of a small array as Python numbers (comparing them is cheaper than a numpy
+    reduction: one robot's messages hold a handful), or None for a large one."""
+    return a.ravel().tolist() if a.size <= SMALL else None
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    few = _few(a)
+    return all(map(math.isfinite, few)) if few is not None else bool(np.all(np.isfinite(a)))
 
 
 def _header_ints(layout: Layout, header: dict[str, int]) -> list[int]:
@@ -93,7 +118,8 @@ def _check_bounds(layout: Layout, a: np.ndarray) -> None:
     """The layout's value bounds, for data already known to be finite numbers."""
     if not a.size or (layout.low is None and layout.high is None):
         return
-    lo, hi = a.min(), a.max()
+    few = _few(a) if a.dtype.kind in "iu" else None  # floats: numpy's own scalars in the text
+    lo, hi = (min(few), max(few)) if few is not None else (a.min(), a.max())
     if (layout.low is not None and lo < layout.low) or (layout.high is not None
                                                         and hi > layout.high):
         raise CodecError(f"{layout.name}: values must be in [{layout.low}, {layout.high}], got "
@@ -116,12 +142,14 @@ def _body(layout: Layout, data: Any) -> np.ndarray:
     if a.ndim != len(layout.dims):
         raise CodecError(f"{name}: expected {len(layout.dims)} dimensions "
                          f"{layout.dims}, got shape {a.shape}", LENGTH)
-    if a.dtype.kind == "f" and a.size and not np.all(np.isfinite(a)):
+    if a.dtype.kind == "f" and a.size and not _all_finite(a):
         raise CodecError(f"{name}: data holds NaN or infinite values", NOT_FINITE)
-    if layout.dtype in _FLOATS:
+    if layout.dtype in _FLOATS and a.dtype == layout.dtype:
+        out = a  # finite, and already the wire's element type
+    elif layout.dtype in _FLOATS:
         with np.errstate(over="ignore"):
             out = a.astype(layout.dtype)
-        if out.size and not np.all(np.isfinite(out)):
+        if out.size and not _all_finite(out):
             raise CodecError(f"{name}: values too large for {np.dtype(layout.dtype)}",
                              OUT_OF_RANGE)
     else:
@@ -171,13 +199,12 @@ def payload(layout: Layout, header: dict[str, int], data: Any
     if layout.packed:
         header, a = _pack(layout, header, a)
     head = _header_bytes(layout, header)
-    stride = int(np.prod(a.shape)) if a.size else 0
+    stride = math.prod(a.shape) if a.size else 0
     dims = []
     for label, size in zip(layout.dims, a.shape):
-        dims.append((label, int(size), int(stride)))
-        stride = stride // int(size) if size else 0
-    return dims, head + np.ascontiguousarray(
-        a, dtype=np.dtype(layout.dtype).newbyteorder("<")).tobytes()
+        dims.append((label, size, stride))
+        stride = stride // size if size else 0
+    return dims, head + np.ascontiguousarray(a, dtype=_little(layout.dtype)).tobytes()
 
 
 def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
@@ -197,14 +224,15 @@ def encode(layout: Layout, header: dict[str, int], data: np.ndarray) -> Any:
 def _decode_header(layout: Layout, head: np.ndarray) -> list[int]:
     name = layout.name
     if layout.dtype in _FLOATS:
-        if not np.all(np.isfinite(head)) or np.any(head != np.round(head)):
-            raise CodecError(f"{name}: header values must be integers: {head.tolist()}", HEADER)
-        if np.any(np.abs(head) >= _header_limit(layout)):
+        floats = head.tolist()
+        if not all(map(math.isfinite, floats)) or any(v != round(v) for v in floats):
+            raise CodecError(f"{name}: header values must be integers: {floats}", HEADER)
+        if any(abs(v) >= _header_limit(layout) for v in floats):
             raise CodecError(f"{name}: header values must be below {_header_limit(layout)}: "
-                             f"{head.tolist()}", HEADER)
-        vals = [int(v) for v in head.tolist()]
+                             f"{floats}", HEADER)
+        vals = [int(v) for v in floats]
     else:  # int32 elements, or a uint8 layout's little-endian int32s
-        vals = list(struct.unpack(f"<{head.nbytes // 4}i", head.tobytes()))
+        vals = list(_struct(f"<{head.nbytes // 4}i").unpack(head.tobytes()))
     if min(vals, default=0) < 0:
         raise CodecError(f"{name}: negative header values {vals}", HEADER)
     return vals
@@ -228,6 +256,13 @@ def checked(layout: Layout, dims: list[tuple[str, int, int]], off: int, raw: np.
     """(header, array) from a message's parts, whichever way they were read (a message object
     here, serialized bytes in :mod:`.cdr`): its (label, size, stride) dimensions, data_offset
     and every data element, checked against ``layout``."""
+    return checked_values(layout, checked_shape(layout, dims, off, len(raw)), raw)
+
+
+def checked_shape(layout: Layout, dims: list[tuple[str, int, int]], off: int, n: int
+                  ) -> list[int]:
+    """The data's sizes, from a message's dimensions, data_offset and element count ``n``
+    checked against ``layout`` (everything but the values)."""
     name = layout.name
     labels = tuple(label for label, _, _ in dims)
     if labels != layout.dims:
@@ -237,20 +272,27 @@ def checked(layout: Layout, dims: list[tuple[str, int, int]], off: int, raw: np.
                          f"{layout.header_elems}", LAYOUT)
     sizes = [size for _, size, _ in dims]
     total = math.prod(sizes)  # Python ints: uint32 sizes cannot overflow here
-    if len(raw) != off + total:
-        raise CodecError(f"{name}: {len(raw) - off} data elements for dimensions {sizes}",
-                         LENGTH)
+    if n != off + total:
+        raise CodecError(f"{name}: {n - off} data elements for dimensions {sizes}", LENGTH)
     stride = total
     for label, size, got in dims:
         if got != stride:
             raise CodecError(f"{name}: stride of {label!r} is {got}, expected {stride}",
                              LAYOUT)
         stride = stride // size if size else 0
+    return sizes
+
+
+def checked_values(layout: Layout, sizes: list[int], raw: np.ndarray
+                   ) -> tuple[dict[str, int], np.ndarray]:
+    """(header, array) of a message's data elements (header first) whose shape has passed
+    :func:`checked_shape`: the header and the values checked against ``layout``."""
+    name, off = layout.name, layout.header_elems
     head = dict(zip(layout.header, _decode_header(layout, raw[:off])))
     body = raw[off:].reshape(sizes)
     if layout.packed:
         return head, _unpack(layout, head, body)
-    if layout.dtype in _FLOATS and not np.all(np.isfinite(body)):
+    if layout.dtype in _FLOATS and not _all_finite(body):
         raise CodecError(f"{name}: data holds NaN or infinite values", NOT_FINITE)
     _check_bounds(layout, body)
     return head, body.copy()
