@@ -62,3 +62,34 @@ def test_every_legs_observation_at_once_equals_gathering_its_slots(observe, legs
     want = compose(det, gather_slots(msg, legs), observe)
     assert got.dtype == want.dtype and got.shape == want.shape
     np.testing.assert_array_equal(got, want)
+
+
+def test_a_listener_reads_each_posted_byte_as_its_parts_say():
+    """What ``heard`` reads (a table of every byte): the action part (bits 0-3) or the state
+    part (bits 4-7), and 0 when the state part says the poster is disabled (bit 7)."""
+    from leg_agent.observation import heard
+    b = np.arange(256)
+    for kind, part in (("action", b & 15), ("state", b >> 4)):
+        want = np.where(b >> 4 & 8, 0, part)
+        got = heard(b, kind)
+        assert got.dtype == np.uint8
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(heard(b.astype(np.uint8)[::-1], kind), want[::-1])
+
+
+def test_a_legs_own_words_give_its_detector_and_state_message():
+    """``own_detector`` and ``own_state_message`` (tables of every word) give what
+    ``detector`` and ``state_message`` give on the fields of a leg's own state words, for any
+    int32 word."""
+    from climber_msgs_py.layouts import unpack_state_words
+    from leg_agent.observation import own_detector, own_state_message, state_message
+    rng = np.random.default_rng(3)
+    words = np.concatenate([np.arange(1 << 12), rng.integers(-2 ** 31, 2 ** 31, 5000)]
+                           ).astype(np.int32)
+    f = unpack_state_words(words[:, None])
+    det = detector(f["moved"], f["lift"], f["swing"], f["contact"])[:, 0]
+    msg = state_message(f["lift"][:, 0], f["swing"][:, 0], f["contact"][:, 0],
+                        f["disabled"][:, 0])
+    for got, want in ((own_detector(words), det), (own_state_message(words), msg)):
+        assert got.dtype == want.dtype and got.shape == want.shape
+        np.testing.assert_array_equal(got, want)

@@ -136,16 +136,46 @@ def pack_state_words(lift: np.ndarray, swing: np.ndarray, contact: np.ndarray,
     return np.asarray(w, dtype=np.int32)
 
 
-def unpack_state_words(words: np.ndarray) -> dict[str, np.ndarray]:
-    """The fields of (P, N) state words; ``moved`` and ``failure`` per robot (P,), ``lost`` per leg
-    (N,)."""
-    w = np.asarray(words, dtype=np.int32)
+def _fields_of_words(w: np.ndarray) -> dict[str, np.ndarray]:
+    """The fields of (P, N) int32 state words, bit by bit: the definition the table of
+    :func:`unpack_state_words` is built from."""
     fwd, back = (w[:, 0] & MOVED_FORWARD) > 0, (w[:, 0] & MOVED_BACKWARD) > 0
     return {"lift": (w & LIFT) > 0, "swing": (w & SWING) > 0, "contact": (w & CONTACT) > 0,
             "disabled": (w & DISABLED) > 0, "moved": fwd.astype(np.int8) - back.astype(np.int8),
             "power": (w & POWER) > 0, "ret": (w & RETURN) > 0, "culprit": (w & CULPRIT) > 0,
             "failure": ((w[:, 0] >> FAILURE_SHIFT) & 3).astype(np.int8),
             "lost": (w[0] & LOST) > 0 if w.shape[0] else np.zeros(w.shape[1], bool)}
+
+
+def _field_table() -> tuple[np.ndarray, tuple[str, ...]]:
+    """(4096, fields) int8: every field of every word of one robot and one leg (a word's
+    fields use bits 0..11 only), and the fields' names in column order."""
+    words = np.arange(STATE_WORD_MAX + 1, dtype=np.int32)
+    as_robots, as_legs = _fields_of_words(words[:, None]), _fields_of_words(words[None, :])
+    names = tuple(as_robots)
+    cols = [(as_legs if k in _PER_LEG else as_robots)[k].reshape(-1) for k in names]
+    return np.stack(cols, axis=1).astype(np.int8), names
+
+
+#: fields of one robot (read from its first leg's word), of one leg (from the first robot's)
+_PER_ROBOT, _PER_LEG = ("moved", "failure"), ("lost",)
+
+
+_FIELDS, _FIELD_NAMES = _field_table()
+#: (column, name, whether per robot) of each field but the per-leg one, in the fields' order
+_READ = [(j, k, k in _PER_ROBOT) for j, k in enumerate(_FIELD_NAMES) if k not in _PER_LEG]
+_LOST = _FIELD_NAMES.index("lost")
+
+
+def unpack_state_words(words: np.ndarray) -> dict[str, np.ndarray]:
+    """The fields of (P, N) state words; ``moved`` and ``failure`` per robot (P,), ``lost`` per leg
+    (N,). One lookup of every word in a table of all 4096 (bits above 11 are no field's)."""
+    w = np.asarray(words, dtype=np.int32)
+    t = _FIELDS[w & STATE_WORD_MAX]  # (P, N, fields)
+    b = t.view(bool)
+    out = {k: t[:, 0, j] if robot else b[..., j] for j, k, robot in _READ}
+    out["lost"] = b[0, :, _LOST] if w.shape[0] else np.zeros(w.shape[1], bool)
+    return out
 
 
 def joint_names(legs: int) -> list[str]:

@@ -27,8 +27,8 @@ from climber_sim.options import ONLINE, RewardOptions, RunOptions
 from .classifier import genome_bits
 from .controller import (ONLINE_CONTROLLERS, Controller, GaitDetector, RulesController,
                          watch)
-from .observation import (action_message, compose, detector, heard, heard_pistons, obs_bits,
-                          posted_byte, state_message)
+from .observation import (action_message, compose, heard, heard_pistons, obs_bits,
+                          own_detector, own_state_message, posted_byte)
 from .options import DetectorOptions, LCSOptions, LegOptions, QOptions
 from .robot_view import robot_view
 
@@ -343,7 +343,7 @@ class LegAgent:
         if newest is None:
             return []
         key, held, f = newest
-        out = self._post(key, held.final, f)
+        out = self._post(key, held, f)
         if self._ready(key, held, f):
             self._learn(*key, f)
             self.last = key
@@ -366,19 +366,18 @@ class LegAgent:
             self.counters.duplicate += 1
         return again
 
-    def _post(self, key: tuple[int, int], final: int, f: dict[str, np.ndarray]) -> list[tuple]:
+    def _post(self, key: tuple[int, int], held: _Held, f: dict[str, np.ndarray]) -> list[tuple]:
         """This leg's message for ``key``, once; none where nobody reads it: in a final state,
         while the simulator has this leg for lost, and at step 0 unless the run's legs view the
         whole robot (the message slots read 0 at step 0)."""
-        if (key <= self.posted or final or f["lost"][0]
+        if (key <= self.posted or held.final or f["lost"][0]
                 or (key[1] == 0 and not self._robot_wide())):
             return []
         self.posted = key
         e, t = key
         p = f["moved"].shape[0]
         act = self.last_action if self.acted_at == (e, t - 1) else np.zeros(p, np.uint8)
-        state = state_message(f["lift"][:, 0], f["swing"][:, 0], f["contact"][:, 0],
-                              f["disabled"][:, 0])
+        state = own_state_message(held.words)
         head = {"episode": e, "step": t, "leg": self.leg, "run": self.token or 0,
                 "sender": self.sender}
         return [("message", head, posted_byte(act, state))]
@@ -400,7 +399,7 @@ class LegAgent:
         if controller.robot_view:
             obs = self._robot_view(key, f, lost)
         else:
-            obs = self._observation(key, f, lost)
+            obs = self._observation(key, words, lost)
         act = controller.decide(obs, t, f["moved"])
         self.counters.acted += 1
         self.acted_at = key
@@ -436,11 +435,11 @@ class LegAgent:
         return {"episode": e, "step": t, "leg": self.leg, "run": self.token or 0,
                 "sender": self.sender, "waiting": 0}
 
-    def _observation(self, key: tuple[int, int], f: dict[str, np.ndarray],
-                     lost: int) -> np.ndarray:
-        """The controller's word: the detector, and in each slot what its leg posted for this
-        step (0 at step 0, from a lost leg, and from one that says it is disabled)."""
-        det = detector(f["moved"], f["lift"], f["swing"], f["contact"])[:, 0]
+    def _observation(self, key: tuple[int, int], words: np.ndarray, lost: int) -> np.ndarray:
+        """The controller's word: the detector of this leg's (P,) state ``words``, and in each
+        slot what its leg posted for this step (0 at step 0, from a lost leg, and from one that
+        says it is disabled)."""
+        det = own_detector(words)
         slots = np.zeros((det.shape[0], len(self.slots)), np.uint8)
         got = self.messages.get(key, {})
         for j, k in enumerate(self.slots):

@@ -20,9 +20,11 @@ A message is either what the sender did (``action``: its lift and swing commands
 from __future__ import annotations
 
 import functools
+from typing import Any
 
 import numpy as np
 
+from climber_msgs_py.layouts import STATE_WORD_MAX, unpack_state_words
 from climber_sim.actions import four_key, four_values, unpack
 from climber_sim.geometry import NEIGHBOUR_SLOTS, NO_LEG, neighbours
 from climber_sim.model import RobotState
@@ -55,8 +57,9 @@ def detector(moved: np.ndarray, lift: np.ndarray, swing: np.ndarray,
     """(..., N) detector words from the movement flag (...,) and the legs' (..., N) states."""
     fwd = (np.asarray(moved) > 0).view(np.uint8)[..., None]
     word = fwd | _bits(lift) << 1 | _bits(swing) << 2 | _bits(contact) << 3
-    shape = np.broadcast_shapes(fwd.shape, np.shape(lift))
-    return word if word.shape == shape else np.broadcast_to(word, shape).copy()
+    if word.shape == np.shape(lift):  # then it is also the shape of fwd and lift broadcast
+        return word
+    return np.broadcast_to(word, np.broadcast_shapes(fwd.shape, np.shape(lift))).copy()
 
 
 def _action_messages() -> np.ndarray:
@@ -70,7 +73,9 @@ _ACTION_MESSAGE = _action_messages()
 def action_message(actions: np.ndarray) -> np.ndarray:
     """4-bit messages saying what each leg did: lift command, then swing command."""
     a = np.asarray(actions)
-    if a.size and (a.min() < 0 or a.max() > 8):
+    few = a.ravel().tolist() if a.size <= 64 else None  # one robot's: cheaper than numpy's
+    lo, hi = (min(few), max(few)) if few else (a.min(), a.max()) if a.size else (0, 0)
+    if lo < 0 or hi > 8:
         raise ValueError("actions must be in 0..8")
     return _ACTION_MESSAGE[a]
 
@@ -93,13 +98,23 @@ def posted_byte(action_msg: np.ndarray, state_msg: np.ndarray) -> np.ndarray:
     return (np.asarray(action_msg, np.uint8) | np.asarray(state_msg, np.uint8) << STATE_SHIFT)
 
 
-def heard(posted: np.ndarray, kind: str) -> np.ndarray:
-    """(P,) 4-bit messages a listener reads into its slot from a posted byte: the ``kind`` part,
-    and 0 from a poster that is disabled (silent)."""
-    b = np.asarray(posted, np.uint8)
+def _heard_bits(b: np.ndarray, kind: str) -> np.ndarray:
     state = b >> STATE_SHIFT
     part = b & np.uint8(0xF) if kind == "action" else state
     return np.where(state & _DISABLED, np.uint8(0), part)
+
+
+#: what a listener reads from each of the 256 posted bytes, by message kind
+_HEARD = {kind: _heard_bits(np.arange(256, dtype=np.uint8), kind) for kind in MESSAGE_KINDS}
+
+
+def heard(posted: np.ndarray, kind: str) -> np.ndarray:
+    """(P,) 4-bit messages a listener reads into its slot from a posted byte: the ``kind`` part,
+    and 0 from a poster that is disabled (silent). Read from a table of every byte."""
+    table = _HEARD.get(kind)
+    if table is None:  # not a kind: what the bit-by-bit reading makes of it
+        return _heard_bits(np.asarray(posted, np.uint8), kind)
+    return table[np.asarray(posted, np.uint8)]
 
 
 def heard_pistons(posted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -107,6 +122,31 @@ def heard_pistons(posted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     state = np.asarray(posted, np.uint8) >> STATE_SHIFT
     return (state & 1) > 0, (state & 2) > 0
 
+
+
+# --- what a leg makes of its own state words (the leg nodes': a lookup per robot)
+def _of_own_words() -> tuple[np.ndarray, np.ndarray]:
+    """(4096,) uint8 each: the detector word and the state message of a leg whose own state
+    word is the index, from the functions above on the word's fields."""
+    f = unpack_state_words(np.arange(STATE_WORD_MAX + 1, dtype=np.int32)[:, None])
+    det = detector(f["moved"], f["lift"], f["swing"], f["contact"])[:, 0]
+    msg = state_message(f["lift"][:, 0], f["swing"][:, 0], f["contact"][:, 0],
+                        f["disabled"][:, 0])
+    return det, msg
+
+
+_OWN_DETECTOR, _OWN_STATE_MESSAGE = _of_own_words()
+
+
+def own_detector(words: np.ndarray) -> np.ndarray:
+    """(P,) detector words of a leg from its own (P,) state words (bits above 11 are no
+    field's)."""
+    return _OWN_DETECTOR[np.asarray(words, np.int32) & STATE_WORD_MAX]
+
+
+def own_state_message(words: np.ndarray) -> np.ndarray:
+    """(P,) state messages of a leg from its own (P,) state words."""
+    return _OWN_STATE_MESSAGE[np.asarray(words, np.int32) & STATE_WORD_MAX]
 
 @functools.lru_cache(maxsize=None)
 def _slot_index(n_legs: int) -> np.ndarray:
@@ -126,7 +166,7 @@ def gather_slots(messages: np.ndarray, n_legs: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=None)
-def _slot_layout(observe: str) -> tuple[type, int, int, tuple[int, ...]]:
+def _slot_layout(observe: str) -> tuple[type, Any, Any, tuple[int, ...]]:
     bits = obs_bits(observe)  # validates
     if observe == "compact":
         d_bits, m_bits = COMPACT_DETECTOR_BITS, COMPACT_MESSAGE_BITS
@@ -134,18 +174,26 @@ def _slot_layout(observe: str) -> tuple[type, int, int, tuple[int, ...]]:
         d_bits, m_bits = DETECTOR_BITS, MESSAGE_BITS
     dtype = np.uint16 if bits <= 16 else np.uint32
     shifts = tuple(d_bits + m_bits * k for k in range(len(NEIGHBOUR_SLOTS)))
-    return dtype, (1 << d_bits) - 1, (1 << m_bits) - 1, shifts
+    return dtype, dtype((1 << d_bits) - 1), dtype((1 << m_bits) - 1), shifts
+
+
+@functools.lru_cache(maxsize=None)
+def _slot_weights(observe: str) -> np.ndarray:
+    """1 << each slot's shift: masked slots times these, summed, are the slots shifted and
+    or-ed (their bits do not overlap)."""
+    dtype, _, _, shifts = _slot_layout(observe)
+    w = np.array([1 << k for k in shifts], dtype)
+    w.setflags(write=False)
+    return w
 
 
 def compose(det: np.ndarray, slots: np.ndarray, observe: str = "full") -> np.ndarray:
     """Observation words (the smallest unsigned type that holds them: uint16 for both forms)
     from detector words (...) and slot messages (..., 3)."""
-    dtype, d_mask, m_mask, shifts = _slot_layout(observe)
-    slots = np.asarray(slots).astype(dtype, copy=False) & dtype(m_mask)
-    obs = np.asarray(det).astype(dtype, copy=False) & dtype(d_mask)
-    for k in range(slots.shape[-1]):
-        obs |= slots[..., k] << dtype(shifts[k])
-    return obs
+    dtype, d_mask, m_mask, _ = _slot_layout(observe)
+    slots = np.asarray(slots).astype(dtype, copy=False) & m_mask
+    weights = _slot_weights(observe)[:slots.shape[-1]]
+    return (np.asarray(det).astype(dtype, copy=False) & d_mask) | slots @ weights
 
 
 @functools.lru_cache(maxsize=None)
