@@ -219,3 +219,26 @@ def test_shards_section_reports_each_k(monkeypatch, tmp_path):
     assert "K=4: 0.250 s/generation" in text and "same history as in process: True" in text
     quick = bench_graph.bench_shards(QUICK, -1, tmp_path, history)
     assert "skipped (not in --quick)" in "\n".join(bench_graph.format_shards(quick))
+
+
+@pytest.mark.parametrize("algo", ["q", "ga"])
+def test_the_protocol_section_drives_every_step_through_the_codec(algo):
+    """``bench.protocol`` steps the server and the agents to the end of the steps asked for (a
+    GA's whole episodes), each step's actions reaching the simulator, and times both sides."""
+    from gait_trainer.bench.protocol import _Driver, protocol_cost
+    from gait_trainer.config import TrainConfig
+    rep = protocol_cost(algo, legs=4, population=20, steps=45)
+    episode = TrainConfig().episode_steps
+    assert rep["steps"] == (45 if algo == "q" else -(-45 // episode) * episode)
+    assert rep["simulator_ms_per_step"] > 0 and rep["legs_ms_per_step"] > 0
+    d = _Driver(TrainConfig(algo="q", legs=4, steps=12))
+    d.episode(1, 1, 12)
+    assert d.steps == d.server.counters.steps == 12
+    assert all(a.counters.acted == 12 for a in d.agents)
+
+
+def test_the_protocol_section_refuses_bad_sizes_in_one_line():
+    proc = run_cli("gait_trainer.bench.protocol", "--steps", "0")
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1].endswith("--steps and --population must be at "
+                                                         "least 1")
