@@ -118,3 +118,59 @@ def test_a_floor_runs_and_reports_rate_and_cpu(topology, compose):
     by = r["cpu_ms_per_step_by_process"]
     assert list(by) == floor.processes(4, compose) and all(ms > 0 for ms in by.values())
     assert sum(by.values()) == pytest.approx(r["cpu_ms_per_step"])
+
+
+class _Bus:
+    """Topics in memory, delivering each publish at once to every subscriber, but for the
+    deliveries ``drop`` refuses. A sample that reaches none of its readers until its writer sends
+    again happens on a loaded machine now and then and cannot be made to happen on demand over
+    DDS, so the floor's own logic is driven here."""
+
+    def __init__(self, drop):
+        self.subs, self.drop, self.sent = {}, drop, []
+
+    def node(self, name):
+        bus = self
+
+        class Pub:
+            def __init__(self, topic):
+                self.topic = topic
+
+            def publish(self, msg):
+                bus.sent.append((name, self.topic))
+                for who, cb in bus.subs.get(self.topic, []):
+                    if not bus.drop(name, self.topic, who):
+                        cb(msg)
+
+        class Node:
+            def create_publisher(self, _type, topic, _qos):
+                return Pub(topic)
+
+            def create_subscription(self, _type, topic, cb, _qos):
+                bus.subs.setdefault(topic, []).append((name, cb))
+
+        return Node()
+
+
+def test_a_floor_step_whose_message_a_leg_missed_goes_on_when_it_is_sent_again():
+    topo = floor.Topology("decentralised", 4)
+    missed = []
+
+    def drop(sender, topic, reader):  # leg 1's first message of step 0 never reaches leg 0
+        if topic == "leg_1/message" and reader == "spoke_0" and not missed:
+            missed.append(1)
+            return True
+        return False
+
+    bus = _Bus(drop)
+    hub = floor.Hub(bus.node("hub"), topo)
+    spokes = [floor.Spoke(bus.node(f"spoke_{i}"), topo, i) for i in range(4)]
+    hub.publish()
+    assert not hub.done() and hub.answered == {1, 2, 3}  # leg 0 waits for leg 1's message
+    answers = sum(t == "leg_1/action" for _, t in bus.sent)
+    hub.publish_again()
+    assert hub.done() and hub.answered == {0, 1, 2, 3} and hub.resent == 1
+    # the legs that had answered answered again, and each answer counted once
+    assert sum(t == "leg_1/action" for _, t in bus.sent) == answers + 1
+    hub.publish()
+    assert hub.done() and hub.step == 1 and spokes[0].answered == 1

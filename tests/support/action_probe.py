@@ -10,7 +10,11 @@ to the simulator only while it still waits for another leg's answer to that step
 stale), so the test holds another leg up now and then. The probe may run seconds behind the graph
 on a busy machine, so it says when it has caught up with a held graph: ``caught up E T``, every
 ``QUIET`` s while nothing has come for ``QUIET`` s and it has copied the leg's action of (E, T),
-the newest state it heard. A leg's notice that it waits (``waiting`` set) and its action of the
+the newest state it heard; each time it says so it sends its exact copies of that step's action
+and message once more. A Fast DDS writer's sample can reach none of its readers until the writer
+sends again (docs/reliability.md, "A sample some readers miss"): the probe's copies of a held
+step would then come after the step closed, and the graph's own repair (the states sent again)
+does not send the probe's. A leg's notice that it waits (``waiting`` set) and its action of the
 same step are copied each. It takes and sends serialized bytes (``climber_msgs_py.cdr``), as
 the graph's nodes do, so that it keeps up as well as it can. On SIGINT it prints one JSON line:
 how many of each it sent.
@@ -45,6 +49,8 @@ def main() -> None:
     sent = {"foreign_sender": 0, "foreign_run": 0, "foreign_leg": 0, "duplicate": 0, "stale": 0}
     #: per kind, the newest (episode, step, 1 for an action or 0 for a notice) it has copied
     newest = {k: (0, 0, 0) for k in kinds}
+    #: per kind, the header and data of the newest exact copy (sent again while caught up)
+    copied: dict = {}
     seen = {"token": None, "state": None, "at": time.monotonic(), "told": 0.0}
 
     def send(what, kind, head, data):
@@ -80,6 +86,7 @@ def main() -> None:
         if not sent["duplicate"]:
             print("probe copying", flush=True)
         send("duplicate", kind, head, a)
+        copied[kind] = (head, a)
         high = kinds[kind][2]
         if t >= 2:
             send("stale", kind, {**head, "step": t - 2}, rng.integers(0, high, a.shape))
@@ -92,6 +99,9 @@ def main() -> None:
                 and now - seen["told"] >= QUIET):
             seen["told"] = now
             print(f"caught up {s[0]} {s[1]}", flush=True)
+            for kind, (head, a) in copied.items():
+                if (head["episode"], head["step"]) == s:
+                    send("duplicate", kind, head, a)
 
     node.create_subscription(S(layouts.STATE.msg_type), topics.STATE, on_state,
                              qos.inbox(qos.LOCKSTEP), raw=True)

@@ -18,6 +18,11 @@ Two topologies (:data:`TOPOLOGIES`):
 * ``central``: the hub publishes ``state`` and ``reward``, every leg answers on ``leg_i/action``
   (20 + P bytes) when it has the state; no leg-to-leg messages.
 
+As in the graph, a step that has waited ``RESEND_AFTER`` s is published again, and a leg that
+has answered it sends its message and answer again (each counted once): a reliable sample can
+reach none of its readers until its writer sends again, which would hold a bare lock-step for
+good on a loaded machine. A quick step sends nothing twice.
+
 ``python -m gait_trainer.bench.floor --processes ...`` (started by :func:`run_floor`) imports
 rclpy once and forks the floor's processes from it, as the launcher forks the graph's nodes, each
 running some of the floor's nodes; the hub's process prints ``START`` and ``END {json}`` around
@@ -157,8 +162,16 @@ def _qos(topo: Topology) -> tuple[Any, Any]:
             qos.inbox(qos.LOCKSTEP))
 
 
+#: seconds a step waits before the hub sends it again (the graph's ``resend_after`` default): a
+#: reliable sample can reach none of its readers until its writer sends again, which would hold
+#: a bare lock-step for good (docs/reliability.md, "A sample some readers miss")
+RESEND_AFTER = 1.0
+
+
 class Hub:
-    """Publishes a step, counts the legs' answers; the step is done when all have answered."""
+    """Publishes a step, counts each leg's answer once; the step is done when all have answered.
+    A step that waits ``RESEND_AFTER`` s is published again (``resent``), as the graph's
+    simulator does."""
 
     def __init__(self, node: Any, topo: Topology) -> None:
         pub_qos, sub_qos = _qos(topo)
@@ -166,9 +179,9 @@ class Hub:
         self.out = [(w, node.create_publisher(_msg_class(w.kind), w.name, pub_qos),
                      make_message(w)) for w in topo.hub_out()]
         self.subs = [node.create_subscription(_msg_class("u8"), topo.action(i).name,
-                                              self.on_action, sub_qos)
+                                              lambda msg, i=i: self.on_action(msg, i), sub_qos)
                      for i in range(topo.legs)]
-        self.step, self.answers = -1, 0
+        self.step, self.answered, self.resent = -1, set(), 0
 
     def matched(self) -> bool:
         return all(pub.get_subscription_count() >= self.topo.readers(w.name)
@@ -177,21 +190,28 @@ class Hub:
 
     def publish(self) -> None:
         self.step += 1
-        self.answers = 0
+        self.answered = set()
         for w, pub, msg in self.out:
             set_step(msg, w.kind, self.step)
             pub.publish(msg)
 
-    def on_action(self, msg: Any) -> None:
+    def publish_again(self) -> None:
+        self.resent += 1
+        for _, pub, msg in self.out:
+            pub.publish(msg)
+
+    def on_action(self, msg: Any, leg: int) -> None:
         if get_step(msg, "u8") == self.step:
-            self.answers += 1
+            self.answered.add(leg)
 
     def done(self) -> bool:
-        return self.answers >= self.topo.legs
+        return len(self.answered) >= self.topo.legs
 
 
 class Spoke:
-    """One leg: on its trigger it tells its neighbours, and answers once it heard them all."""
+    """One leg: on its trigger it tells its neighbours, and answers once it heard each of them;
+    a trigger of a step it has answered sends its message and answer again, as the graph's legs
+    do."""
 
     def __init__(self, node: Any, topo: Topology, leg: int) -> None:
         pub_qos, sub_qos = _qos(topo)
@@ -206,28 +226,36 @@ class Spoke:
             self.message = make_message(self.message_w)
         node.create_subscription(_msg_class("i32"), topo.trigger(leg), self.on_trigger, sub_qos)
         for k in self.hears:
-            node.create_subscription(_msg_class("u8"), topo.message(k).name, self.on_message,
-                                     sub_qos)
-        #: per step: whether the trigger came, and how many neighbours' messages
-        self.have: dict[int, list[int]] = {}
+            node.create_subscription(_msg_class("u8"), topo.message(k).name,
+                                     lambda msg, k=k: self.on_message(msg, k), sub_qos)
+        #: per step: whether the trigger came, and the neighbours heard
+        self.have: dict[int, tuple[list[bool], set[int]]] = {}
+        self.answered = -1
 
     def on_trigger(self, msg: Any) -> None:
         step = get_step(msg, "i32")
+        if step < self.answered:
+            return
         if self.message_w is not None:
             set_step(self.message, "u8", step)
             self.pub_message.publish(self.message)
-        self.have.setdefault(step, [0, 0])[0] = 1
+        if step == self.answered:  # the hub waits still: a reader missed the answer
+            self.pub_action.publish(self.action)
+            return
+        self.have.setdefault(step, ([False], set()))[0][0] = True
         self.maybe_answer(step)
 
-    def on_message(self, msg: Any) -> None:
+    def on_message(self, msg: Any, k: int) -> None:
         step = get_step(msg, "u8")
-        self.have.setdefault(step, [0, 0])[1] += 1
-        self.maybe_answer(step)
+        if step > self.answered:
+            self.have.setdefault(step, ([False], set()))[1].add(k)
+            self.maybe_answer(step)
 
     def maybe_answer(self, step: int) -> None:
-        got = self.have[step]
-        if got[0] and got[1] >= len(self.hears):
+        (triggered,), heard = self.have[step]
+        if triggered and len(heard) >= len(self.hears):
             del self.have[step]
+            self.answered = step
             set_step(self.action, "u8", step)
             self.pub_action.publish(self.action)
 
@@ -294,14 +322,21 @@ def drive(ex: Any, hub: Hub, steps: int, warmup: int, timeout: float) -> dict[st
         if k >= warmup:
             stamps.append(time.perf_counter())
         hub.publish()
+        sent = time.monotonic()
         while not hub.done():
-            if time.monotonic() > end:
-                raise TimeoutError(f"step {hub.step}: {hub.answers} of {hub.topo.legs} answers")
-            ex.spin_once(timeout_sec=0.5)
+            now = time.monotonic()
+            if now > end:
+                raise TimeoutError(f"step {hub.step}: {len(hub.answered)} of {hub.topo.legs} "
+                                   f"answers")
+            if now - sent >= RESEND_AFTER:
+                hub.publish_again()
+                sent = now
+            ex.spin_once(timeout_sec=min(0.5, RESEND_AFTER))
     intervals = [b - a for a, b in zip(stamps, stamps[1:])]
     return {"steps": steps, "wall_s": stamps[-1] - stamps[0],
             "median_ms": 1e3 * statistics.median(intervals),
-            "p99_ms": 1e3 * sorted(intervals)[int(0.99 * (len(intervals) - 1))]}
+            "p99_ms": 1e3 * sorted(intervals)[int(0.99 * (len(intervals) - 1))],
+            "resent": hub.resent}
 
 
 def serve(argv: Sequence[str] | None = None) -> int:
