@@ -326,8 +326,8 @@ def drive(ex: Any, hub: Hub, steps: int, warmup: int, timeout: float) -> dict[st
         while not hub.done():
             now = time.monotonic()
             if now > end:
-                raise TimeoutError(f"step {hub.step}: {len(hub.answered)} of {hub.topo.legs} "
-                                   f"answers")
+                raise TimeoutError(f"step {hub.step}: the answers of legs {sorted(hub.answered)} "
+                                   f"of {hub.topo.legs}, sent {hub.resent} times again")
             if now - sent >= RESEND_AFTER:
                 hub.publish_again()
                 sent = now
@@ -446,7 +446,8 @@ def _timed(parent: subprocess.Popen, roles: list[str], timeout: float) -> dict[s
     import selectors
     sel = selectors.DefaultSelector()
     sel.register(parent.stdout, selectors.EVENT_READ)
-    end = time.monotonic() + timeout + 10.0
+    # after the hub's own deadline, so that a stalled floor says where it stopped (its ERROR)
+    end = time.monotonic() + timeout + 30.0
     while time.monotonic() < end:
         if not sel.select(timeout=1.0):
             continue
