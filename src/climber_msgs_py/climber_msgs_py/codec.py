@@ -94,6 +94,12 @@ def _few(a: np.ndarray) -> list[Any] | None:
     return a.ravel().tolist() if a.size <= SMALL else None
 
 
+def value_range(a: np.ndarray) -> tuple[Any, Any]:
+    """(min, max) of a non-empty array: as Python numbers for a small one, numpy's otherwise."""
+    few = _few(a)
+    return (min(few), max(few)) if few is not None else (a.min(), a.max())
+
+
 def _all_finite(a: np.ndarray) -> bool:
     few = _few(a)
     return all(map(math.isfinite, few)) if few is not None else bool(np.all(np.isfinite(a)))
@@ -118,8 +124,8 @@ def _check_bounds(layout: Layout, a: np.ndarray) -> None:
     """The layout's value bounds, for data already known to be finite numbers."""
     if not a.size or (layout.low is None and layout.high is None):
         return
-    few = _few(a) if a.dtype.kind in "iu" else None  # floats: numpy's own scalars in the text
-    lo, hi = (min(few), max(few)) if few is not None else (a.min(), a.max())
+    # floats: numpy's own scalars in the text
+    lo, hi = value_range(a) if a.dtype.kind in "iu" else (a.min(), a.max())
     if (layout.low is not None and lo < layout.low) or (layout.high is not None
                                                         and hi > layout.high):
         raise CodecError(f"{layout.name}: values must be in [{layout.low}, {layout.high}], got "

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from climber_msgs_py.codec import value_range
 from climber_msgs_py.layouts import STATE_WORD_MAX, unpack_state_words
 from climber_sim.actions import four_key, four_values, unpack
 from climber_sim.geometry import NEIGHBOUR_SLOTS, NO_LEG, neighbours
@@ -73,8 +74,7 @@ _ACTION_MESSAGE = _action_messages()
 def action_message(actions: np.ndarray) -> np.ndarray:
     """4-bit messages saying what each leg did: lift command, then swing command."""
     a = np.asarray(actions)
-    few = a.ravel().tolist() if a.size <= 64 else None  # one robot's: cheaper than numpy's
-    lo, hi = (min(few), max(few)) if few else (a.min(), a.max()) if a.size else (0, 0)
+    lo, hi = value_range(a) if a.size else (0, 0)
     if lo < 0 or hi > 8:
         raise ValueError("actions must be in 0..8")
     return _ACTION_MESSAGE[a]
@@ -123,7 +123,6 @@ def heard_pistons(posted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (state & 1) > 0, (state & 2) > 0
 
 
-
 # --- what a leg makes of its own state words (the leg nodes': a lookup per robot)
 def _of_own_words() -> tuple[np.ndarray, np.ndarray]:
     """(4096,) uint8 each: the detector word and the state message of a leg whose own state
@@ -147,6 +146,7 @@ def own_detector(words: np.ndarray) -> np.ndarray:
 def own_state_message(words: np.ndarray) -> np.ndarray:
     """(P,) state messages of a leg from its own (P,) state words."""
     return _OWN_STATE_MESSAGE[np.asarray(words, np.int32) & STATE_WORD_MAX]
+
 
 @functools.lru_cache(maxsize=None)
 def _slot_index(n_legs: int) -> np.ndarray:
