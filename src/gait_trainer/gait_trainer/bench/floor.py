@@ -191,12 +191,15 @@ class Hub:
     def publish(self) -> None:
         self.step += 1
         self.answered = set()
-        for w, pub, msg in self.out:
+        for w, _, msg in self.out:
             set_step(msg, w.kind, self.step)
-            pub.publish(msg)
+        self._send()
 
     def publish_again(self) -> None:
         self.resent += 1
+        self._send()
+
+    def _send(self) -> None:
         for _, pub, msg in self.out:
             pub.publish(msg)
 
@@ -229,7 +232,7 @@ class Spoke:
             node.create_subscription(_msg_class("u8"), topo.message(k).name,
                                      lambda msg, k=k: self.on_message(msg, k), sub_qos)
         #: per step: whether the trigger came, and the neighbours heard
-        self.have: dict[int, tuple[list[bool], set[int]]] = {}
+        self.have: dict[int, list[Any]] = {}
         self.answered = -1
 
     def on_trigger(self, msg: Any) -> None:
@@ -242,17 +245,17 @@ class Spoke:
         if step == self.answered:  # the hub waits still: a reader missed the answer
             self.pub_action.publish(self.action)
             return
-        self.have.setdefault(step, ([False], set()))[0][0] = True
+        self.have.setdefault(step, [False, set()])[0] = True
         self.maybe_answer(step)
 
     def on_message(self, msg: Any, k: int) -> None:
         step = get_step(msg, "u8")
         if step > self.answered:
-            self.have.setdefault(step, ([False], set()))[1].add(k)
+            self.have.setdefault(step, [False, set()])[1].add(k)
             self.maybe_answer(step)
 
     def maybe_answer(self, step: int) -> None:
-        (triggered,), heard = self.have[step]
+        triggered, heard = self.have[step]
         if triggered and len(heard) >= len(self.hears):
             del self.have[step]
             self.answered = step
