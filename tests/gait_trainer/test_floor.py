@@ -1,4 +1,8 @@
 """The bare rclpy lock-step floor: its topologies as data, its processes, and the ratios."""
+import subprocess
+import sys
+import time
+
 import pytest
 
 from gait_trainer.bench import floor, ratios
@@ -174,3 +178,22 @@ def test_a_floor_step_whose_message_a_leg_missed_goes_on_when_it_is_sent_again()
     assert sum(t == "leg_1/action" for _, t in bus.sent) == answers + 1
     hub.publish()
     assert hub.done() and hub.step == 1 and spokes[0].answered == 1
+
+
+def test_the_benchmark_reads_a_floors_lines_that_come_in_one_write():
+    """A floor whose START and END reach the pipe together (its whole run while the benchmark
+    was not scheduled) is read to its END, not waited on until the deadline."""
+    end = '{"steps": 10, "wall_s": 0.5, "median_ms": 0.05, "p99_ms": 0.1, "resent": 0}'
+    script = ("import os, sys, time; "
+              f"sys.stdout.write('PIDS [%d]\\nSTART\\nEND {end}\\n' % os.getpid()); "
+              "sys.stdout.flush(); time.sleep(60)")
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
+                             start_new_session=True)
+    try:
+        t0 = time.monotonic()
+        r = floor._timed(child, ["hub"], 20.0)
+        assert "error" not in r, r["error"]
+        assert r["steps_per_s"] == 20.0 and list(r["cpu_ms_per_step_by_process"]) == ["hub"]
+        assert time.monotonic() - t0 < 10.0
+    finally:
+        floor._stop(child)

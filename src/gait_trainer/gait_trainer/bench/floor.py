@@ -34,14 +34,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import queue
 import signal
 import statistics
 import subprocess
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 NAMESPACE = "/climber_floor"
 TOPOLOGIES = ("decentralised", "central")
@@ -436,27 +438,23 @@ def run_floor(topology: str, legs: int, executor: str = "events", compose: str =
                               start_new_session=True)
     row["processes"] = len(roles)
     try:
-        row.update(_timed(parent, roles, timeout))
+        row.update(_timed(parent, roles, timeout + STALL_GRACE))
     finally:
         _stop(parent)
     return row
 
 
-def _timed(parent: subprocess.Popen, roles: list[str], timeout: float) -> dict[str, Any]:
-    """Read the floor's lines; CPU of every process (named by its roles) at START and at END."""
+#: seconds past the hub's own deadline that the benchmark reads the floor's lines, so that a
+#: stalled floor says where it stopped (its ERROR line)
+STALL_GRACE = 30.0
+
+
+def _timed(parent: subprocess.Popen, roles: list[str], wait_s: float) -> dict[str, Any]:
+    """Read the floor's lines for up to ``wait_s`` s; CPU of every process (named by its roles)
+    at START and at END."""
     from .timing import threads_cpu_s
     pids, cpu0, tail = [], None, []
-    import selectors
-    sel = selectors.DefaultSelector()
-    sel.register(parent.stdout, selectors.EVENT_READ)
-    # after the hub's own deadline, so that a stalled floor says where it stopped (its ERROR)
-    end = time.monotonic() + timeout + 30.0
-    while time.monotonic() < end:
-        if not sel.select(timeout=1.0):
-            continue
-        line = parent.stdout.readline()
-        if not line:
-            break
+    for line in _lines(parent.stdout, time.monotonic() + wait_s):
         tail.append(line.rstrip())
         if line.startswith("PIDS "):
             pids = json.loads(line[5:])
@@ -470,6 +468,33 @@ def _timed(parent: subprocess.Popen, roles: list[str], timeout: float) -> dict[s
                     "cpu_ms_per_step_by_process": {r: 1e3 * u / out["steps"]
                                                    for r, u in zip(roles, used)}}
     return {"error": "\n".join(tail[-5:]) or "no output from the floor"}
+
+
+def _lines(stream: Any, end: float) -> Iterator[str]:
+    """Each line of ``stream`` as it comes, until the stream ends or the monotonic time ``end``.
+    A thread reads them: waiting on the pipe (``select``) would leave a line that came in the
+    same read as the one before it in the stream's buffer, unseen, as a floor's START and END
+    do when the benchmark is not scheduled for the floor's whole run."""
+    lines: queue.SimpleQueue[str] = queue.SimpleQueue()
+    threading.Thread(target=_pump, args=(stream, lines), daemon=True).start()
+    while (left := end - time.monotonic()) > 0:
+        try:
+            line = lines.get(timeout=left)
+        except queue.Empty:
+            return
+        if not line:
+            return
+        yield line
+
+
+def _pump(stream: Any, into: queue.SimpleQueue) -> None:
+    """Put each line of ``stream`` into ``into``, then "" once it ends (or is closed)."""
+    try:
+        for line in stream:
+            into.put(line)
+    except (OSError, ValueError):  # closed by the benchmark as the floor stops
+        pass
+    into.put("")
 
 
 def _stop(parent: subprocess.Popen) -> None:
