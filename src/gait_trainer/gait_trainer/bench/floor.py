@@ -19,9 +19,9 @@ Two topologies (:data:`TOPOLOGIES`):
   (20 + P bytes) when it has the state; no leg-to-leg messages.
 
 As in the graph, a step that has waited ``RESEND_AFTER`` s is published again, and a leg that
-has answered it sends its message and answer again (each counted once): a reliable sample can
-reach none of its readers until its writer sends again, which would hold a bare lock-step for
-good on a loaded machine. A quick step sends nothing twice.
+has answered it sends its message and answer again (each counted once): the graph's repair of a
+reliable sample that reaches none of its readers until its writer sends again
+(docs/reliability.md, "A sample some readers miss"). A quick step sends nothing twice.
 
 ``python -m gait_trainer.bench.floor --processes ...`` (started by :func:`run_floor`) imports
 rclpy once and forks the floor's processes from it, as the launcher forks the graph's nodes, each
@@ -164,9 +164,7 @@ def _qos(topo: Topology) -> tuple[Any, Any]:
             qos.inbox(qos.LOCKSTEP))
 
 
-#: seconds a step waits before the hub sends it again (the graph's ``resend_after`` default): a
-#: reliable sample can reach none of its readers until its writer sends again, which would hold
-#: a bare lock-step for good (docs/reliability.md, "A sample some readers miss")
+#: seconds a step waits before the hub sends it again (the graph's ``resend_after`` default)
 RESEND_AFTER = 1.0
 
 
