@@ -45,6 +45,8 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Iterator, Sequence
 
+from climber_sim.options import LegTimeouts
+
 NAMESPACE = "/climber_floor"
 TOPOLOGIES = ("decentralised", "central")
 COMPOSE = ("none", "legs", "all")
@@ -164,8 +166,8 @@ def _qos(topo: Topology) -> tuple[Any, Any]:
             qos.inbox(qos.LOCKSTEP))
 
 
-#: seconds a step waits before the hub sends it again (the graph's ``resend_after`` default)
-RESEND_AFTER = 1.0
+#: seconds a step waits before the hub sends it again: the graph's ``resend_after`` default
+RESEND_AFTER = LegTimeouts().resend_after
 
 
 class Hub:
