@@ -5,8 +5,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 
 from gait_trainer.graph.domains import NODE_DEFAULTS
+
+# property tests check values, not time: hypothesis's 200 ms deadline per example, and its
+# health check on slow data generation, fail a test on a busy machine (docs/reliability.md,
+# "A suite that holds under load")
+settings.register_profile("climber", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("climber")
 
 # every process a test starts (a node, a launcher, a CLI) runs as a launched node would
 for _name, _value in NODE_DEFAULTS.items():
