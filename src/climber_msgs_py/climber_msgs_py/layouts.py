@@ -125,15 +125,19 @@ def pack_state_words(lift: np.ndarray, swing: np.ndarray, contact: np.ndarray,
                      ret: np.ndarray, culprit: np.ndarray, failure: np.ndarray,
                      lost: np.ndarray | None = None) -> np.ndarray:
     """(P, N) int32 state words; ``moved`` and ``failure`` are per robot (P,), ``lost`` per leg
-    (N,)."""
-    m = np.asarray(moved)[:, None]
-    w = (lift * LIFT | swing * SWING | contact * CONTACT | disabled * DISABLED
-         | (m > 0) * MOVED_FORWARD | (m < 0) * MOVED_BACKWARD
-         | power * POWER | ret * RETURN | culprit * CULPRIT
-         | np.asarray(failure, dtype=np.int32)[:, None] << FAILURE_SHIFT)
+    (N,). Built in place in int32, one bit field at a time."""
+    m = np.asarray(moved)
+    robot = np.asarray(failure, dtype=np.int32) << FAILURE_SHIFT
+    robot |= (m > 0) * np.int32(MOVED_FORWARD)
+    robot |= (m < 0) * np.int32(MOVED_BACKWARD)
+    w = np.multiply(lift, np.int32(LIFT), dtype=np.int32)
+    for field, bit in ((swing, SWING), (contact, CONTACT), (disabled, DISABLED),
+                       (power, POWER), (ret, RETURN), (culprit, CULPRIT)):
+        w |= np.multiply(field, np.int32(bit), dtype=np.int32)
+    w |= robot[:, None]
     if lost is not None:
-        w = w | np.asarray(lost, bool)[None, :] * LOST
-    return np.asarray(w, dtype=np.int32)
+        w |= np.asarray(lost, bool)[None, :] * np.int32(LOST)
+    return w
 
 
 def _fields_of_words(w: np.ndarray) -> dict[str, np.ndarray]:
