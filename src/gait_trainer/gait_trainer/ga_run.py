@@ -168,6 +168,11 @@ class GARun:
 
     # --- checkpoints
     def save(self, path: str | Path) -> Path:
+        return checkpoint.save(path, *self.snapshot())
+
+    def snapshot(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """What :meth:`save` writes, as it stands now: a later step replaces these arrays and
+        records rather than changing them, so the snapshot can be written while it runs."""
         arrays = {"population": self.population, "collaborators": self.collaborators}
         if self.best_genomes is not None:
             arrays["best_genomes"] = self.best_genomes
@@ -177,8 +182,8 @@ class GARun:
                 "improved_at": self.improved_at, "restarts": self.restarts,
                 "fault": [self.fault_leg, self.fault_at, self.walked_at],
                 "rng": self.rng.bit_generator.state,
-                "history": self.history, "best": self.best}
-        return checkpoint.save(path, arrays, meta)
+                "history": list(self.history), "best": self.best}
+        return arrays, meta
 
     @classmethod
     def resume(cls, path: str | Path, evaluate: Evaluator | None = None,

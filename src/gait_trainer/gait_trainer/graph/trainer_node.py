@@ -30,7 +30,7 @@ from climber_msgs_py.layouts import unpack_state_words
 from climber_msgs_py.ros_params import declare
 from climber_msgs_py.runtime import NodeFailure
 
-from .. import leg_fault
+from .. import checkpoint, leg_fault
 from ..config import OUTPUTS, TrainConfig, TrainerNodeConfig
 from ..episode import EpisodeResult
 from ..ga_run import GARun, resumed_config
@@ -79,6 +79,9 @@ class TrainerNode(runtime.ContractNode):
         self.progress_at = time.monotonic()
         self.trace: QTrace | None = None
         self.exit_code = runtime.EXIT_OK
+        #: the checkpoint of the generation just bred, written once the next one's episodes are
+        #: out (see :meth:`write_checkpoint`)
+        self.checkpoint_due: tuple[Path, tuple[dict, dict]] | None = None
         self.create_timer(1.0, self.on_diagnostics)
 
     def _in_shard(self, name: str, k: int) -> str:
@@ -316,8 +319,11 @@ class TrainerNode(runtime.ContractNode):
             self.check_legs(disabled)
             return ev.finished
 
-        for k in range(self.shards):
-            start(k)
+        try:
+            for k in range(self.shards):
+                start(k)
+        finally:
+            self.write_checkpoint()
         self.spin_until(done, f"the fitness of generation {self.generation} (episodes "
                               f"{ev.episodes.start}..{ev.episodes.stop - 1})")
         return EpisodeResult.from_fitness(ev.fitness())
@@ -355,24 +361,34 @@ class TrainerNode(runtime.ContractNode):
         every = max(1, cfg.generations // 20)
         curve: list[float] = []  # --disable-after-walk: the forward rate per generation
         curve_from = ga.generation
-        while not ga.done():
-            self.generation = ga.generation
-            mask = ga.disabled_mask() if cfg.disable_after_walk else None
-            rec = ga.step()
-            if cfg.disable_after_walk:
-                curve.append(leg_fault.curve_point(ga, mask))
-            # the checkpoint before anything goes out: a stop request shuts rclpy down, and
-            # the next publish fails, but the finished generation is kept
-            if ckpt is not None and (ga.generation % save_every == 0 or ga.done()):
-                ga.save(ckpt)
-            self.publish_stats(rec)
-            if rec["gen"] % every == 0 or ga.done():
-                self.get_logger().info(ga_progress_line(rec, cfg))
+        try:
+            while not ga.done():
+                self.generation = ga.generation
+                mask = ga.disabled_mask() if cfg.disable_after_walk else None
+                rec = ga.step()
+                if cfg.disable_after_walk:
+                    curve.append(leg_fault.curve_point(ga, mask))
+                if ckpt is not None and (ga.generation % save_every == 0 or ga.done()):
+                    self.checkpoint_due = (ckpt, ga.snapshot())
+                self.publish_stats(rec)
+                if rec["gen"] % every == 0 or ga.done():
+                    self.get_logger().info(ga_progress_line(rec, cfg))
+        finally:  # the last generation's, and the one bred before a stop or a failure
+            self.write_checkpoint()
         self.ga_run = ga
         body, planted = summarize_ga(ga, time.perf_counter() - t0)
         if cfg.disable_after_walk:  # what `experiment --disable-after-walk` reports
             body["disable"] = leg_fault.disable_summary(ga, curve, curve_from=curve_from)
         return body, planted
+
+    def write_checkpoint(self) -> None:
+        """Write the checkpoint that is due, if any. It waits until the next generation's
+        episodes have gone out, so the simulator and the legs run them while it is written,
+        and a stop or a failure before then writes it on the way out: a finished generation
+        is kept."""
+        if self.checkpoint_due is not None:
+            (path, (arrays, meta)), self.checkpoint_due = self.checkpoint_due, None
+            checkpoint.save(path, arrays, meta)
 
     def run_q(self) -> tuple[dict[str, Any], np.ndarray]:
         cfg = self.cfg
