@@ -62,6 +62,28 @@ def test_checkpoint_resumes_to_the_identical_result(tmp_path, structure):
     np.testing.assert_array_equal(resumed.best_genomes, straight.best_genomes)
 
 
+@pytest.mark.parametrize("structure", ["per-leg", "joint", "per-leg-best"])
+def test_a_snapshot_written_after_the_next_step_is_the_checkpoint_of_its_own(tmp_path, structure):
+    """The graph's trainer writes a generation's snapshot while the next one runs: the steps
+    after it must not change what it holds."""
+    from gait_trainer import checkpoint
+    cfg = TrainConfig(seed=5, seal_failure=0.05, structure=structure, restart_after=2,
+                      disable_after_walk=True, **SMALL)
+    run = GARun(cfg)
+    for _ in range(2):
+        run.step()
+    run.save(tmp_path / "now.npz")
+    snap = run.snapshot()
+    for _ in range(3):
+        run.step()
+    checkpoint.save(tmp_path / "later.npz", *snap)
+    (a_now, m_now), (a_later, m_later) = (checkpoint.load(tmp_path / f"{k}.npz")
+                                          for k in ("now", "later"))
+    assert m_later == m_now and set(a_later) == set(a_now)
+    for k in a_now:
+        np.testing.assert_array_equal(a_later[k], a_now[k], err_msg=k)
+
+
 def test_corrupt_checkpoint_is_refused(tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a checkpoint")
