@@ -333,10 +333,10 @@ def drive(ex: Any, hub: Hub, steps: int, warmup: int, timeout: float) -> dict[st
             if now > end:
                 raise TimeoutError(f"step {hub.step}: the answers of legs {sorted(hub.answered)} "
                                    f"of {hub.topo.legs}, sent {hub.resent} times again")
-            if now - sent >= RESEND_AFTER:
+            if 0 < RESEND_AFTER <= now - sent:  # 0: never, as in the graph
                 hub.publish_again()
                 sent = now
-            ex.spin_once(timeout_sec=min(0.5, RESEND_AFTER))
+            ex.spin_once(timeout_sec=min(0.5, RESEND_AFTER or 0.5))
     intervals = [b - a for a, b in zip(stamps, stamps[1:])]
     return {"steps": steps, "wall_s": stamps[-1] - stamps[0],
             "median_ms": 1e3 * statistics.median(intervals),
