@@ -11,7 +11,7 @@ from gait_trainer.graph.domains import NODE_DEFAULTS
 
 # property tests check values, not time: hypothesis's 200 ms deadline per example, and its
 # health check on slow data generation, fail a test on a busy machine (docs/reliability.md,
-# "A suite that holds under load")
+# "The tests on a busy machine")
 settings.register_profile("climber", deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile("climber")
 
